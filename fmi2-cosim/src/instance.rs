@@ -1,0 +1,556 @@
+//! One FMU instance: the FMI 2.0 co-simulation state machine, logging, and the checks
+//! that every entry point applies before the model sees a call.
+
+use crate::codec::{fnv1a64, CodecError, StateReader, StateWriter, FNV_OFFSET};
+use crate::ffi::*;
+use crate::model::{Model, StepOutcome};
+use crate::values::{Value, Values};
+use crate::variables::{Kind, VarDecl};
+use crate::xml::LOG_CATEGORIES;
+use std::ffi::{c_char, CStr, CString};
+
+/// The states of the FMI 2.0 co-simulation state machine that this layer can be in.
+/// (`stepInProgress` and `stepCanceled` need asynchronous steps, which no FMU here offers.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum MachineState {
+    Instantiated = 1,
+    InitializationMode = 2,
+    StepComplete = 4,
+    StepFailed = 8,
+    Terminated = 16,
+    Error = 32,
+}
+
+impl MachineState {
+    fn from_u8(raw: u8) -> Option<Self> {
+        Some(match raw {
+            1 => Self::Instantiated,
+            2 => Self::InitializationMode,
+            4 => Self::StepComplete,
+            8 => Self::StepFailed,
+            16 => Self::Terminated,
+            32 => Self::Error,
+            _ => return None,
+        })
+    }
+}
+
+/// A set of machine states, as a bit mask.
+pub type StateMask = u8;
+
+/// Which states each function may be called in (FMI 2.0, section 4.2.4). After an error,
+/// only `fmi2Reset`, `fmi2FreeInstance` and `fmi2FreeFMUstate` (to release memory) remain.
+pub mod allowed {
+    use super::MachineState as S;
+    use super::StateMask;
+    const I: StateMask = S::Instantiated as StateMask;
+    const INIT: StateMask = S::InitializationMode as StateMask;
+    const OK: StateMask = S::StepComplete as StateMask;
+    const FAILED: StateMask = S::StepFailed as StateMask;
+    const TERM: StateMask = S::Terminated as StateMask;
+    const ERR: StateMask = S::Error as StateMask;
+    const ALIVE: StateMask = I | INIT | OK | FAILED | TERM;
+
+    pub const SET_DEBUG_LOGGING: StateMask = ALIVE;
+    pub const FREE_INSTANCE: StateMask = ALIVE | ERR;
+    pub const SETUP_EXPERIMENT: StateMask = I;
+    pub const ENTER_INITIALIZATION_MODE: StateMask = I;
+    pub const EXIT_INITIALIZATION_MODE: StateMask = INIT;
+    pub const TERMINATE: StateMask = OK | FAILED;
+    pub const RESET: StateMask = ALIVE | ERR;
+    pub const GET: StateMask = INIT | OK | FAILED | TERM;
+    pub const SET: StateMask = I | INIT | OK;
+    pub const GET_SET_FMU_STATE: StateMask = ALIVE;
+    pub const FREE_FMU_STATE: StateMask = ALIVE | ERR;
+    pub const DERIVATIVES: StateMask = ALIVE;
+    pub const DO_STEP: StateMask = OK;
+    /// `fmi2CancelStep` is only legal in `stepInProgress`, which never occurs here.
+    pub const CANCEL_STEP: StateMask = 0;
+    pub const STATUS: StateMask = OK | FAILED | TERM;
+}
+
+/// Time points closer than this (relative, at least 1 ns absolute) are the same point:
+/// masters compute communication points as `t0 + k*h` or by summing steps, which differ
+/// in the last bits.
+pub fn time_tolerance(t: f64) -> f64 {
+    1e-9 * t.abs().max(1.0)
+}
+
+/// A tag distinct for each model, checked on every call so that a pointer of another FMU
+/// (or a freed one) is refused rather than misread.
+const fn instance_tag(model_identifier: &str) -> u64 {
+    let bytes = model_identifier.as_bytes();
+    let mut hash = FNV_OFFSET ^ 0x4b49_5445_464d_5549; // "KITEFMUI"
+    let mut i = 0;
+    while i < bytes.len() {
+        hash ^= bytes[i] as u64;
+        hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+        i += 1;
+    }
+    hash
+}
+
+const SNAPSHOT_SALT: u64 = 0x5354_4154_4553_4e41; // "STATESNA"
+const FREED_TAG: u64 = 0xdead_dead_dead_dead;
+
+/// The part of an instance that the FMU state holds besides values and model.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Core {
+    pub state: MachineState,
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub terminated: bool,
+    pub last_successful_time: f64,
+    /// The model must be rebuilt from `values` before outputs are read.
+    pub model_stale: bool,
+}
+
+impl Core {
+    fn fresh() -> Self {
+        Core {
+            state: MachineState::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            terminated: false,
+            last_successful_time: 0.0,
+            model_stale: true,
+        }
+    }
+}
+
+/// A saved FMU state (`fmi2FMUstate` points at one).
+#[repr(C)]
+pub(crate) struct Snapshot<M: Model> {
+    tag: u64,
+    pub core: Core,
+    pub values: Values,
+    pub model: Option<M>,
+}
+
+/// One instance (`fmi2Component` points at one).
+#[repr(C)]
+pub struct Instance<M: Model> {
+    tag: u64,
+    name: CString,
+    pub(crate) guid: String,
+    callbacks: fmi2CallbackFunctions,
+    logging_on_at_instantiation: bool,
+    categories: [bool; LOG_CATEGORIES.len()],
+    pub(crate) core: Core,
+    pub(crate) values: Values,
+    pub(crate) model: Option<M>,
+}
+
+fn category_index(name: &str) -> Option<usize> {
+    LOG_CATEGORIES.iter().position(|(n, _)| *n == name)
+}
+
+const CATEGORY_NAMES: [&CStr; 6] = [
+    c"logEvents",
+    c"logStatusWarning",
+    c"logStatusDiscard",
+    c"logStatusError",
+    c"logStatusFatal",
+    c"logAll",
+];
+const LOG_ALL: usize = 5;
+
+fn initial_categories(logging_on: bool) -> [bool; LOG_CATEGORIES.len()] {
+    // Warnings, discards and errors are logged unless a master switches them off; events
+    // and everything else only with debug logging.
+    [logging_on, true, true, true, true, logging_on]
+}
+
+impl<M: Model> Instance<M> {
+    pub(crate) fn new(
+        name: CString,
+        guid: String,
+        callbacks: fmi2CallbackFunctions,
+        logging_on: bool,
+    ) -> Self {
+        Instance {
+            tag: instance_tag(M::INFO.model_identifier),
+            name,
+            guid,
+            callbacks,
+            logging_on_at_instantiation: logging_on,
+            categories: initial_categories(logging_on),
+            core: Core::fresh(),
+            values: Values::from_start(M::INFO.variables),
+            model: None,
+        }
+    }
+
+    /// The instance behind a component pointer, if it is a live instance of this model.
+    ///
+    /// # Safety
+    /// `c` is null or was returned by this model's `fmi2Instantiate`.
+    pub(crate) unsafe fn from_component<'a>(c: fmi2Component) -> Option<&'a mut Self> {
+        let instance = (c as *mut Self).as_mut()?;
+        (instance.tag == instance_tag(M::INFO.model_identifier)).then_some(instance)
+    }
+
+    /// Marks the instance dead before it is dropped, so a dangling pointer is refused.
+    pub(crate) fn retire(&mut self) {
+        self.tag = FREED_TAG;
+    }
+
+    /// Logs through the master's callback, if the message's category is enabled.
+    pub fn log(&self, status: Status, message: &str) {
+        let category = match status {
+            Status::Ok | Status::Pending => 0,
+            Status::Warning => 1,
+            Status::Discard => 2,
+            Status::Error => 3,
+            Status::Fatal => 4,
+        };
+        if !(self.categories[category] || self.categories[LOG_ALL]) {
+            return;
+        }
+        let Some(logger) = self.callbacks.logger else {
+            return;
+        };
+        // The message is the format string: escape '%' so that a printf-style logger prints
+        // it as it is and never reads variadic arguments that are not there.
+        let escaped = message.replace('%', "%%").replace('\0', " ");
+        let Ok(text) = CString::new(escaped) else {
+            return;
+        };
+        // SAFETY: the logger comes from the master's callback struct; every pointer passed
+        // is a valid NUL-terminated string that lives for the duration of the call.
+        unsafe {
+            logger(
+                self.callbacks.componentEnvironment,
+                self.name.as_ptr(),
+                status.raw(),
+                CATEGORY_NAMES[category].as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+
+    /// Logs an error and moves to the error state.
+    pub(crate) fn fail(&mut self, function: &str, message: &str) {
+        self.log(Status::Error, &format!("{function}: {message}"));
+        self.core.state = MachineState::Error;
+    }
+
+    pub(crate) fn set_debug_logging(&mut self, on: bool, names: &[String]) -> Result<(), String> {
+        if names.is_empty() {
+            self.categories = [on; LOG_CATEGORIES.len()];
+            return Ok(());
+        }
+        let mut indices = Vec::with_capacity(names.len());
+        for name in names {
+            let index = category_index(name).ok_or_else(|| {
+                let known: Vec<&str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
+                format!(
+                    "unknown log category \"{name}\" (known: {})",
+                    known.join(", ")
+                )
+            })?;
+            indices.push(index);
+        }
+        for index in indices {
+            self.categories[index] = on;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.categories = initial_categories(self.logging_on_at_instantiation);
+        self.core = Core::fresh();
+        self.values = Values::from_start(M::INFO.variables);
+        self.model = None;
+    }
+
+    /// Builds the model from the current values if a value changed since it was built.
+    pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
+        if self.core.model_stale || self.model.is_none() {
+            let model = M::initialize(&mut self.values, self.core.start_time)
+                .map_err(|e| format!("initialization failed: {e}"))?;
+            self.model = Some(model);
+            self.core.model_stale = false;
+        }
+        self.model.as_mut().ok_or_else(|| "no model".to_string())
+    }
+
+    fn decl(&self, vr: fmi2ValueReference, kind: Kind) -> Result<&'static VarDecl, String> {
+        let decl = M::INFO
+            .variables
+            .get(vr as usize)
+            .ok_or_else(|| format!("unknown value reference {vr}"))?;
+        if decl.kind != kind {
+            return Err(format!(
+                "value reference {vr} (\"{}\") is a {:?}, not a {kind:?}",
+                decl.name, decl.kind
+            ));
+        }
+        Ok(decl)
+    }
+
+    /// Reads values; in initialization mode the outputs are first computed.
+    pub(crate) fn get(
+        &mut self,
+        vrs: &[fmi2ValueReference],
+        kind: Kind,
+    ) -> Result<Vec<&Value>, String> {
+        for &vr in vrs {
+            self.decl(vr, kind)?;
+        }
+        if self.core.state == MachineState::InitializationMode {
+            self.ensure_model()?;
+        }
+        Ok(vrs.iter().filter_map(|&vr| self.values.get(vr)).collect())
+    }
+
+    /// Checks every value first and sets them only if all are acceptable.
+    pub(crate) fn set(
+        &mut self,
+        vrs: &[fmi2ValueReference],
+        values: Vec<Value>,
+    ) -> Result<(), String> {
+        let before_end = matches!(
+            self.core.state,
+            MachineState::Instantiated | MachineState::InitializationMode
+        );
+        for (&vr, value) in vrs.iter().zip(&values) {
+            let kind = match value {
+                Value::Real(_) => Kind::Real,
+                Value::Integer(_) => Kind::Integer,
+                Value::Boolean(_) => Kind::Boolean,
+                Value::String(_) => Kind::String,
+            };
+            let decl = self.decl(vr, kind)?;
+            decl.settable(before_end)?;
+            check_range(decl, value)?;
+        }
+        for (&vr, value) in vrs.iter().zip(values) {
+            self.values.put(vr, value);
+        }
+        if before_end {
+            self.core.model_stale = true;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn do_step(&mut self, t: f64, h: f64) -> Result<Status, String> {
+        if !t.is_finite() {
+            return Err(format!("currentCommunicationPoint = {t} is not finite"));
+        }
+        if !(h.is_finite() && h > 0.0) {
+            return Err(format!(
+                "communicationStepSize = {h} must be finite and > 0"
+            ));
+        }
+        let now = self.core.time;
+        if (t - now).abs() > time_tolerance(now) {
+            return Err(format!(
+                "currentCommunicationPoint = {t} is not the FMU's current time {now}"
+            ));
+        }
+        if let Some(stop) = self.core.stop_time {
+            if t + h > stop + time_tolerance(stop) {
+                return Err(format!(
+                    "a step from {t} by {h} ends at {} after the stop time {stop}",
+                    t + h
+                ));
+            }
+        }
+        let model = self
+            .model
+            .as_mut()
+            .ok_or("no model: initialization did not end")?;
+        let outcome = model
+            .do_step(&mut self.values, t, h)
+            .map_err(|e| e.to_string())?;
+        match outcome {
+            StepOutcome::Complete => {
+                self.core.time = t + h;
+                self.core.last_successful_time = t + h;
+                Ok(Status::Ok)
+            }
+            StepOutcome::Warning(message) => {
+                self.core.time = t + h;
+                self.core.last_successful_time = t + h;
+                self.log(Status::Warning, &format!("fmi2DoStep: {message}"));
+                Ok(Status::Warning)
+            }
+            StepOutcome::Discard { time, reason } => {
+                self.core.time = time;
+                self.core.last_successful_time = time;
+                self.core.terminated = true;
+                self.core.state = MachineState::StepFailed;
+                self.log(Status::Discard, &format!("fmi2DoStep: {reason}"));
+                Ok(Status::Discard)
+            }
+        }
+    }
+
+    pub(crate) fn snapshot(&self) -> Snapshot<M> {
+        Snapshot {
+            tag: instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT,
+            core: self.core.clone(),
+            values: self.values.clone(),
+            model: self.model.clone(),
+        }
+    }
+
+    pub(crate) fn restore(&mut self, snapshot: &Snapshot<M>) {
+        self.core = snapshot.core.clone();
+        self.values = snapshot.values.clone();
+        self.model = snapshot.model.clone();
+    }
+
+    /// The bytes of a saved state: magic, format, model and GUID, payload, checksum.
+    pub(crate) fn serialize(&self, snapshot: &Snapshot<M>) -> Vec<u8> {
+        let mut w = StateWriter::new();
+        for b in SERIAL_MAGIC {
+            w.put_u8(*b);
+        }
+        w.put_u32(SERIAL_FORMAT);
+        w.put_str(M::INFO.model_identifier);
+        w.put_str(&self.guid);
+        let core = &snapshot.core;
+        w.put_u8(core.state as u8);
+        w.put_f64(core.time);
+        w.put_f64(core.start_time);
+        w.put_bool(core.stop_time.is_some());
+        w.put_f64(core.stop_time.unwrap_or(0.0));
+        w.put_bool(core.terminated);
+        w.put_f64(core.last_successful_time);
+        w.put_bool(core.model_stale);
+        snapshot.values.save(&mut w);
+        w.put_bool(snapshot.model.is_some());
+        if let Some(model) = &snapshot.model {
+            model.save_state(&mut w);
+        }
+        let checksum = fnv1a64(FNV_OFFSET, w.bytes());
+        w.put_u64(checksum);
+        w.into_bytes()
+    }
+
+    pub(crate) fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot<M>, String> {
+        let id = M::INFO.model_identifier;
+        let not_ours = |why: String| format!("not a serialized {id} state: {why}");
+        if bytes.len() < SERIAL_MAGIC.len() + 8 {
+            return Err(not_ours(format!("only {} bytes", bytes.len())));
+        }
+        let (payload, tail) = bytes.split_at(bytes.len() - 8);
+        let mut checksum = [0u8; 8];
+        checksum.copy_from_slice(tail);
+        if !payload.starts_with(SERIAL_MAGIC) {
+            return Err(not_ours("wrong magic bytes".into()));
+        }
+        if u64::from_le_bytes(checksum) != fnv1a64(FNV_OFFSET, payload) {
+            return Err(not_ours("checksum mismatch (corrupted bytes)".into()));
+        }
+        let mut r = StateReader::new(&payload[SERIAL_MAGIC.len()..]);
+        let codec = |e: CodecError| not_ours(e.to_string());
+        let format = r.get_u32().map_err(codec)?;
+        if format != SERIAL_FORMAT {
+            return Err(not_ours(format!(
+                "format {format}, this FMU reads {SERIAL_FORMAT}"
+            )));
+        }
+        let other_id = r.get_str().map_err(codec)?;
+        if other_id != id {
+            return Err(format!(
+                "serialized state of another FMU (\"{other_id}\"), not of {id}"
+            ));
+        }
+        let other_guid = r.get_str().map_err(codec)?;
+        if other_guid != self.guid {
+            return Err(format!(
+                "serialized state of another version of {id} (GUID {other_guid}, this FMU is {})",
+                self.guid
+            ));
+        }
+        let state = MachineState::from_u8(r.get_u8().map_err(codec)?)
+            .ok_or_else(|| not_ours("unknown machine state".into()))?;
+        let time = r.get_f64().map_err(codec)?;
+        let start_time = r.get_f64().map_err(codec)?;
+        let has_stop = r.get_bool().map_err(codec)?;
+        let stop = r.get_f64().map_err(codec)?;
+        let core = Core {
+            state,
+            time,
+            start_time,
+            stop_time: has_stop.then_some(stop),
+            terminated: r.get_bool().map_err(codec)?,
+            last_successful_time: r.get_f64().map_err(codec)?,
+            model_stale: r.get_bool().map_err(codec)?,
+        };
+        let values = Values::load(&mut r, M::INFO.variables).map_err(codec)?;
+        let model = if r.get_bool().map_err(codec)? {
+            Some(M::load_state(&mut r).map_err(codec)?)
+        } else {
+            None
+        };
+        r.finish().map_err(codec)?;
+        Ok(Snapshot {
+            tag: instance_tag(id) ^ SNAPSHOT_SALT,
+            core,
+            values,
+            model,
+        })
+    }
+
+    /// The snapshot behind an `fmi2FMUstate`, if it is one of this model's.
+    ///
+    /// # Safety
+    /// `state` is null or was returned by this model's `fmi2GetFMUstate` or
+    /// `fmi2DeSerializeFMUstate` and not freed.
+    pub(crate) unsafe fn snapshot_of<'a>(state: fmi2FMUstate) -> Option<&'a mut Snapshot<M>> {
+        let snapshot = (state as *mut Snapshot<M>).as_mut()?;
+        (snapshot.tag == instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT).then_some(snapshot)
+    }
+}
+
+impl<M: Model> Snapshot<M> {
+    pub(crate) fn retire(&mut self) {
+        self.tag = FREED_TAG;
+    }
+}
+
+const SERIAL_MAGIC: &[u8; 8] = b"KITEFMU\x02";
+const SERIAL_FORMAT: u32 = 1;
+
+fn check_range(decl: &VarDecl, value: &Value) -> Result<(), String> {
+    let name = decl.name;
+    let number = match value {
+        Value::Real(x) => {
+            if !x.is_finite() {
+                return Err(format!("\"{name}\" = {x}: a Real must be finite"));
+            }
+            *x
+        }
+        Value::Integer(i) => f64::from(*i),
+        Value::Boolean(_) | Value::String(_) => return Ok(()),
+    };
+    if let Some(min) = decl.min {
+        if number < min {
+            return Err(format!("\"{name}\" = {number} is below its min {min}"));
+        }
+    }
+    if let Some(max) = decl.max {
+        if number > max {
+            return Err(format!("\"{name}\" = {number} is above its max {max}"));
+        }
+    }
+    Ok(())
+}
+
+/// A C string argument as text, or an error that names the argument.
+///
+/// # Safety
+/// `s` is null or points at a NUL-terminated string.
+pub(crate) unsafe fn c_str_arg(s: *const c_char, what: &str) -> Result<String, String> {
+    if s.is_null() {
+        return Err(format!("argument {what} is NULL"));
+    }
+    Ok(CStr::from_ptr(s).to_string_lossy().into_owned())
+}

@@ -1,0 +1,29 @@
+//! One FMI 2.0 co-simulation layer for every FMU of the kitefmu workspace.
+//!
+//! An FMU crate declares its variables once ([`variables!`]), implements [`Model`] for its
+//! plain-Rust model, and calls [`export_fmu!`]. From that one declaration this crate derives
+//! the value-reference dispatch, `modelDescription.xml`, the GUID, the documentation page,
+//! the FMI 2.0 state machine, argument checks, logging, and FMU state get/set/serialize.
+//!
+//! The layering follows the Reference FMUs of the Modelica Association: the model knows
+//! nothing of FMI, and every C entry point is a thin `guard` around a Rust function that
+//! returns `Result`. No panic crosses `extern "C"`: workspace profiles keep
+//! `panic = "unwind"` so that `catch_unwind` works.
+
+pub mod codec;
+pub mod entry;
+mod export;
+pub mod ffi;
+pub mod instance;
+pub mod model;
+pub mod values;
+pub mod variables;
+pub mod xml;
+
+pub use codec::{CodecError, StateReader, StateWriter};
+pub use model::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome};
+pub use values::{Value, Values};
+pub use variables::{
+    validate_table, BooleanVar, Causality, Initial, IntegerVar, Kind, RealVar, Start, StringVar,
+    VarDecl, Variability,
+};

@@ -1,0 +1,86 @@
+//! The contract between the generic FMI 2.0 layer and one model.
+//!
+//! A model knows nothing of FMI: it is built from its parameter values, steps over a
+//! communication interval, and saves and restores its state. The layer does the rest.
+
+use crate::codec::{CodecError, StateReader, StateWriter};
+use crate::values::Values;
+use crate::variables::VarDecl;
+
+/// The `DefaultExperiment` of `modelDescription.xml`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DefaultExperiment {
+    pub start_time: f64,
+    pub stop_time: f64,
+    pub step_size: f64,
+}
+
+/// What `modelDescription.xml` and the documentation say about a model.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelInfo {
+    pub model_identifier: &'static str,
+    pub model_name: &'static str,
+    /// One sentence, for the `description` attribute.
+    pub description: &'static str,
+    /// The FMU's version (the crate version).
+    pub version: &'static str,
+    pub variables: &'static [VarDecl],
+    pub default_experiment: DefaultExperiment,
+    /// Whether the FMU state can be saved, restored and serialized (false for hardware).
+    pub can_get_and_set_fmu_state: bool,
+    /// HTML fragment for `documentation/index.html`: what the model does, its equations.
+    pub documentation_html: &'static str,
+}
+
+/// How a step ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StepOutcome {
+    /// The whole interval was computed.
+    Complete,
+    /// The interval was computed with a warning (logged, `fmi2Warning`).
+    Warning(String),
+    /// The model stopped at `time` inside the interval and cannot go on (`fmi2Discard`,
+    /// `fmi2Terminated` status true).
+    Discard { time: f64, reason: String },
+}
+
+/// A model failure: logged and returned as `fmi2Error`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct ModelError(pub String);
+
+impl ModelError {
+    pub fn new(message: impl Into<String>) -> Self {
+        ModelError(message.into())
+    }
+}
+
+/// One model, bound to the FMI layer by `export_fmu!`.
+pub trait Model: Clone + Sized + 'static {
+    const INFO: ModelInfo;
+
+    /// Builds the model from the parameters and inputs in `values` at `start_time` and writes
+    /// the initial outputs. Called whenever outputs are read during initialization mode after
+    /// a value changed, and once more when initialization ends.
+    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError>;
+
+    /// Advances from `time` to `time + step` with the inputs in `values`, then writes the
+    /// outputs at the new time.
+    fn do_step(
+        &mut self,
+        values: &mut Values,
+        time: f64,
+        step: f64,
+    ) -> Result<StepOutcome, ModelError>;
+
+    /// Called by `fmi2Terminate` (hardware releases its device here).
+    fn terminate(&mut self, _values: &mut Values) -> Result<(), ModelError> {
+        Ok(())
+    }
+
+    /// Writes the model's whole state.
+    fn save_state(&self, writer: &mut StateWriter);
+
+    /// Reads a state written by [`Model::save_state`]; any inconsistency is an error.
+    fn load_state(reader: &mut StateReader) -> Result<Self, CodecError>;
+}

@@ -1,0 +1,386 @@
+//! The one declaration of an FMU's variables.
+//!
+//! An FMU crate lists its variables once with [`variables!`](crate::variables); that list
+//! is the value-reference table, the get/set dispatch, the source of `modelDescription.xml`
+//! and of the GUID. Builders are `const fn`, so a typed handle that names a variable of the
+//! wrong kind is a compile error.
+
+/// The FMI 2.0 `causality` attribute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    CalculatedParameter,
+    Input,
+    Output,
+    Local,
+    Independent,
+}
+
+/// The FMI 2.0 `variability` attribute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    Constant,
+    Fixed,
+    Tunable,
+    Discrete,
+    Continuous,
+}
+
+/// The FMI 2.0 `initial` attribute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Initial {
+    Exact,
+    Approx,
+    Calculated,
+}
+
+/// The type of a scalar variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Real,
+    Integer,
+    Boolean,
+    String,
+}
+
+/// A start value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    Real(f64),
+    Integer(i32),
+    Boolean(bool),
+    String(&'static str),
+}
+
+/// One scalar variable, as `modelDescription.xml` declares it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VarDecl {
+    /// Value reference; equal to the variable's position in its table.
+    pub vr: u32,
+    pub name: &'static str,
+    pub description: &'static str,
+    pub kind: Kind,
+    pub causality: Causality,
+    pub variability: Variability,
+    /// `None` where the standard forbids the attribute (inputs, independent).
+    pub initial: Option<Initial>,
+    pub start: Option<Start>,
+    /// Inclusive bounds of a Real or Integer (as f64, exact for every i32).
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    pub unit: Option<&'static str>,
+}
+
+impl VarDecl {
+    const fn new(vr: u32, name: &'static str, kind: Kind, variability: Variability) -> Self {
+        VarDecl {
+            vr,
+            name,
+            description: "",
+            kind,
+            causality: Causality::Local,
+            variability,
+            initial: Some(Initial::Calculated),
+            start: None,
+            min: None,
+            max: None,
+            unit: None,
+        }
+    }
+    /// A Real variable (continuous until told otherwise).
+    pub const fn real(vr: u32, name: &'static str) -> Self {
+        Self::new(vr, name, Kind::Real, Variability::Continuous)
+    }
+    /// An Integer variable (discrete until told otherwise).
+    pub const fn integer(vr: u32, name: &'static str) -> Self {
+        Self::new(vr, name, Kind::Integer, Variability::Discrete)
+    }
+    /// A Boolean variable (discrete until told otherwise).
+    pub const fn boolean(vr: u32, name: &'static str) -> Self {
+        Self::new(vr, name, Kind::Boolean, Variability::Discrete)
+    }
+    /// A String variable (discrete until told otherwise).
+    pub const fn string(vr: u32, name: &'static str) -> Self {
+        Self::new(vr, name, Kind::String, Variability::Discrete)
+    }
+    /// An input: set by the master before each step; needs a start value.
+    pub const fn input(mut self) -> Self {
+        self.causality = Causality::Input;
+        self.initial = None;
+        self
+    }
+    /// An output, calculated by the model.
+    pub const fn output(mut self) -> Self {
+        self.causality = Causality::Output;
+        self.initial = Some(Initial::Calculated);
+        self
+    }
+    /// A fixed parameter: settable only before the end of initialization.
+    pub const fn parameter(mut self) -> Self {
+        self.causality = Causality::Parameter;
+        self.variability = Variability::Fixed;
+        self.initial = Some(Initial::Exact);
+        self
+    }
+    /// Makes a parameter tunable: settable between steps too.
+    pub const fn tunable(mut self) -> Self {
+        self.variability = Variability::Tunable;
+        self
+    }
+    pub const fn start(mut self, value: f64) -> Self {
+        self.start = Some(Start::Real(value));
+        self
+    }
+    pub const fn start_integer(mut self, value: i32) -> Self {
+        self.start = Some(Start::Integer(value));
+        self
+    }
+    pub const fn start_boolean(mut self, value: bool) -> Self {
+        self.start = Some(Start::Boolean(value));
+        self
+    }
+    pub const fn start_string(mut self, value: &'static str) -> Self {
+        self.start = Some(Start::String(value));
+        self
+    }
+    pub const fn min(mut self, value: f64) -> Self {
+        self.min = Some(value);
+        self
+    }
+    pub const fn max(mut self, value: f64) -> Self {
+        self.max = Some(value);
+        self
+    }
+    pub const fn unit(mut self, unit: &'static str) -> Self {
+        self.unit = Some(unit);
+        self
+    }
+    pub const fn describe(mut self, description: &'static str) -> Self {
+        self.description = description;
+        self
+    }
+
+    /// Whether the master may set this variable in the state `before_initialization_end`
+    /// (instantiated or initialization mode) or after it (step complete).
+    pub fn settable(&self, before_initialization_end: bool) -> Result<(), String> {
+        match self.causality {
+            Causality::Output => {
+                return Err(format!("\"{}\" is an output and cannot be set", self.name))
+            }
+            Causality::CalculatedParameter | Causality::Independent | Causality::Local => {
+                return Err(format!(
+                    "\"{}\" is a {:?} variable and cannot be set",
+                    self.name, self.causality
+                ))
+            }
+            Causality::Input | Causality::Parameter => {}
+        }
+        if self.variability == Variability::Constant {
+            return Err(format!("\"{}\" is a constant", self.name));
+        }
+        if !before_initialization_end
+            && self.causality == Causality::Parameter
+            && self.variability != Variability::Tunable
+        {
+            return Err(format!(
+                "\"{}\" is a fixed parameter and cannot be set after initialization",
+                self.name
+            ));
+        }
+        Ok(())
+    }
+}
+
+macro_rules! handle {
+    ($(#[$meta:meta])* $name:ident, $kind:ident) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub struct $name(pub u32);
+        impl $name {
+            /// The handle of `decl`; a compile error (in const context) for another kind.
+            pub const fn of(decl: &VarDecl) -> Self {
+                match decl.kind {
+                    Kind::$kind => $name(decl.vr),
+                    _ => panic!(concat!("variable is not of kind ", stringify!($kind))),
+                }
+            }
+        }
+    };
+}
+handle!(
+    /// A typed handle on a Real variable.
+    RealVar,
+    Real
+);
+handle!(
+    /// A typed handle on an Integer variable.
+    IntegerVar,
+    Integer
+);
+handle!(
+    /// A typed handle on a Boolean variable.
+    BooleanVar,
+    Boolean
+);
+handle!(
+    /// A typed handle on a String variable.
+    StringVar,
+    String
+);
+
+/// Declares an FMU's variables once: a typed handle constant for each and the table.
+///
+/// ```
+/// fmi2_cosim::variables! {
+///     pub static VARIABLES;
+///     /// Steering input.
+///     pub U: RealVar = fmi2_cosim::VarDecl::real(0, "u").input().start(0.0);
+/// }
+/// assert_eq!(U.0, 0);
+/// assert_eq!(VARIABLES[0].name, "u");
+/// ```
+#[macro_export]
+macro_rules! variables {
+    ($vis:vis static $table:ident; $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; )+) => {
+        $( $(#[$meta])* $hvis const $name: $crate::$handle = $crate::$handle::of(&$decl); )+
+        /// Every variable of this FMU, in value-reference order.
+        $vis static $table: &[$crate::VarDecl] = &[ $( $decl ),+ ];
+    };
+}
+
+/// Checks a table against the FMI 2.0 rules and this layer's conventions.
+pub fn validate_table(table: &[VarDecl]) -> Result<(), String> {
+    let mut names = std::collections::HashSet::new();
+    for (index, v) in table.iter().enumerate() {
+        let here = format!("variable \"{}\" (vr {})", v.name, v.vr);
+        if v.vr as usize != index {
+            return Err(format!(
+                "{here}: value reference must equal its position {index}"
+            ));
+        }
+        if v.name.is_empty() || v.name.chars().any(|c| c.is_control()) {
+            return Err(format!("{here}: empty name or control character"));
+        }
+        if !names.insert(v.name) {
+            return Err(format!("{here}: duplicate name"));
+        }
+        use Causality as C;
+        use Variability as V;
+        let legal = match v.causality {
+            C::Parameter => matches!(v.variability, V::Fixed | V::Tunable),
+            C::CalculatedParameter => matches!(v.variability, V::Fixed | V::Tunable),
+            C::Input => matches!(v.variability, V::Discrete | V::Continuous),
+            C::Output => matches!(v.variability, V::Constant | V::Discrete | V::Continuous),
+            C::Local => true,
+            C::Independent => v.variability == V::Continuous,
+        };
+        if !legal {
+            return Err(format!(
+                "{here}: causality {:?} with variability {:?}",
+                v.causality, v.variability
+            ));
+        }
+        if v.kind != Kind::Real && v.variability == V::Continuous {
+            return Err(format!("{here}: only Real variables can be continuous"));
+        }
+        let needs_start = matches!(v.causality, C::Parameter | C::Input)
+            || matches!(v.initial, Some(Initial::Exact | Initial::Approx));
+        if needs_start && v.start.is_none() {
+            return Err(format!("{here}: needs a start value"));
+        }
+        if v.initial == Some(Initial::Calculated) && v.start.is_some() {
+            return Err(format!(
+                "{here}: initial=\"calculated\" must not have a start value"
+            ));
+        }
+        if v.causality == C::Input && v.initial.is_some() {
+            return Err(format!("{here}: inputs have no initial attribute"));
+        }
+        let start_kind_ok = match v.start {
+            None => true,
+            Some(Start::Real(x)) => v.kind == Kind::Real && x.is_finite(),
+            Some(Start::Integer(_)) => v.kind == Kind::Integer,
+            Some(Start::Boolean(_)) => v.kind == Kind::Boolean,
+            Some(Start::String(_)) => v.kind == Kind::String,
+        };
+        if !start_kind_ok {
+            return Err(format!(
+                "{here}: start value of the wrong kind or not finite"
+            ));
+        }
+        if (v.min.is_some() || v.max.is_some() || v.unit.is_some())
+            && !matches!(v.kind, Kind::Real | Kind::Integer)
+        {
+            return Err(format!(
+                "{here}: min, max and unit apply to Real and Integer only"
+            ));
+        }
+        if let (Some(lo), Some(hi)) = (v.min, v.max) {
+            if lo > hi {
+                return Err(format!("{here}: min {lo} > max {hi}"));
+            }
+        }
+        let start_number = match v.start {
+            Some(Start::Real(x)) => Some(x),
+            Some(Start::Integer(i)) => Some(f64::from(i)),
+            _ => None,
+        };
+        if let Some(x) = start_number {
+            if v.min.is_some_and(|lo| x < lo) || v.max.is_some_and(|hi| x > hi) {
+                return Err(format!("{here}: start {x} outside [min, max]"));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_parameters_are_settable_only_before_initialization_end() {
+        let p = VarDecl::real(0, "L").parameter().start(25.0);
+        assert!(p.settable(true).is_ok());
+        let err = p.settable(false).unwrap_err();
+        assert!(err.contains("fixed parameter"), "{err}");
+        assert!(p.tunable().settable(false).is_ok());
+    }
+
+    #[test]
+    fn outputs_are_never_settable() {
+        let y = VarDecl::real(0, "theta").output();
+        assert!(y.settable(true).unwrap_err().contains("output"));
+        assert!(y.settable(false).unwrap_err().contains("output"));
+    }
+
+    #[test]
+    fn validation_rejects_what_the_standard_forbids() {
+        let ok = [VarDecl::real(0, "u").input().start(0.0)];
+        assert!(validate_table(&ok).is_ok());
+        let cases: [(&[VarDecl], &str); 5] = [
+            (&[VarDecl::real(1, "u").input().start(0.0)], "position"),
+            (&[VarDecl::real(0, "u").input()], "start"),
+            (&[VarDecl::real(0, "y").output().start(1.0)], "calculated"),
+            (
+                &[VarDecl::real(0, "p").parameter().start(5.0).max(1.0)],
+                "outside",
+            ),
+            (
+                &[VarDecl::boolean(0, "b").output().unit("m")],
+                "Real and Integer",
+            ),
+        ];
+        for (table, expected) in cases {
+            let err = validate_table(table).unwrap_err();
+            assert!(err.contains(expected), "{err} should mention {expected}");
+        }
+        let duplicate = [
+            VarDecl::real(0, "u").input().start(0.0),
+            VarDecl::real(1, "u").output(),
+        ];
+        assert!(validate_table(&duplicate)
+            .unwrap_err()
+            .contains("duplicate"));
+    }
+}

@@ -1,0 +1,374 @@
+//! `modelDescription.xml`, the GUID and `documentation/index.html`, all generated from the
+//! model's one variable table.
+
+use crate::codec::{fnv1a64, FNV_OFFSET};
+use crate::model::ModelInfo;
+use crate::variables::{Causality, Initial, Kind, Start, VarDecl, Variability};
+use std::fmt::Write;
+
+/// The log categories every FMU of this layer declares, in order.
+pub const LOG_CATEGORIES: &[(&str, &str)] = &[
+    ("logEvents", "Initialization, steps and other events"),
+    (
+        "logStatusWarning",
+        "Messages logged with status fmi2Warning",
+    ),
+    (
+        "logStatusDiscard",
+        "Messages logged with status fmi2Discard",
+    ),
+    ("logStatusError", "Messages logged with status fmi2Error"),
+    ("logStatusFatal", "Messages logged with status fmi2Fatal"),
+    ("logAll", "Every message"),
+];
+
+/// The SI base-unit exponents of the units a variable may declare.
+pub fn base_unit(unit: &str) -> Option<&'static [(&'static str, i32)]> {
+    Some(match unit {
+        "rad" => &[("rad", 1)],
+        "rad/s" => &[("rad", 1), ("s", -1)],
+        "rad/s2" => &[("rad", 1), ("s", -2)],
+        "m" => &[("m", 1)],
+        "m/s" => &[("m", 1), ("s", -1)],
+        "1/m" => &[("m", -1)],
+        "s" => &[("s", 1)],
+        "Hz" => &[("s", -1)],
+        "rad/m" => &[("rad", 1), ("m", -1)],
+        _ => return None,
+    })
+}
+
+/// XML attribute escaping.
+pub fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            '\n' => out.push_str("&#10;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+fn causality_name(c: Causality) -> &'static str {
+    match c {
+        Causality::Parameter => "parameter",
+        Causality::CalculatedParameter => "calculatedParameter",
+        Causality::Input => "input",
+        Causality::Output => "output",
+        Causality::Local => "local",
+        Causality::Independent => "independent",
+    }
+}
+
+fn variability_name(v: Variability) -> &'static str {
+    match v {
+        Variability::Constant => "constant",
+        Variability::Fixed => "fixed",
+        Variability::Tunable => "tunable",
+        Variability::Discrete => "discrete",
+        Variability::Continuous => "continuous",
+    }
+}
+
+fn initial_name(i: Initial) -> &'static str {
+    match i {
+        Initial::Exact => "exact",
+        Initial::Approx => "approx",
+        Initial::Calculated => "calculated",
+    }
+}
+
+fn kind_name(k: Kind) -> &'static str {
+    match k {
+        Kind::Real => "Real",
+        Kind::Integer => "Integer",
+        Kind::Boolean => "Boolean",
+        Kind::String => "String",
+    }
+}
+
+/// A number as the XML carries it: Rust's shortest round-trip form.
+fn number(x: f64) -> String {
+    format!("{x}")
+}
+
+fn start_text(start: Start) -> String {
+    match start {
+        Start::Real(x) => number(x),
+        Start::Integer(i) => i.to_string(),
+        Start::Boolean(b) => b.to_string(),
+        Start::String(s) => escape(s),
+    }
+}
+
+/// Checks what the XML needs beyond the table rules: every unit is known.
+pub fn check_units(info: &ModelInfo) -> Result<(), String> {
+    for v in info.variables {
+        if let Some(unit) = v.unit {
+            if base_unit(unit).is_none() {
+                return Err(format!("variable \"{}\": unknown unit \"{unit}\"", v.name));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn body(info: &ModelInfo, guid: &str) -> String {
+    let mut x = String::new();
+    let d = info.default_experiment;
+    let state = info.can_get_and_set_fmu_state;
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription
+  fmiVersion="2.0"
+  modelName="{}"
+  guid="{guid}"
+  description="{}"
+  version="{}"
+  generationTool="kitefmu fmi2-cosim {}"
+  variableNamingConvention="flat"
+  numberOfEventIndicators="0">"#,
+        escape(info.model_name),
+        escape(info.description),
+        escape(info.version),
+        env!("CARGO_PKG_VERSION"),
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation
+    modelIdentifier="{}"
+    needsExecutionTool="false"
+    canHandleVariableCommunicationStepSize="true"
+    canInterpolateInputs="false"
+    maxOutputDerivativeOrder="0"
+    canRunAsynchronuously="false"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="true"
+    canGetAndSetFMUstate="{state}"
+    canSerializeFMUstate="{state}"
+    providesDirectionalDerivative="false"/>"#,
+        escape(info.model_identifier)
+    );
+    let mut units: Vec<&str> = info.variables.iter().filter_map(|v| v.unit).collect();
+    units.sort_unstable();
+    units.dedup();
+    if !units.is_empty() {
+        let _ = writeln!(x, "  <UnitDefinitions>");
+        for unit in units {
+            let exponents = base_unit(unit).unwrap_or(&[]);
+            let attrs: String = exponents
+                .iter()
+                .map(|(base, exp)| format!(r#" {base}="{exp}""#))
+                .collect();
+            let _ = writeln!(
+                x,
+                r#"    <Unit name="{}">
+      <BaseUnit{attrs}/>
+    </Unit>"#,
+                escape(unit)
+            );
+        }
+        let _ = writeln!(x, "  </UnitDefinitions>");
+    }
+    let _ = writeln!(x, "  <LogCategories>");
+    for (name, description) in LOG_CATEGORIES {
+        let _ = writeln!(
+            x,
+            r#"    <Category name="{name}" description="{description}"/>"#
+        );
+    }
+    let _ = writeln!(x, "  </LogCategories>");
+    let _ = writeln!(
+        x,
+        r#"  <DefaultExperiment startTime="{}" stopTime="{}" stepSize="{}"/>"#,
+        number(d.start_time),
+        number(d.stop_time),
+        number(d.step_size)
+    );
+    let _ = writeln!(x, "  <ModelVariables>");
+    for (index, v) in info.variables.iter().enumerate() {
+        let _ = writeln!(x, "    <!-- index {} -->", index + 1);
+        let _ = write!(
+            x,
+            r#"    <ScalarVariable name="{}" valueReference="{}""#,
+            escape(v.name),
+            v.vr
+        );
+        if !v.description.is_empty() {
+            let _ = write!(x, r#" description="{}""#, escape(v.description));
+        }
+        let _ = write!(
+            x,
+            r#" causality="{}" variability="{}""#,
+            causality_name(v.causality),
+            variability_name(v.variability)
+        );
+        if let Some(initial) = v.initial {
+            let _ = write!(x, r#" initial="{}""#, initial_name(initial));
+        }
+        let _ = writeln!(x, ">");
+        let _ = write!(x, "      <{}", kind_name(v.kind));
+        if let Some(start) = v.start {
+            let _ = write!(x, r#" start="{}""#, start_text(start));
+        }
+        if let Some(min) = v.min {
+            let _ = write!(x, r#" min="{}""#, number_for(v, min));
+        }
+        if let Some(max) = v.max {
+            let _ = write!(x, r#" max="{}""#, number_for(v, max));
+        }
+        if let Some(unit) = v.unit {
+            let _ = write!(x, r#" unit="{}""#, escape(unit));
+        }
+        let _ = writeln!(x, "/>");
+        let _ = writeln!(x, "    </ScalarVariable>");
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let outputs: Vec<usize> = indices(info.variables, |v| v.causality == Causality::Output);
+    if !outputs.is_empty() {
+        let _ = writeln!(x, "    <Outputs>");
+        for i in &outputs {
+            // No direct feedthrough: an output changes only in fmi2DoStep, never when an
+            // input is set, so it depends on no input at the communication point.
+            let _ = writeln!(x, r#"      <Unknown index="{i}" dependencies=""/>"#);
+        }
+        let _ = writeln!(x, "    </Outputs>");
+    }
+    let initial_unknowns = indices(info.variables, |v| {
+        (v.causality == Causality::Output
+            && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
+            || v.causality == Causality::CalculatedParameter
+    });
+    if !initial_unknowns.is_empty() {
+        let _ = writeln!(x, "    <InitialUnknowns>");
+        for i in initial_unknowns {
+            let _ = writeln!(x, r#"      <Unknown index="{i}"/>"#);
+        }
+        let _ = writeln!(x, "    </InitialUnknowns>");
+    }
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    x
+}
+
+fn number_for(v: &VarDecl, x: f64) -> String {
+    if v.kind == Kind::Integer {
+        // Integer bounds are whole numbers by construction.
+        format!("{}", x as i64)
+    } else {
+        number(x)
+    }
+}
+
+fn indices(table: &[VarDecl], keep: impl Fn(&VarDecl) -> bool) -> Vec<usize> {
+    table
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| keep(v))
+        .map(|(i, _)| i + 1)
+        .collect()
+}
+
+/// The GUID: a hash of the whole model description (with an empty GUID), so any change to
+/// a variable, a capability or the version makes a new GUID.
+pub fn guid(info: &ModelInfo) -> String {
+    let text = body(info, "");
+    let a = fnv1a64(FNV_OFFSET, text.as_bytes());
+    let b = fnv1a64(a ^ 0x9e37_79b9_7f4a_7c15, text.as_bytes());
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
+
+/// The complete `modelDescription.xml`.
+pub fn model_description(info: &ModelInfo) -> String {
+    body(info, &guid(info))
+}
+
+/// `documentation/index.html`: the model's own text, then its variables and capabilities.
+pub fn documentation(info: &ModelInfo) -> String {
+    let mut h = String::new();
+    let _ = writeln!(
+        h,
+        r#"<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{name}</title>
+<style>
+body {{ font-family: sans-serif; max-width: 60em; margin: 2em auto; line-height: 1.45; }}
+table {{ border-collapse: collapse; }}
+td, th {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; }}
+code, pre {{ background: #f4f4f4; }}
+</style>
+</head>
+<body>
+<h1>{name} ({id}.fmu, version {version})</h1>
+<p>{description}</p>"#,
+        name = escape(info.model_name),
+        id = escape(info.model_identifier),
+        version = escape(info.version),
+        description = escape(info.description),
+    );
+    h.push_str(info.documentation_html);
+    let _ = writeln!(
+        h,
+        r#"<h2>Variables</h2>
+<table>
+<tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>start</th><th>min</th><th>max</th><th>unit</th><th>description</th></tr>"#
+    );
+    for v in info.variables {
+        let cell = |x: Option<f64>| x.map(|x| number_for(v, x)).unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            escape(v.name),
+            v.vr,
+            causality_name(v.causality),
+            variability_name(v.variability),
+            kind_name(v.kind),
+            v.start.map(start_text).unwrap_or_default(),
+            cell(v.min),
+            cell(v.max),
+            escape(v.unit.unwrap_or("")),
+            escape(v.description)
+        );
+    }
+    let _ = writeln!(
+        h,
+        r#"</table>
+<h2>FMI interface</h2>
+<p>FMI 2.0 co-simulation, platform <code>linux64</code>. FMU state get/set/serialize:
+{state}. Directional derivatives and input/output derivatives are not provided (the
+functions return <code>fmi2Error</code>). Every call outside the states the FMI 2.0 state
+machine allows it in, every unknown value reference, non-finite or out-of-range value
+returns <code>fmi2Error</code> with a log line that names the function, variable and value.
+Log categories: {categories}.</p>
+</body>
+</html>"#,
+        state = if info.can_get_and_set_fmu_state {
+            "yes"
+        } else {
+            "no"
+        },
+        categories = LOG_CATEGORIES
+            .iter()
+            .map(|(name, _)| format!("<code>{name}</code>"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    h
+}

@@ -1,0 +1,14 @@
+//! The kite and its controller as plain Rust, after Fagiano et al., "Improved Path
+//! Following for Kites with Input Delay Compensation" (the paper in `shared/paper`).
+//!
+//! No FFI, no FMI types, no I/O, no globals: every step takes its state explicitly, and
+//! state is a plain `Clone` struct so that FMU state save/restore comes for free.
+//!
+//! - [`model`]: the three-state kinematic kite model, Eq. 1-3, and its geometry, Eq. 18.
+//! - [`delay`]: the input delay `u(t - tau)` of Eq. 1c, from a buffer of held inputs.
+//! - [`plant`]: the model and the delay integrated over a communication step (RK4).
+#![deny(missing_docs)]
+
+pub mod delay;
+pub mod model;
+pub mod plant;

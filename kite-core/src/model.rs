@@ -1,0 +1,278 @@
+//! The three-state kite model of the paper's Section II (after Erhard and Strauch).
+//!
+//! Conventions (Appendix, Eq. 18): `p = [cos θ, sin θ sin φ, sin θ cos φ]` on the unit
+//! sphere, `e_x` downwind, `e_z` up, so the height is `L sin θ cos φ` and the ground is
+//! `z <= 0`. θ is the angle from the wind axis, φ the angle of the tether's projection on
+//! the `yz` plane from the vertical, ψ the kite's heading.
+
+use std::f64::consts::FRAC_PI_2;
+
+/// The parameters of Eq. 1-2.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KiteParams {
+    /// Tether length `L` [m].
+    pub l: f64,
+    /// Glide ratio `E` [-].
+    pub e: f64,
+    /// Steering gain `g` [1/m] (turn rate per unit of input per airspeed).
+    pub g: f64,
+    /// Wind speed `w` [m/s], along `e_x`.
+    pub w: f64,
+}
+
+/// The kite's state: position angles θ, φ and heading ψ [rad].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KiteState {
+    /// θ [rad].
+    pub theta: f64,
+    /// φ [rad].
+    pub phi: f64,
+    /// ψ [rad] (not wrapped: the integrator keeps it continuous).
+    pub psi: f64,
+}
+
+/// The time derivatives of a [`KiteState`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KiteRates {
+    /// dθ/dt [rad/s].
+    pub theta_dot: f64,
+    /// dφ/dt [rad/s].
+    pub phi_dot: f64,
+    /// dψ/dt [rad/s].
+    pub psi_dot: f64,
+}
+
+/// Airflow along the kite's roll axis, Eq. 2: `w̄ = w E cos θ` [m/s].
+pub fn airspeed(p: &KiteParams, theta: f64) -> f64 {
+    p.w * p.e * theta.cos()
+}
+
+/// Eq. 1a-1c with the (already delayed) input `u_delayed = u(t - τ)`.
+pub fn rates(p: &KiteParams, s: &KiteState, u_delayed: f64) -> KiteRates {
+    let w_bar = airspeed(p, s.theta);
+    let theta_dot = w_bar / p.l * (s.psi.cos() - s.theta.tan() / p.e);
+    let phi_dot = -w_bar / (p.l * s.theta.sin()) * s.psi.sin();
+    let psi_dot = w_bar * p.g * u_delayed + phi_dot * s.theta.cos();
+    KiteRates {
+        theta_dot,
+        phi_dot,
+        psi_dot,
+    }
+}
+
+/// The velocity angle γ, Eq. 3, as a two-argument arctangent on (-π, π].
+///
+/// Sign convention (decided here, see the issue): Eq. 3 as printed,
+/// `atan(φ̇ sin θ / θ̇)`, drops the minus sign of Eq. 1b; its second form,
+/// `atan2(sin ψ, cos ψ - tan θ / E)`, is the one used. It measures the velocity from the
+/// direction of increasing θ towards decreasing φ, so that γ = ψ when `tan θ / E` is
+/// negligible and a positive input, which increases ψ (Eq. 1c), increases γ.
+pub fn velocity_angle(p: &KiteParams, s: &KiteState) -> f64 {
+    s.psi.sin().atan2(s.psi.cos() - s.theta.tan() / p.e)
+}
+
+/// The kite's speed over the sphere, `|v| = L sqrt(θ̇² + (φ̇ sin θ)²)` [m/s].
+pub fn speed(p: &KiteParams, s: &KiteState) -> f64 {
+    let r = rates(p, s, 0.0);
+    p.l * r.theta_dot.hypot(r.phi_dot * s.theta.sin())
+}
+
+/// The position on the sphere of radius `l`, Eq. 18: `[x, y, z]` [m].
+pub fn position(s: &KiteState, l: f64) -> [f64; 3] {
+    let (st, ct) = s.theta.sin_cos();
+    let (sp, cp) = s.phi.sin_cos();
+    [l * ct, l * st * sp, l * st * cp]
+}
+
+/// Why a state lies outside the model's domain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DomainExit {
+    /// The kite touched the ground: `z = L sin θ cos φ <= 0`.
+    Ground,
+    /// θ reached π/2: the kite is above the ground station and Eq. 2 gives no airflow.
+    Zenith,
+    /// A state variable is not finite.
+    NotFinite,
+}
+
+impl DomainExit {
+    /// A short description for log lines.
+    pub fn describe(self) -> &'static str {
+        match self {
+            DomainExit::Ground => "touched the ground (z <= 0)",
+            DomainExit::Zenith => "left the model's domain (theta >= pi/2)",
+            DomainExit::NotFinite => "left the model's domain (non-finite state)",
+        }
+    }
+}
+
+/// `None` inside the domain (z > 0, 0 < θ < π/2), else why not.
+pub fn domain_exit(s: &KiteState) -> Option<DomainExit> {
+    if !(s.theta.is_finite() && s.phi.is_finite() && s.psi.is_finite()) {
+        Some(DomainExit::NotFinite)
+    } else if s.theta.sin() * s.phi.cos() <= 0.0 || s.theta <= 0.0 {
+        Some(DomainExit::Ground)
+    } else if s.theta >= FRAC_PI_2 {
+        Some(DomainExit::Zenith)
+    } else {
+        None
+    }
+}
+
+/// One classical fourth-order Runge-Kutta step of Eq. 1 with the input held at `u_delayed`.
+pub fn rk4_step(p: &KiteParams, s: &KiteState, u_delayed: f64, dt: f64) -> KiteState {
+    let add = |s: &KiteState, k: &KiteRates, f: f64| KiteState {
+        theta: s.theta + f * k.theta_dot,
+        phi: s.phi + f * k.phi_dot,
+        psi: s.psi + f * k.psi_dot,
+    };
+    let k1 = rates(p, s, u_delayed);
+    let k2 = rates(p, &add(s, &k1, dt / 2.0), u_delayed);
+    let k3 = rates(p, &add(s, &k2, dt / 2.0), u_delayed);
+    let k4 = rates(p, &add(s, &k3, dt), u_delayed);
+    KiteState {
+        theta: s.theta
+            + dt / 6.0 * (k1.theta_dot + 2.0 * k2.theta_dot + 2.0 * k3.theta_dot + k4.theta_dot),
+        phi: s.phi + dt / 6.0 * (k1.phi_dot + 2.0 * k2.phi_dot + 2.0 * k3.phi_dot + k4.phi_dot),
+        psi: s.psi + dt / 6.0 * (k1.psi_dot + 2.0 * k2.psi_dot + 2.0 * k3.psi_dot + k4.psi_dot),
+    }
+}
+
+/// An angle wrapped to (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let wrapped = a - two_pi * ((a + std::f64::consts::PI) / two_pi).floor();
+    // floor maps a = π to -π; the convention here is (-π, π].
+    if wrapped <= -std::f64::consts::PI {
+        wrapped + two_pi
+    } else {
+        wrapped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: KiteParams = KiteParams {
+        l: 25.0,
+        e: 5.0,
+        g: 1.2,
+        w: 7.0,
+    };
+
+    #[test]
+    fn eq1_at_a_hand_computed_point() {
+        // θ = π/4, φ = 0.1, ψ = π/2, u = 0.1: w̄ = 35 cos(π/4) = 24.7487...
+        let s = KiteState {
+            theta: std::f64::consts::FRAC_PI_4,
+            phi: 0.1,
+            psi: FRAC_PI_2,
+        };
+        let r = rates(&P, &s, 0.1);
+        let w_bar = 35.0 * std::f64::consts::FRAC_1_SQRT_2;
+        assert!((r.theta_dot - w_bar / 25.0 * (0.0 - 1.0 / 5.0)).abs() < 1e-15);
+        let phi_dot = -w_bar / (25.0 * std::f64::consts::FRAC_1_SQRT_2);
+        assert!((r.phi_dot - phi_dot).abs() < 1e-14);
+        assert!(
+            (r.psi_dot - (w_bar * 1.2 * 0.1 + phi_dot * std::f64::consts::FRAC_1_SQRT_2)).abs()
+                < 1e-14
+        );
+    }
+
+    #[test]
+    fn eq3_velocity_angle_matches_the_velocity_direction() {
+        // γ measured from +θ towards -φ: compare with atan2(-φ̇ sin θ, θ̇) from Eq. 1.
+        for psi in [-3.0, -1.0, 0.0, 0.5, 2.0, 3.1] {
+            let s = KiteState {
+                theta: 0.6,
+                phi: 0.2,
+                psi,
+            };
+            let r = rates(&P, &s, 0.0);
+            let expected = (-r.phi_dot * s.theta.sin()).atan2(r.theta_dot);
+            assert!(
+                (velocity_angle(&P, &s) - expected).abs() < 1e-12,
+                "psi {psi}"
+            );
+        }
+    }
+
+    #[test]
+    fn positive_input_increases_gamma() {
+        let s = KiteState {
+            theta: 0.5,
+            phi: 0.0,
+            psi: 1.0,
+        };
+        let later = rk4_step(&P, &s, 0.1, 0.01);
+        let free = rk4_step(&P, &s, 0.0, 0.01);
+        assert!(velocity_angle(&P, &later) > velocity_angle(&P, &free));
+    }
+
+    #[test]
+    fn eq18_position_and_ground() {
+        let s = KiteState {
+            theta: FRAC_PI_2,
+            phi: 0.0,
+            psi: 0.0,
+        };
+        let [x, y, z] = position(&s, 25.0);
+        assert!(x.abs() < 1e-12 && y.abs() < 1e-12 && (z - 25.0).abs() < 1e-12);
+        assert_eq!(
+            domain_exit(&KiteState {
+                theta: 0.5,
+                phi: 1.6,
+                psi: 0.0
+            }),
+            Some(DomainExit::Ground)
+        );
+        assert_eq!(
+            domain_exit(&KiteState {
+                theta: 1.6,
+                phi: 0.0,
+                psi: 0.0
+            }),
+            Some(DomainExit::Zenith)
+        );
+        assert_eq!(
+            domain_exit(&KiteState {
+                theta: 0.5,
+                phi: 0.3,
+                psi: 9.0
+            }),
+            None
+        );
+    }
+
+    #[test]
+    fn rk4_is_fourth_order() {
+        // Halving dt divides the error at t = 1 s by about 16.
+        let s0 = KiteState {
+            theta: 0.4,
+            phi: 0.3,
+            psi: 0.7,
+        };
+        let run = |n: usize| {
+            let mut s = s0;
+            for _ in 0..n {
+                s = rk4_step(&P, &s, 0.05, 1.0 / n as f64);
+            }
+            s
+        };
+        let reference = run(4096);
+        let e1 = (run(32).psi - reference.psi).abs();
+        let e2 = (run(64).psi - reference.psi).abs();
+        let ratio = e1 / e2;
+        assert!((12.0..20.0).contains(&ratio), "error ratio {ratio}");
+    }
+
+    #[test]
+    fn wrap_angle_is_on_the_half_open_circle() {
+        use std::f64::consts::PI;
+        assert_eq!(wrap_angle(PI), PI);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
+        assert!((wrap_angle(3.0 * PI + 0.5) - (-PI + 0.5)).abs() < 1e-12);
+        assert!((wrap_angle(-0.25) + 0.25).abs() < 1e-15);
+    }
+}
