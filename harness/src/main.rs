@@ -1,1 +1,256 @@
-fn main() {}
+//! The `harness` command line: argument handling and wiring only; the work is in the
+//! library.
+
+use clap::{Args, Parser, Subcommand};
+use harness::master::{InputOverride, ParamOverride};
+use harness::package::{package_workspace, PackageOptions};
+use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "harness",
+    version,
+    about = "Co-simulation master for the kitefmu FMI 2.0 FMUs",
+    long_about = "Co-simulation master for the kitefmu FMI 2.0 FMUs.\n\n\
+        Without a command it packages the workspace's FMUs and flies the default system \
+        (harness/systems/open_loop.ssd), writing target/results/open_loop.csv.",
+    after_help = "Examples:\n  \
+        harness package\n  \
+        harness simulate harness/systems/open_loop.ssd --stop 20 --input plant.u=sine:0.05:0.2 -o run.csv\n  \
+        harness simulate --param plant.tau=0.3 --param plant.psi0=0.5\n  \
+        harness bench\n\n\
+        Exit status: 0 when the run completed, 2 when an FMU discarded a step (a kite crash), 1 on any error."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Build every FMU crate in release mode and write target/fmu/<modelIdentifier>.fmu.
+    Package {
+        /// Also rewrite modelDescription/<modelIdentifier>.xml from the built FMUs.
+        #[arg(long)]
+        write_model_descriptions: bool,
+        /// Print cargo's output.
+        #[arg(long)]
+        verbose: bool,
+    },
+    /// Simulate an SSP system and write a CSV of every output.
+    Simulate(SimulateArgs),
+    /// Measure the plant's fmi2DoStep cost and the harness's throughput.
+    Bench {
+        /// Steps per measured batch.
+        #[arg(long, default_value_t = 200_000)]
+        steps: usize,
+        /// Batches (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Packages the FMUs first (skip with --no-package if they are up to date).
+        #[arg(long)]
+        no_package: bool,
+    },
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// The system structure file (.ssd); default: harness/systems/open_loop.ssd.
+    system: Option<PathBuf>,
+    /// Start time [s] (default: the system's DefaultExperiment, else 0).
+    #[arg(long)]
+    start: Option<f64>,
+    /// Stop time [s] (default: the system's DefaultExperiment, else the first FMU's).
+    #[arg(long)]
+    stop: Option<f64>,
+    /// Communication step [s] (default: the smallest stepSize of the FMUs).
+    #[arg(long)]
+    step: Option<f64>,
+    /// The CSV to write (default: <system name>.csv).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Set a parameter or start value: component.variable=value (repeatable).
+    #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
+    params: Vec<String>,
+    /// Drive an unconnected Real input (repeatable). SIGNAL is one of:
+    /// const:V | step:T:BEFORE:AFTER | sine:AMPLITUDE:FREQUENCY_HZ[:OFFSET[:PHASE]] | csv:FILE
+    #[arg(long = "input", value_name = "COMPONENT.VARIABLE=SIGNAL")]
+    inputs: Vec<String>,
+    /// Jacobi instead of Gauss-Seidel: every component sees the previous outputs.
+    #[arg(long)]
+    jacobi: bool,
+    /// Record only these outputs (comma-separated component.variable).
+    #[arg(long, value_delimiter = ',')]
+    record: Option<Vec<String>>,
+    /// Turn on the FMUs' debug logging and print their messages.
+    #[arg(long)]
+    debug_logging: bool,
+}
+
+fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Result<RunReport> {
+    let path = args.system.unwrap_or_else(harness::default_system);
+    let system = SystemDef::load(&path)?;
+    let output = args
+        .output
+        .or(default_output)
+        .unwrap_or_else(|| PathBuf::from(format!("{}.csv", system.name)));
+    let mut options = RunOptions::new(output);
+    options.start = args.start;
+    options.stop = args.stop;
+    options.step = args.step;
+    options.algorithm = if args.jacobi {
+        Algorithm::Jacobi
+    } else {
+        Algorithm::GaussSeidel
+    };
+    options.params = args
+        .params
+        .iter()
+        .map(|p| ParamOverride::parse(p))
+        .collect::<Result<_, _>>()?;
+    options.inputs = args
+        .inputs
+        .iter()
+        .map(|i| InputOverride::parse(i))
+        .collect::<Result<_, _>>()?;
+    options.record = args.record;
+    options.debug_logging = args.debug_logging;
+    options.progress = std::io::stderr().is_terminal();
+    Simulation::load(system)?.run(&options)
+}
+
+fn print_report(report: &RunReport) {
+    println!(
+        "system {}: {} steps of {} s from {} s to {} s in {:.3} s wall ({:.0}x real time)",
+        report.system,
+        report.steps,
+        report.step,
+        report.start,
+        report.end_time,
+        report.wall.as_secs_f64(),
+        report.real_time_factor()
+    );
+    match &report.outcome {
+        Outcome::Completed => println!("outcome: completed"),
+        Outcome::Discarded {
+            component,
+            time,
+            reason,
+        } => {
+            println!(
+                "outcome: {component} discarded the step at t = {time} s and stopped: {reason}"
+            )
+        }
+        Outcome::Failed { component, error } => println!("outcome: {component} failed: {error}"),
+    }
+    println!(
+        "wrote {} ({} columns)",
+        report.output.display(),
+        report.columns.len() + 1
+    );
+    let finals: Vec<String> = report
+        .columns
+        .iter()
+        .zip(&report.last_row)
+        .take(12)
+        .map(|(c, v)| format!("{c} = {v:.6}"))
+        .collect();
+    println!("final values: {}", finals.join(", "));
+}
+
+fn exit_code(report: &RunReport) -> ExitCode {
+    match report.outcome {
+        Outcome::Completed => ExitCode::SUCCESS,
+        Outcome::Discarded { .. } => ExitCode::from(2),
+        Outcome::Failed { .. } => ExitCode::FAILURE,
+    }
+}
+
+fn package(write_model_descriptions: bool, verbose: bool) -> harness::Result<()> {
+    let mut options = PackageOptions::for_this_workspace();
+    options.write_model_descriptions = write_model_descriptions;
+    options.verbose = verbose;
+    for fmu in package_workspace(&options)? {
+        eprintln!(
+            "packaged {} -> {}",
+            fmu.model_identifier,
+            fmu.path.display()
+        );
+    }
+    Ok(())
+}
+
+fn bench(steps: usize, repeats: usize, no_package: bool) -> harness::Result<()> {
+    if !no_package {
+        package(false, false)?;
+    }
+    let fmu = harness::package::default_workspace().join("target/fmu/kite_plant.fmu");
+    let step = harness::bench::do_step_ns(&fmu, 0.03, steps, repeats)?;
+    println!(
+        "kite_plant fmi2DoStep (h = 0.03 s, 10 RK4 sub-steps): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {steps} steps)",
+        step.median, step.min, step.max
+    );
+    let rate = harness::bench::throughput(&harness::default_system(), 600.0, repeats)?;
+    println!(
+        "harness open_loop (600 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",
+        rate.median, rate.min, rate.max
+    );
+    Ok(())
+}
+
+fn run(cli: Cli) -> harness::Result<ExitCode> {
+    match cli.command {
+        None => {
+            package(false, false)?;
+            let output = harness::package::default_workspace().join("target/results/open_loop.csv");
+            let args = SimulateArgs {
+                system: None,
+                start: None,
+                stop: None,
+                step: None,
+                output: Some(output),
+                params: Vec::new(),
+                inputs: Vec::new(),
+                jacobi: false,
+                record: None,
+                debug_logging: false,
+            };
+            let report = simulate(args, None)?;
+            print_report(&report);
+            Ok(exit_code(&report))
+        }
+        Some(Command::Package {
+            write_model_descriptions,
+            verbose,
+        }) => {
+            package(write_model_descriptions, verbose)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Simulate(args)) => {
+            let report = simulate(args, None)?;
+            print_report(&report);
+            Ok(exit_code(&report))
+        }
+        Some(Command::Bench {
+            steps,
+            repeats,
+            no_package,
+        }) => {
+            bench(steps, repeats, no_package)?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,1 +1,92 @@
+//! Shared helpers of the end-to-end tests: the packaged FMUs, the shipped systems, the
+//! Python with fmpy, and runs through the harness.
+//!
+//! Every test here goes through real `.fmu` files, built once per test process by
+//! `harness::package` (the same code as `cargo run --release -p harness -- package`).
 
+use harness::package::{package_workspace, PackageOptions};
+use harness::record::Table;
+use harness::{RunOptions, RunReport, Simulation, SystemDef};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    harness::package::default_workspace()
+}
+
+/// Packages the workspace's FMUs once per process and returns `target/fmu`.
+pub fn fmu_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let packaged = package_workspace(&PackageOptions::for_this_workspace())
+            .unwrap_or_else(|e| panic!("packaging the FMUs failed: {e}"));
+        packaged[0].path.parent().expect("target/fmu").to_path_buf()
+    })
+}
+
+/// `target/fmu/kite_plant.fmu`, packaged.
+pub fn plant_fmu() -> PathBuf {
+    fmu_dir().join("kite_plant.fmu")
+}
+
+/// The shipped open-loop system.
+pub fn open_loop_system() -> PathBuf {
+    fmu_dir();
+    harness::default_system()
+}
+
+/// A fresh scratch directory, removed when dropped.
+pub fn scratch() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("kitefmu-test-")
+        .tempdir()
+        .expect("temporary directory")
+}
+
+/// Runs `system` with `options` and reads the CSV back.
+pub fn run(system: &Path, options: &RunOptions) -> (RunReport, Table) {
+    let simulation = Simulation::load(SystemDef::load(system).expect("system")).expect("FMUs load");
+    let report = simulation.run(options).expect("run");
+    let table = Table::read(&report.output).expect("result CSV");
+    (report, table)
+}
+
+/// The Python interpreter with fmpy: `$KITEFMU_PYTHON`, else `.venv/bin/python` in the
+/// workspace (created by `tests/run.sh`). Fails, never skips, when there is none.
+pub fn python() -> PathBuf {
+    let python = std::env::var_os("KITEFMU_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace().join(".venv/bin/python"));
+    let ok = Command::new(&python)
+        .args(["-c", "import fmpy"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "no Python with fmpy at {} (set KITEFMU_PYTHON, or run tests/run.sh, which creates \
+         .venv with the pinned fmpy)",
+        python.display()
+    );
+    python
+}
+
+/// Runs `tests/python/<script>` with arguments; panics with its output on failure and
+/// returns its standard output.
+pub fn run_python(script: &str, args: &[&std::ffi::OsStr]) -> String {
+    let path = workspace().join("tests/python").join(script);
+    let output = Command::new(python())
+        .arg(&path)
+        .args(args)
+        .output()
+        .expect("python runs");
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert!(
+        output.status.success(),
+        "{script} failed ({}):\n{stdout}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+    stdout
+}

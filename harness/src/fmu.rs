@@ -1,0 +1,184 @@
+//! Loading an FMU: unzip, parse `modelDescription.xml`, load the shared library and every
+//! FMI 2.0 co-simulation symbol with libloading.
+
+use crate::error::{Error, Result};
+use crate::model_description::ModelDescription;
+use fmi2_cosim::ffi::*;
+use libloading::Library;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The platform folder of `binaries/` this harness loads.
+pub const PLATFORM: &str = "linux64";
+
+macro_rules! api {
+    ($($name:ident : $ty:ty),* $(,)?) => {
+        /// Every FMI 2.0 co-simulation function of one loaded library.
+        #[allow(non_snake_case)]
+        pub struct Api {
+            $(
+                #[doc = concat!("`", stringify!($name), "`")]
+                pub $name: $ty,
+            )*
+            /// Keeps the library loaded while the pointers above are used.
+            _library: Library,
+        }
+
+        impl Api {
+            /// Resolves every function; the error names all that are missing.
+            #[allow(non_snake_case)]
+            fn load(library: Library, path: &Path) -> Result<Self> {
+                let mut missing = Vec::new();
+                $(
+                    // SAFETY: the symbol is an FMI 2.0 function of the declared type.
+                    let $name: Option<$ty> = unsafe {
+                        library.get::<$ty>(concat!(stringify!($name), "\0").as_bytes())
+                    }
+                    .map(|symbol| *symbol)
+                    .ok();
+                    if $name.is_none() {
+                        missing.push(stringify!($name));
+                    }
+                )*
+                let fail = || Error::Fmu {
+                    path: path.to_path_buf(),
+                    message: format!("the library lacks FMI 2.0 functions: {}", missing.join(", ")),
+                };
+                Ok(Api {
+                    $( $name: $name.ok_or_else(fail)?, )*
+                    _library: library,
+                })
+            }
+        }
+    };
+}
+
+api! {
+    fmi2GetTypesPlatform: fmi2GetTypesPlatformTYPE,
+    fmi2GetVersion: fmi2GetVersionTYPE,
+    fmi2SetDebugLogging: fmi2SetDebugLoggingTYPE,
+    fmi2Instantiate: fmi2InstantiateTYPE,
+    fmi2FreeInstance: fmi2FreeInstanceTYPE,
+    fmi2SetupExperiment: fmi2SetupExperimentTYPE,
+    fmi2EnterInitializationMode: fmi2ComponentOnlyTYPE,
+    fmi2ExitInitializationMode: fmi2ComponentOnlyTYPE,
+    fmi2Terminate: fmi2ComponentOnlyTYPE,
+    fmi2Reset: fmi2ComponentOnlyTYPE,
+    fmi2GetReal: fmi2GetRealTYPE,
+    fmi2GetInteger: fmi2GetIntegerTYPE,
+    fmi2GetBoolean: fmi2GetBooleanTYPE,
+    fmi2GetString: fmi2GetStringTYPE,
+    fmi2SetReal: fmi2SetRealTYPE,
+    fmi2SetInteger: fmi2SetIntegerTYPE,
+    fmi2SetBoolean: fmi2SetBooleanTYPE,
+    fmi2SetString: fmi2SetStringTYPE,
+    fmi2GetFMUstate: fmi2GetFMUstateTYPE,
+    fmi2SetFMUstate: fmi2SetFMUstateTYPE,
+    fmi2FreeFMUstate: fmi2FreeFMUstateTYPE,
+    fmi2SerializedFMUstateSize: fmi2SerializedFMUstateSizeTYPE,
+    fmi2SerializeFMUstate: fmi2SerializeFMUstateTYPE,
+    fmi2DeSerializeFMUstate: fmi2DeSerializeFMUstateTYPE,
+    fmi2GetDirectionalDerivative: fmi2GetDirectionalDerivativeTYPE,
+    fmi2SetRealInputDerivatives: fmi2SetRealInputDerivativesTYPE,
+    fmi2GetRealOutputDerivatives: fmi2GetRealOutputDerivativesTYPE,
+    fmi2DoStep: fmi2DoStepTYPE,
+    fmi2CancelStep: fmi2ComponentOnlyTYPE,
+    fmi2GetStatus: fmi2GetStatusTYPE,
+    fmi2GetRealStatus: fmi2GetRealStatusTYPE,
+    fmi2GetIntegerStatus: fmi2GetIntegerStatusTYPE,
+    fmi2GetBooleanStatus: fmi2GetBooleanStatusTYPE,
+    fmi2GetStringStatus: fmi2GetStringStatusTYPE,
+}
+
+/// A loaded FMU: its files, model description and library.
+pub struct Fmu {
+    /// The `.fmu` file or directory it was loaded from.
+    pub source: PathBuf,
+    /// The unpacked FMU's root directory.
+    pub root: PathBuf,
+    pub model_description: ModelDescription,
+    pub model_identifier: String,
+    pub api: Arc<Api>,
+    /// Deletes the unpacked files when the FMU is dropped (none for a directory).
+    _unpacked: Option<tempfile::TempDir>,
+}
+
+impl std::fmt::Debug for Fmu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fmu")
+            .field("source", &self.source)
+            .field("model_identifier", &self.model_identifier)
+            .finish()
+    }
+}
+
+impl Fmu {
+    /// Loads a `.fmu` file (unzipped to a temporary directory) or an unpacked directory.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let fail = |message: String| Error::Fmu {
+            path: path.to_path_buf(),
+            message,
+        };
+        let (root, unpacked) = if path.is_dir() {
+            (path.to_path_buf(), None)
+        } else if path.is_file() {
+            let dir = tempfile::Builder::new()
+                .prefix("kitefmu-")
+                .tempdir()
+                .map_err(|e| Error::io(std::env::temp_dir(), e))?;
+            let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+            let mut archive =
+                zip::ZipArchive::new(file).map_err(|e| fail(format!("not a zip archive: {e}")))?;
+            archive
+                .extract(dir.path())
+                .map_err(|e| fail(format!("cannot unzip: {e}")))?;
+            (dir.path().to_path_buf(), Some(dir))
+        } else {
+            return Err(fail(
+                "no such file (build the FMUs with `cargo run --release -p harness -- package`)"
+                    .into(),
+            ));
+        };
+        let md_path = root.join("modelDescription.xml");
+        let text = std::fs::read_to_string(&md_path)
+            .map_err(|e| fail(format!("cannot read modelDescription.xml: {e}")))?;
+        let model_description = ModelDescription::parse(&text, path)?;
+        let model_identifier = model_description
+            .co_simulation
+            .as_ref()
+            .map(|cs| cs.model_identifier.clone())
+            .ok_or_else(|| fail("not a co-simulation FMU (no <CoSimulation> element)".into()))?;
+        let platform_dir = root.join("binaries").join(PLATFORM);
+        if !platform_dir.is_dir() {
+            return Err(fail(format!(
+                "no binaries/{PLATFORM} folder: not built for this platform"
+            )));
+        }
+        let library_path = platform_dir.join(format!("{model_identifier}.so"));
+        if !library_path.is_file() {
+            return Err(fail(format!(
+                "no binaries/{PLATFORM}/{model_identifier}.so"
+            )));
+        }
+        // SAFETY: loading runs the library's initialisers; an FMU is trusted code.
+        let library = unsafe { Library::new(&library_path) }
+            .map_err(|e| fail(format!("cannot load {}: {e}", library_path.display())))?;
+        let api = Api::load(library, path)?;
+        // SAFETY: fmi2GetVersion takes no arguments and returns a static string.
+        let version = unsafe { std::ffi::CStr::from_ptr((api.fmi2GetVersion)()) };
+        if version.to_bytes() != b"2.0" {
+            return Err(fail(format!(
+                "fmi2GetVersion() returned {version:?}, not \"2.0\""
+            )));
+        }
+        Ok(Fmu {
+            source: path.to_path_buf(),
+            root,
+            model_description,
+            model_identifier,
+            api: Arc::new(api),
+            _unpacked: unpacked,
+        })
+    }
+}

@@ -1,0 +1,772 @@
+//! The fixed-step co-simulation master.
+//!
+//! Gauss-Seidel (default) steps the components in the order the system lists them, each
+//! one receiving the outputs its sources have after their own step, so a discrete
+//! controller listed before the plant adds no sample of loop delay. Jacobi gives every
+//! component the outputs of the previous communication point.
+
+use crate::error::{Error, Result};
+use crate::fmu::Fmu;
+use crate::instance::{Instance, StepStatus};
+use crate::model_description::{ScalarVariable, VarType};
+use crate::record::CsvRecorder;
+use crate::signal::Signal;
+use crate::ssp::SystemDef;
+use fmi2_cosim::ffi::Status;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// The order in which components see each other's outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Algorithm {
+    #[default]
+    GaussSeidel,
+    Jacobi,
+}
+
+/// `component.variable = value`, as given by `--param`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamOverride {
+    pub component: String,
+    pub variable: String,
+    pub value: String,
+}
+
+impl ParamOverride {
+    /// Parses `plant.tau=0.3`.
+    pub fn parse(text: &str) -> Result<Self> {
+        let (target, value) = text.split_once('=').ok_or_else(|| {
+            Error::Usage(format!(
+                "--param \"{text}\": expected component.variable=value"
+            ))
+        })?;
+        let (component, variable) = split_target(target, "--param")?;
+        Ok(ParamOverride {
+            component,
+            variable,
+            value: value.trim().to_string(),
+        })
+    }
+}
+
+/// `component.variable = signal`, as given by `--input`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputOverride {
+    pub component: String,
+    pub variable: String,
+    pub signal: Signal,
+}
+
+impl InputOverride {
+    /// Parses `plant.u=sine:0.05:0.2`.
+    pub fn parse(text: &str) -> Result<Self> {
+        let (target, signal) = text.split_once('=').ok_or_else(|| {
+            Error::Usage(format!(
+                "--input \"{text}\": expected component.variable=SIGNAL"
+            ))
+        })?;
+        let (component, variable) = split_target(target, "--input")?;
+        Ok(InputOverride {
+            component,
+            variable,
+            signal: Signal::parse(signal.trim())?,
+        })
+    }
+}
+
+fn split_target(target: &str, option: &str) -> Result<(String, String)> {
+    target
+        .trim()
+        .split_once('.')
+        .map(|(c, v)| (c.to_string(), v.to_string()))
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "{option} \"{target}\": expected component.variable"
+            ))
+        })
+}
+
+/// Everything a run needs besides the system.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub start: Option<f64>,
+    pub stop: Option<f64>,
+    pub step: Option<f64>,
+    pub algorithm: Algorithm,
+    pub params: Vec<ParamOverride>,
+    pub inputs: Vec<InputOverride>,
+    /// `component.variable` columns to record; `None` records every output.
+    pub record: Option<Vec<String>>,
+    pub output: PathBuf,
+    /// Passed as `loggingOn` to every FMU, and echoes their info messages.
+    pub debug_logging: bool,
+    /// Shows a progress bar on a terminal when the run lasts more than a second.
+    pub progress: bool,
+}
+
+impl RunOptions {
+    /// Defaults for everything but the output file.
+    pub fn new(output: impl Into<PathBuf>) -> Self {
+        RunOptions {
+            start: None,
+            stop: None,
+            step: None,
+            algorithm: Algorithm::GaussSeidel,
+            params: Vec::new(),
+            inputs: Vec::new(),
+            record: None,
+            output: output.into(),
+            debug_logging: false,
+            progress: false,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Every step to the stop time completed.
+    Completed,
+    /// A component returned `fmi2Discard` (a kite crash, for the plant) and stopped.
+    Discarded {
+        component: String,
+        time: f64,
+        reason: String,
+    },
+    /// A component returned `fmi2Error` or `fmi2Fatal`.
+    Failed { component: String, error: String },
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub system: String,
+    pub outcome: Outcome,
+    pub start: f64,
+    pub stop: f64,
+    pub step: f64,
+    /// The last time recorded.
+    pub end_time: f64,
+    pub steps: usize,
+    pub wall: Duration,
+    pub output: PathBuf,
+    pub columns: Vec<String>,
+    /// The last recorded row (without time).
+    pub last_row: Vec<f64>,
+}
+
+impl RunReport {
+    /// Simulated seconds per wall-clock second.
+    pub fn real_time_factor(&self) -> f64 {
+        (self.end_time - self.start) / self.wall.as_secs_f64().max(1e-12)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Port {
+    Real(usize),
+    Integer(usize),
+    Boolean(usize),
+}
+
+/// One component: its instance and cached outputs.
+struct Slot {
+    name: String,
+    instance: Instance,
+    real_vrs: Vec<u32>,
+    reals: Vec<f64>,
+    integer_vrs: Vec<u32>,
+    integers: Vec<i32>,
+    boolean_vrs: Vec<u32>,
+    booleans: Vec<bool>,
+    /// Output names to their place in the caches.
+    ports: Vec<(String, Port)>,
+    /// Connected inputs: destination vr, source slot and port.
+    links: Vec<(u32, usize, Port)>,
+    /// External input signals: destination vr and signal.
+    signals: Vec<(u32, Signal)>,
+    // Reused buffers for setting inputs.
+    set_real_vrs: Vec<u32>,
+    set_reals: Vec<f64>,
+}
+
+impl Slot {
+    fn new(name: &str, fmu: &Fmu, logging: bool) -> Result<Self> {
+        let echo = if logging { Status::Ok } else { Status::Warning };
+        let instance = Instance::new(fmu, name, logging, echo)?;
+        let mut slot = Slot {
+            name: name.to_string(),
+            instance,
+            real_vrs: Vec::new(),
+            reals: Vec::new(),
+            integer_vrs: Vec::new(),
+            integers: Vec::new(),
+            boolean_vrs: Vec::new(),
+            booleans: Vec::new(),
+            ports: Vec::new(),
+            links: Vec::new(),
+            signals: Vec::new(),
+            set_real_vrs: Vec::new(),
+            set_reals: Vec::new(),
+        };
+        for v in fmu.model_description.outputs() {
+            let port = match v.var_type() {
+                Some(VarType::Real) => {
+                    slot.real_vrs.push(v.value_reference);
+                    slot.reals.push(f64::NAN);
+                    Port::Real(slot.real_vrs.len() - 1)
+                }
+                Some(VarType::Integer | VarType::Enumeration) => {
+                    slot.integer_vrs.push(v.value_reference);
+                    slot.integers.push(0);
+                    Port::Integer(slot.integer_vrs.len() - 1)
+                }
+                Some(VarType::Boolean) => {
+                    slot.boolean_vrs.push(v.value_reference);
+                    slot.booleans.push(false);
+                    Port::Boolean(slot.boolean_vrs.len() - 1)
+                }
+                Some(VarType::String) | None => continue,
+            };
+            slot.ports.push((v.name.clone(), port));
+        }
+        Ok(slot)
+    }
+
+    fn port(&self, name: &str) -> Option<Port> {
+        self.ports.iter().find(|(n, _)| n == name).map(|(_, p)| *p)
+    }
+
+    fn value(&self, port: Port) -> f64 {
+        match port {
+            Port::Real(i) => self.reals[i],
+            Port::Integer(i) => f64::from(self.integers[i]),
+            Port::Boolean(i) => f64::from(u8::from(self.booleans[i])),
+        }
+    }
+
+    fn refresh(&mut self) -> Result<()> {
+        if !self.real_vrs.is_empty() {
+            self.instance.get_real(&self.real_vrs, &mut self.reals)?;
+        }
+        if !self.integer_vrs.is_empty() {
+            self.instance
+                .get_integer(&self.integer_vrs, &mut self.integers)?;
+        }
+        if !self.boolean_vrs.is_empty() {
+            self.instance
+                .get_boolean(&self.boolean_vrs, &mut self.booleans)?;
+        }
+        Ok(())
+    }
+}
+
+/// Sets the connected and external inputs of slot `i` at time `t`.
+fn set_inputs(slots: &mut [Slot], i: usize, t: f64) -> Result<()> {
+    let (mut vrs, mut reals) = {
+        let slot = &mut slots[i];
+        (
+            std::mem::take(&mut slot.set_real_vrs),
+            std::mem::take(&mut slot.set_reals),
+        )
+    };
+    vrs.clear();
+    reals.clear();
+    let mut integers: Vec<(u32, i32)> = Vec::new();
+    let mut booleans: Vec<(u32, bool)> = Vec::new();
+    for &(vr, source, port) in &slots[i].links {
+        let from = &slots[source];
+        match port {
+            Port::Real(k) => {
+                vrs.push(vr);
+                reals.push(from.reals[k]);
+            }
+            Port::Integer(k) => integers.push((vr, from.integers[k])),
+            Port::Boolean(k) => booleans.push((vr, from.booleans[k])),
+        }
+    }
+    for (vr, signal) in &slots[i].signals {
+        vrs.push(*vr);
+        reals.push(signal.value_at(t));
+    }
+    let slot = &mut slots[i];
+    let result = (|| {
+        if !vrs.is_empty() {
+            slot.instance.set_real(&vrs, &reals)?;
+        }
+        for (vr, value) in &integers {
+            slot.instance.set_integer(&[*vr], &[*value])?;
+        }
+        for (vr, value) in &booleans {
+            slot.instance.set_boolean(&[*vr], &[*value])?;
+        }
+        Ok(())
+    })();
+    slot.set_real_vrs = vrs;
+    slot.set_reals = reals;
+    result
+}
+
+fn parse_value(var: &ScalarVariable, text: &str, component: &str) -> Result<ParsedValue> {
+    let bad =
+        |kind: &str| Error::Usage(format!("{component}.{} = \"{text}\": not {kind}", var.name));
+    Ok(match var.var_type() {
+        Some(VarType::Real) => ParsedValue::Real(
+            text.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| bad("a finite number"))?,
+        ),
+        Some(VarType::Integer | VarType::Enumeration) => {
+            ParsedValue::Integer(text.parse::<i32>().map_err(|_| bad("an integer"))?)
+        }
+        Some(VarType::Boolean) => ParsedValue::Boolean(match text {
+            "true" | "1" => true,
+            "false" | "0" => false,
+            _ => return Err(bad("a Boolean (true, false, 1, 0)")),
+        }),
+        Some(VarType::String) => ParsedValue::String(text.to_string()),
+        None => return Err(bad("a typed variable")),
+    })
+}
+
+enum ParsedValue {
+    Real(f64),
+    Integer(i32),
+    Boolean(bool),
+    String(String),
+}
+
+fn apply(instance: &mut Instance, var: &ScalarVariable, value: ParsedValue) -> Result<()> {
+    let vr = var.value_reference;
+    match value {
+        ParsedValue::Real(x) => instance.set_real(&[vr], &[x]),
+        ParsedValue::Integer(i) => instance.set_integer(&[vr], &[i]),
+        ParsedValue::Boolean(b) => instance.set_boolean(&[vr], &[b]),
+        ParsedValue::String(s) => instance.set_string(vr, &s),
+    }
+}
+
+/// The communication points `t_0 .. t_n`: `start + k h`, the last one exactly `stop`.
+pub fn time_grid(start: f64, stop: f64, step: f64) -> Result<Vec<f64>> {
+    if !(start.is_finite() && stop.is_finite() && stop > start) {
+        return Err(Error::Usage(format!(
+            "stop time {stop} must be finite and after the start time {start}"
+        )));
+    }
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::Usage(format!(
+            "step size {step} must be finite and > 0"
+        )));
+    }
+    let n = ((stop - start) / step * (1.0 - 1e-12)).ceil().max(1.0);
+    if n > 1e9 {
+        return Err(Error::Usage(format!("{n} steps are too many")));
+    }
+    let n = n as usize;
+    let mut grid: Vec<f64> = (0..n).map(|k| start + k as f64 * step).collect();
+    grid.push(stop);
+    Ok(grid)
+}
+
+/// A system with its FMUs loaded, ready to run.
+pub struct Simulation {
+    system: SystemDef,
+    fmus: Vec<Fmu>,
+}
+
+impl Simulation {
+    /// Loads every FMU of `system`.
+    pub fn load(system: SystemDef) -> Result<Self> {
+        let fmus = system
+            .components
+            .iter()
+            .map(|c| Fmu::load(&c.source))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Simulation { system, fmus })
+    }
+
+    /// The default step: the smallest `stepSize` of the FMUs' default experiments.
+    fn default_step(&self) -> f64 {
+        self.fmus
+            .iter()
+            .filter_map(|f| {
+                f.model_description
+                    .default_experiment
+                    .and_then(|d| d.step_size)
+            })
+            .fold(f64::INFINITY, f64::min)
+            .min(1e300)
+            .max(0.0)
+    }
+
+    fn default_stop(&self) -> Option<f64> {
+        self.fmus.iter().find_map(|f| {
+            f.model_description
+                .default_experiment
+                .and_then(|d| d.stop_time)
+        })
+    }
+
+    /// Runs the system once, writing the CSV as it goes.
+    pub fn run(&self, options: &RunOptions) -> Result<RunReport> {
+        let wall_start = Instant::now();
+        let start = options.start.or(self.system.start_time).unwrap_or(0.0);
+        let stop = options
+            .stop
+            .or(self.system.stop_time)
+            .or_else(|| self.default_stop())
+            .unwrap_or(start + 10.0);
+        let step = options.step.unwrap_or_else(|| {
+            let s = self.default_step();
+            if s > 0.0 && s.is_finite() {
+                s
+            } else {
+                0.01
+            }
+        });
+        let grid = time_grid(start, stop, step)?;
+        let mut slots = self.instantiate(options, start, stop)?;
+        let columns = record_columns(&slots, options.record.as_deref())?;
+        let mut recorder = CsvRecorder::create(
+            &options.output,
+            &columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>(),
+        )?;
+        let mut row = vec![0.0; columns.len()];
+        let fill = |slots: &[Slot], row: &mut Vec<f64>| {
+            for (value, (_, slot, port)) in row.iter_mut().zip(&columns) {
+                *value = slots[*slot].value(*port);
+            }
+        };
+
+        // Initialization: outputs in initialization mode feed the inputs, in system order.
+        for slot in slots.iter_mut() {
+            slot.instance.enter_initialization_mode()?;
+        }
+        for slot in slots.iter_mut() {
+            slot.refresh()?;
+        }
+        for i in 0..slots.len() {
+            set_inputs(&mut slots, i, start)?;
+            slots[i].refresh()?;
+        }
+        for slot in slots.iter_mut() {
+            slot.instance.exit_initialization_mode()?;
+        }
+        for slot in slots.iter_mut() {
+            slot.refresh()?;
+        }
+        fill(&slots, &mut row);
+        recorder.row(start, &row)?;
+
+        let mut progress = Progress::new(options.progress, grid.len() - 1);
+        let mut outcome = Outcome::Completed;
+        let mut end_time = start;
+        let mut steps = 0;
+        'run: for window in grid.windows(2) {
+            let (t, t_next) = (window[0], window[1]);
+            let h = t_next - t;
+            let order: Vec<usize> = (0..slots.len()).collect();
+            if options.algorithm == Algorithm::Jacobi {
+                for &i in &order {
+                    if let Err(e) = set_inputs(&mut slots, i, t) {
+                        outcome = failed(&slots[i], e);
+                        break 'run;
+                    }
+                }
+            }
+            for &i in &order {
+                if options.algorithm == Algorithm::GaussSeidel {
+                    if let Err(e) = set_inputs(&mut slots, i, t) {
+                        outcome = failed(&slots[i], e);
+                        break 'run;
+                    }
+                }
+                match slots[i].instance.do_step(t, h) {
+                    Ok(StepStatus::Ok | StepStatus::Warning) => {
+                        if options.algorithm == Algorithm::GaussSeidel {
+                            if let Err(e) = slots[i].refresh() {
+                                outcome = failed(&slots[i], e);
+                                break 'run;
+                            }
+                        }
+                    }
+                    Ok(StepStatus::Discard {
+                        last_successful_time,
+                        ..
+                    }) => {
+                        let _ = slots[i].refresh();
+                        fill(&slots, &mut row);
+                        recorder.row(last_successful_time, &row)?;
+                        end_time = last_successful_time;
+                        outcome = Outcome::Discarded {
+                            component: slots[i].name.clone(),
+                            time: last_successful_time,
+                            reason: slots[i].instance.problems().join(" | "),
+                        };
+                        break 'run;
+                    }
+                    Err(e) => {
+                        outcome = failed(&slots[i], e);
+                        break 'run;
+                    }
+                }
+            }
+            if options.algorithm == Algorithm::Jacobi {
+                for slot in slots.iter_mut() {
+                    if let Err(e) = slot.refresh() {
+                        outcome = failed(slot, e);
+                        break 'run;
+                    }
+                }
+            }
+            fill(&slots, &mut row);
+            recorder.row(t_next, &row)?;
+            end_time = t_next;
+            steps += 1;
+            progress.tick(steps, wall_start);
+        }
+        recorder.flush()?;
+        progress.finish();
+        if !matches!(outcome, Outcome::Failed { .. }) {
+            for slot in slots.iter_mut() {
+                // A terminated or failed instance reports its own problem; the run's
+                // outcome is already decided.
+                let _ = slot.instance.terminate();
+            }
+        }
+        Ok(RunReport {
+            system: self.system.name.clone(),
+            outcome,
+            start,
+            stop,
+            step,
+            end_time,
+            steps,
+            wall: wall_start.elapsed(),
+            output: options.output.clone(),
+            columns: columns.into_iter().map(|c| c.0).collect(),
+            last_row: row,
+        })
+    }
+
+    fn instantiate(&self, options: &RunOptions, start: f64, stop: f64) -> Result<Vec<Slot>> {
+        let components = &self.system.components;
+        let index = |name: &str, what: &str| {
+            components
+                .iter()
+                .position(|c| c.name == name)
+                .ok_or_else(|| {
+                    let names: Vec<&str> = components.iter().map(|c| c.name.as_str()).collect();
+                    Error::Usage(format!(
+                        "{what} names the unknown component \"{name}\"; the system has {}",
+                        names.join(", ")
+                    ))
+                })
+        };
+        let mut slots = Vec::with_capacity(components.len());
+        for (def, fmu) in components.iter().zip(&self.fmus) {
+            let mut slot = Slot::new(&def.name, fmu, options.debug_logging)?;
+            slot.instance.setup_experiment(start, Some(stop))?;
+            slots.push(slot);
+        }
+        let mut bindings: Vec<(usize, String, String)> = Vec::new();
+        for (i, def) in components.iter().enumerate() {
+            for (variable, value) in &def.parameters {
+                bindings.push((i, variable.clone(), value.clone()));
+            }
+        }
+        for p in &options.params {
+            bindings.push((
+                index(&p.component, "--param")?,
+                p.variable.clone(),
+                p.value.clone(),
+            ));
+        }
+        for (i, variable, value) in bindings {
+            let md = &self.fmus[i].model_description;
+            let var = md.require(&variable, &components[i].name)?;
+            let parsed = parse_value(var, &value, &components[i].name)?;
+            apply(&mut slots[i].instance, var, parsed)?;
+        }
+        for c in &self.system.connections {
+            let from = index(&c.start_element, "a connection")?;
+            let to = index(&c.end_element, "a connection")?;
+            let port = slots[from].port(&c.start_connector).ok_or_else(|| {
+                Error::Usage(format!(
+                    "connection {}.{} -> {}.{}: \"{}\" is not an output of {}",
+                    c.start_element,
+                    c.start_connector,
+                    c.end_element,
+                    c.end_connector,
+                    c.start_connector,
+                    c.start_element
+                ))
+            })?;
+            let dest = self.fmus[to]
+                .model_description
+                .require(&c.end_connector, &c.end_element)?;
+            if dest.causality != "input" {
+                return Err(Error::Usage(format!(
+                    "connection to {}.{}: it is not an input",
+                    c.end_element, c.end_connector
+                )));
+            }
+            let compatible = matches!(
+                (port, dest.var_type()),
+                (Port::Real(_), Some(VarType::Real))
+                    | (
+                        Port::Integer(_),
+                        Some(VarType::Integer | VarType::Enumeration)
+                    )
+                    | (Port::Boolean(_), Some(VarType::Boolean))
+            );
+            if !compatible {
+                return Err(Error::Usage(format!(
+                    "connection {}.{} -> {}.{}: the types differ",
+                    c.start_element, c.start_connector, c.end_element, c.end_connector
+                )));
+            }
+            slots[to].links.push((dest.value_reference, from, port));
+        }
+        for input in &options.inputs {
+            let i = index(&input.component, "--input")?;
+            let var = self.fmus[i]
+                .model_description
+                .require(&input.variable, &input.component)?;
+            if var.causality != "input" || var.var_type() != Some(VarType::Real) {
+                return Err(Error::Usage(format!(
+                    "--input {}.{}: not a Real input",
+                    input.component, input.variable
+                )));
+            }
+            if slots[i]
+                .links
+                .iter()
+                .any(|(vr, _, _)| *vr == var.value_reference)
+            {
+                return Err(Error::Usage(format!(
+                    "--input {}.{}: already connected in the system",
+                    input.component, input.variable
+                )));
+            }
+            slots[i]
+                .signals
+                .push((var.value_reference, input.signal.clone()));
+        }
+        Ok(slots)
+    }
+}
+
+fn failed(slot: &Slot, error: Error) -> Outcome {
+    Outcome::Failed {
+        component: slot.name.clone(),
+        error: error.to_string(),
+    }
+}
+
+fn record_columns(
+    slots: &[Slot],
+    selection: Option<&[String]>,
+) -> Result<Vec<(String, usize, Port)>> {
+    let all: Vec<(String, usize, Port)> = slots
+        .iter()
+        .enumerate()
+        .flat_map(|(i, s)| {
+            s.ports
+                .iter()
+                .map(move |(name, port)| (format!("{}.{name}", s.name), i, *port))
+        })
+        .collect();
+    let Some(selection) = selection else {
+        return Ok(all);
+    };
+    selection
+        .iter()
+        .map(|wanted| {
+            all.iter()
+                .find(|(name, _, _)| name == wanted)
+                .cloned()
+                .ok_or_else(|| {
+                    Error::Usage(format!(
+                        "--record {wanted}: no such output (outputs: {})",
+                        all.iter()
+                            .map(|c| c.0.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                })
+        })
+        .collect()
+}
+
+/// A progress bar that appears only on a terminal and only after a second.
+struct Progress {
+    enabled: bool,
+    total: usize,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Progress {
+    fn new(enabled: bool, total: usize) -> Self {
+        Progress {
+            enabled,
+            total,
+            bar: None,
+        }
+    }
+
+    fn tick(&mut self, done: usize, since: Instant) {
+        if !self.enabled || done % 64 != 0 {
+            return;
+        }
+        if self.bar.is_none() && since.elapsed() > Duration::from_secs(1) {
+            let bar = indicatif::ProgressBar::with_draw_target(
+                Some(self.total as u64),
+                indicatif::ProgressDrawTarget::stderr(),
+            );
+            if let Ok(style) =
+                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {eta} left")
+            {
+                bar.set_style(style);
+            }
+            self.bar = Some(bar);
+        }
+        if let Some(bar) = &self.bar {
+            bar.set_position(done as u64);
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grid_ends_exactly_at_the_stop_time() {
+        let grid = time_grid(0.0, 1.0, 0.03).unwrap();
+        assert_eq!(grid.len(), 35);
+        assert_eq!(grid[33], 33.0 * 0.03);
+        assert_eq!(*grid.last().unwrap(), 1.0);
+        let exact = time_grid(0.0, 0.9, 0.03).unwrap();
+        assert_eq!(exact.len(), 31, "0.9 / 0.03 is 30 steps, not 31");
+    }
+
+    #[test]
+    fn overrides_parse_component_variable_and_value() {
+        let p = ParamOverride::parse("plant.tau=0.3").unwrap();
+        assert_eq!(
+            (p.component.as_str(), p.variable.as_str(), p.value.as_str()),
+            ("plant", "tau", "0.3")
+        );
+        assert!(ParamOverride::parse("tau=0.3").is_err());
+        assert!(InputOverride::parse("plant.u=const:0.1").is_ok());
+        assert!(InputOverride::parse("plant.u").is_err());
+    }
+}

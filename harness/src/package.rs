@@ -1,0 +1,239 @@
+//! `harness package`: builds every FMU crate of the workspace in release mode and writes
+//! `target/fmu/<modelIdentifier>.fmu`.
+//!
+//! An FMU crate is a workspace package with a `cdylib` target and
+//! `[package.metadata.fmu] model-identifier = "..."`. Its `modelDescription.xml` and
+//! `documentation/index.html` are read from the built library itself
+//! (`kitefmu_model_description`, `kitefmu_documentation`), so the archive always carries
+//! the description of the code it ships.
+
+use crate::error::{Error, Result};
+use crate::fmu::PLATFORM;
+use std::ffi::{c_char, CStr};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Where and how to package.
+#[derive(Debug, Clone)]
+pub struct PackageOptions {
+    /// The workspace root (the folder with the top `Cargo.toml`).
+    pub workspace: PathBuf,
+    /// The `cargo` to run.
+    pub cargo: PathBuf,
+    /// Also rewrite `modelDescription/<modelIdentifier>.xml` in the workspace.
+    pub write_model_descriptions: bool,
+    /// Print cargo's output.
+    pub verbose: bool,
+}
+
+impl PackageOptions {
+    /// The workspace this harness was built in, and the `cargo` that runs it (if any).
+    pub fn for_this_workspace() -> Self {
+        PackageOptions {
+            workspace: default_workspace(),
+            cargo: std::env::var_os("CARGO").map_or_else(|| PathBuf::from("cargo"), PathBuf::from),
+            write_model_descriptions: false,
+            verbose: false,
+        }
+    }
+}
+
+/// The workspace root this crate was compiled in.
+pub fn default_workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}
+
+/// One FMU crate of the workspace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FmuCrate {
+    pub package: String,
+    pub lib_name: String,
+    pub model_identifier: String,
+}
+
+/// A packaged FMU.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Packaged {
+    pub model_identifier: String,
+    pub path: PathBuf,
+}
+
+fn run(command: &mut Command, what: &str, verbose: bool) -> Result<Vec<u8>> {
+    let output = command
+        .output()
+        .map_err(|e| Error::Package(format!("cannot run {what}: {e}")))?;
+    if verbose || !output.status.success() {
+        std::io::stderr().write_all(&output.stderr).ok();
+    }
+    if !output.status.success() {
+        return Err(Error::Package(format!("{what} failed ({})", output.status)));
+    }
+    Ok(output.stdout)
+}
+
+/// The FMU crates and the target directory, from `cargo metadata`.
+pub fn discover(options: &PackageOptions) -> Result<(Vec<FmuCrate>, PathBuf)> {
+    let stdout = run(
+        Command::new(&options.cargo)
+            .args(["metadata", "--format-version", "1", "--no-deps"])
+            .current_dir(&options.workspace),
+        "cargo metadata",
+        false,
+    )?;
+    let meta: serde_json::Value = serde_json::from_slice(&stdout)
+        .map_err(|e| Error::Package(format!("cargo metadata printed no JSON: {e}")))?;
+    let target = meta["target_directory"]
+        .as_str()
+        .map(PathBuf::from)
+        .ok_or_else(|| Error::Package("cargo metadata has no target_directory".into()))?;
+    let mut crates = Vec::new();
+    for package in meta["packages"].as_array().into_iter().flatten() {
+        let Some(model_identifier) = package["metadata"]["fmu"]["model-identifier"].as_str() else {
+            continue;
+        };
+        let lib = package["targets"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .find(|t| {
+                t["kind"]
+                    .as_array()
+                    .is_some_and(|k| k.iter().any(|k| k == "cdylib"))
+            });
+        let Some(lib_name) = lib.and_then(|t| t["name"].as_str()) else {
+            return Err(Error::Package(format!(
+                "{} declares an FMU but has no cdylib target",
+                package["name"]
+            )));
+        };
+        crates.push(FmuCrate {
+            package: package["name"].as_str().unwrap_or_default().to_string(),
+            lib_name: lib_name.replace('-', "_"),
+            model_identifier: model_identifier.to_string(),
+        });
+    }
+    Ok((crates, target))
+}
+
+/// Builds and packages every FMU crate.
+pub fn package_workspace(options: &PackageOptions) -> Result<Vec<Packaged>> {
+    let (crates, target) = discover(options)?;
+    if crates.is_empty() {
+        return Err(Error::Package("no FMU crates in the workspace".into()));
+    }
+    let mut build = Command::new(&options.cargo);
+    build
+        .args(["build", "--release", "--quiet"])
+        .current_dir(&options.workspace);
+    for c in &crates {
+        build.args(["-p", &c.package]);
+    }
+    run(&mut build, "cargo build --release", options.verbose)?;
+    let out_dir = target.join("fmu");
+    std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, e))?;
+    let mut packaged = Vec::new();
+    for c in &crates {
+        let library = target.join("release").join(format!("lib{}.so", c.lib_name));
+        let (description, documentation) = read_texts(&library)?;
+        check_identifier(&description, &c.model_identifier, &library)?;
+        if options.write_model_descriptions {
+            let path = options
+                .workspace
+                .join("modelDescription")
+                .join(format!("{}.xml", c.model_identifier));
+            std::fs::write(&path, &description).map_err(|e| Error::io(&path, e))?;
+        }
+        let path = out_dir.join(format!("{}.fmu", c.model_identifier));
+        write_fmu(
+            &path,
+            &c.model_identifier,
+            &description,
+            &documentation,
+            &library,
+        )?;
+        packaged.push(Packaged {
+            model_identifier: c.model_identifier.clone(),
+            path,
+        });
+    }
+    Ok(packaged)
+}
+
+/// The model description and documentation a built FMU library carries.
+pub fn read_texts(library: &Path) -> Result<(String, String)> {
+    let fail = |message: String| Error::Fmu {
+        path: library.to_path_buf(),
+        message,
+    };
+    // SAFETY: the library is one this workspace just built; the two symbols return
+    // NUL-terminated strings that live as long as the library.
+    unsafe {
+        let lib =
+            libloading::Library::new(library).map_err(|e| fail(format!("cannot load: {e}")))?;
+        let text = |name: &[u8]| -> Result<String> {
+            let f = lib
+                .get::<unsafe extern "C" fn() -> *const c_char>(name)
+                .map_err(|e| fail(format!("no {}: {e}", String::from_utf8_lossy(name))))?;
+            Ok(CStr::from_ptr(f()).to_string_lossy().into_owned())
+        };
+        Ok((
+            text(b"kitefmu_model_description\0")?,
+            text(b"kitefmu_documentation\0")?,
+        ))
+    }
+}
+
+fn check_identifier(description: &str, expected: &str, library: &Path) -> Result<()> {
+    let md = crate::model_description::ModelDescription::parse(description, library)?;
+    let found = md
+        .co_simulation
+        .map(|cs| cs.model_identifier)
+        .unwrap_or_default();
+    if found != expected {
+        return Err(Error::Package(format!(
+            "{} describes modelIdentifier \"{found}\" but Cargo.toml says \"{expected}\"",
+            library.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Writes the archive to a temporary name and renames it, so a reader never sees half.
+fn write_fmu(
+    path: &Path,
+    id: &str,
+    description: &str,
+    documentation: &str,
+    library: &Path,
+) -> Result<()> {
+    use zip::write::SimpleFileOptions;
+    let binary = std::fs::read(library).map_err(|e| Error::io(library, e))?;
+    let partial = path.with_extension(format!("fmu.partial-{}", std::process::id()));
+    let file = std::fs::File::create(&partial).map_err(|e| Error::io(&partial, e))?;
+    let mut zip = zip::ZipWriter::new(file);
+    // A fixed timestamp keeps the archive identical for identical contents.
+    let options = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default());
+    let entries: [(String, &[u8], u32); 3] = [
+        ("modelDescription.xml".into(), description.as_bytes(), 0o644),
+        (format!("binaries/{PLATFORM}/{id}.so"), &binary, 0o755),
+        (
+            "documentation/index.html".into(),
+            documentation.as_bytes(),
+            0o644,
+        ),
+    ];
+    let zip_error =
+        |e: zip::result::ZipError| Error::Package(format!("{}: {e}", partial.display()));
+    for (name, bytes, mode) in entries {
+        zip.start_file(name, options.unix_permissions(mode))
+            .map_err(zip_error)?;
+        zip.write_all(bytes).map_err(|e| Error::io(&partial, e))?;
+    }
+    zip.finish().map_err(zip_error)?;
+    std::fs::rename(&partial, path).map_err(|e| Error::io(path, e))
+}
