@@ -4,6 +4,13 @@
 //! `#[no_mangle] extern "C"` symbols of one FMU. Every body runs inside [`guard`]: a null
 //! or foreign instance pointer, a call outside the allowed states, a bad argument or a
 //! panic each end in a log line and `fmi2Error`; nothing unwinds into the caller.
+//!
+//! # Safety
+//! Every `unsafe fn` here has the contract of the FMI 2.0 function it implements: the
+//! component is NULL or came from this model's `fmi2Instantiate`; each non-NULL array
+//! holds the stated number of elements; each non-NULL string is NUL-terminated. NULL
+//! pointers are checked and refused.
+#![allow(clippy::missing_safety_doc)] // one contract for all, stated above
 
 use crate::ffi::*;
 use crate::instance::{allowed, c_str_arg, Instance, MachineState, StateMask};

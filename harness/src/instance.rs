@@ -144,6 +144,19 @@ impl Instance {
     /// Instantiates `fmu` as co-simulation slave `name`. Log messages of status `echo_at`
     /// or worse are printed to stderr as they come.
     pub fn new(fmu: &Fmu, name: &str, logging_on: bool, echo_at: Status) -> Result<Self> {
+        let guid = fmu.model_description.guid.clone();
+        Self::with_arguments(fmu, name, &guid, fmi2CoSimulation, logging_on, echo_at)
+    }
+
+    /// `fmi2Instantiate` with a chosen GUID and FMU type (conformance tests pass wrong ones).
+    pub fn with_arguments(
+        fmu: &Fmu,
+        name: &str,
+        guid: &str,
+        fmu_type: fmi2Type,
+        logging_on: bool,
+        echo_at: Status,
+    ) -> Result<Self> {
         let sink = Box::new(LogSink {
             instance: name.to_string(),
             echo_at,
@@ -158,15 +171,14 @@ impl Instance {
         });
         let c_name =
             CString::new(name).map_err(|_| Error::Usage(format!("bad instance name {name:?}")))?;
-        let guid = CString::new(fmu.model_description.guid.as_str())
-            .map_err(|_| Error::Usage("GUID with a NUL byte".into()))?;
+        let guid = CString::new(guid).map_err(|_| Error::Usage("GUID with a NUL byte".into()))?;
         let resources =
             CString::new(format!("file://{}/resources", fmu.root.display())).unwrap_or_default();
         // SAFETY: every pointer is valid for the call; callbacks and sink outlive the instance.
         let component = unsafe {
             (fmu.api.fmi2Instantiate)(
                 c_name.as_ptr(),
-                fmi2CoSimulation,
+                fmu_type,
                 guid.as_ptr(),
                 resources.as_ptr(),
                 &*callbacks,

@@ -387,7 +387,7 @@ impl Simulation {
     }
 
     /// The default step: the smallest `stepSize` of the FMUs' default experiments.
-    fn default_step(&self) -> f64 {
+    fn default_step(&self) -> Option<f64> {
         self.fmus
             .iter()
             .filter_map(|f| {
@@ -395,9 +395,8 @@ impl Simulation {
                     .default_experiment
                     .and_then(|d| d.step_size)
             })
-            .fold(f64::INFINITY, f64::min)
-            .min(1e300)
-            .max(0.0)
+            .filter(|s| s.is_finite() && *s > 0.0)
+            .reduce(f64::min)
     }
 
     fn default_stop(&self) -> Option<f64> {
@@ -417,14 +416,7 @@ impl Simulation {
             .or(self.system.stop_time)
             .or_else(|| self.default_stop())
             .unwrap_or(start + 10.0);
-        let step = options.step.unwrap_or_else(|| {
-            let s = self.default_step();
-            if s > 0.0 && s.is_finite() {
-                s
-            } else {
-                0.01
-            }
-        });
+        let step = options.step.or_else(|| self.default_step()).unwrap_or(0.01);
         let grid = time_grid(start, stop, step)?;
         let mut slots = self.instantiate(options, start, stop)?;
         let columns = record_columns(&slots, options.record.as_deref())?;
@@ -717,7 +709,7 @@ impl Progress {
     }
 
     fn tick(&mut self, done: usize, since: Instant) {
-        if !self.enabled || done % 64 != 0 {
+        if !self.enabled || !done.is_multiple_of(64) {
             return;
         }
         if self.bar.is_none() && since.elapsed() > Duration::from_secs(1) {

@@ -1,0 +1,205 @@
+//! The guard around every entry point, exercised in process with a model that panics on
+//! demand: a panic becomes `fmi2Error` and a log line, never an unwind into the caller.
+
+use fmi2_cosim::entry as e;
+use fmi2_cosim::ffi::*;
+use fmi2_cosim::*;
+use std::ffi::{c_void, CStr, CString};
+use std::ptr::null;
+use std::sync::Mutex;
+
+fmi2_cosim::variables! {
+    static VARIABLES;
+    X: RealVar = VarDecl::real(0, "x").input().start(0.0);
+    FLAG: BooleanVar = VarDecl::boolean(1, "flag").parameter().start_boolean(false);
+    LABEL: StringVar = VarDecl::string(2, "label").parameter().start_string("kite");
+    Y: RealVar = VarDecl::real(3, "y").output();
+}
+
+#[derive(Clone)]
+struct Bomb;
+
+impl Model for Bomb {
+    const INFO: ModelInfo = ModelInfo {
+        model_identifier: "bomb",
+        model_name: "bomb",
+        description: "panics when x > 0.5",
+        version: "1",
+        variables: VARIABLES,
+        default_experiment: DefaultExperiment {
+            start_time: 0.0,
+            stop_time: 1.0,
+            step_size: 0.1,
+        },
+        can_get_and_set_fmu_state: true,
+        documentation_html: "",
+    };
+    fn initialize(values: &mut Values, _: f64) -> Result<Self, ModelError> {
+        values.set_real(Y, 0.0);
+        Ok(Bomb)
+    }
+    fn do_step(&mut self, values: &mut Values, _: f64, _: f64) -> Result<StepOutcome, ModelError> {
+        let x = values.real(X);
+        if x > 0.5 {
+            panic!("x = {x} is too much");
+        }
+        values.set_real(Y, x);
+        Ok(StepOutcome::Complete)
+    }
+    fn save_state(&self, _: &mut StateWriter) {}
+    fn load_state(_: &mut StateReader) -> Result<Self, CodecError> {
+        Ok(Bomb)
+    }
+}
+
+/// Appends each message to the `Mutex<Vec<String>>` that `env` points at.
+unsafe extern "C" fn logger(
+    env: fmi2ComponentEnvironment,
+    _: fmi2String,
+    _: fmi2Status,
+    _: fmi2String,
+    message: fmi2String,
+) {
+    let text = unsafe { CStr::from_ptr(message) }
+        .to_string_lossy()
+        .into_owned();
+    let log = unsafe { &*(env as *const Mutex<Vec<String>>) };
+    log.lock().unwrap().push(text);
+}
+
+type Plain =
+    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
+
+fn callbacks(log: &Mutex<Vec<String>>) -> fmi2CallbackFunctions {
+    fmi2CallbackFunctions {
+        // SAFETY: the FMU passes no variadic arguments (see fmi2_cosim::instance::log).
+        logger: Some(unsafe {
+            std::mem::transmute::<
+                Plain,
+                unsafe extern "C" fn(
+                    fmi2ComponentEnvironment,
+                    fmi2String,
+                    fmi2Status,
+                    fmi2String,
+                    fmi2String,
+                    ...
+                ),
+            >(logger)
+        }),
+        allocateMemory: None,
+        freeMemory: None,
+        stepFinished: None,
+        componentEnvironment: log as *const Mutex<Vec<String>> as *mut c_void,
+    }
+}
+
+fn last(log: &Mutex<Vec<String>>) -> String {
+    log.lock().unwrap().last().cloned().unwrap_or_default()
+}
+
+#[test]
+fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"bomb".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        assert!(!c.is_null());
+        assert_eq!(
+            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+            fmi2OK
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        let (x, y) = (X.0, Y.0);
+        assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.9), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2Error);
+        let line = last(&log);
+        assert!(
+            line.contains("fmi2DoStep")
+                && line.contains("panic")
+                && line.contains("x = 0.9 is too much"),
+            "{line}"
+        );
+        let mut out = 0.0;
+        assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2Error);
+        assert!(last(&log).contains("illegal call sequence"));
+        assert_eq!(e::reset::<Bomb>(c), fmi2OK);
+        assert_eq!(
+            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+            fmi2OK
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.25), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2OK);
+        assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2OK);
+        assert_eq!(out, 0.25);
+        e::free_instance::<Bomb>(c);
+    }
+}
+
+#[test]
+fn booleans_must_be_zero_or_one_and_strings_round_trip() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"b".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        let flag = FLAG.0;
+        assert_eq!(e::set_boolean::<Bomb>(c, &flag, 1, &5), fmi2Error);
+        assert!(last(&log).contains("Boolean value 5"), "{}", last(&log));
+        assert_eq!(e::reset::<Bomb>(c), fmi2OK);
+        let label = LABEL.0;
+        let text = c"50% kite";
+        assert_eq!(e::set_string::<Bomb>(c, &label, 1, &text.as_ptr()), fmi2OK);
+        assert_eq!(e::set_string::<Bomb>(c, &label, 1, &null()), fmi2Error);
+        assert!(last(&log).contains("string value is NULL"));
+        assert_eq!(e::reset::<Bomb>(c), fmi2OK);
+        assert_eq!(e::set_string::<Bomb>(c, &label, 1, &text.as_ptr()), fmi2OK);
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        let mut out: fmi2String = null();
+        assert_eq!(e::get_string::<Bomb>(c, &label, 1, &mut out), fmi2OK);
+        assert_eq!(CStr::from_ptr(out), text);
+        e::free_instance::<Bomb>(c);
+    }
+}
+
+#[test]
+fn the_model_description_lists_outputs_and_initial_unknowns_from_the_table() {
+    let xml = xml::model_description(&Bomb::INFO);
+    assert!(xml.contains(r#"<ScalarVariable name="y" valueReference="3" causality="output" variability="continuous" initial="calculated">"#), "{xml}");
+    assert!(xml.contains(
+        r#"<Outputs>
+      <Unknown index="4" dependencies=""/>
+    </Outputs>"#
+    ));
+    assert!(xml.contains(
+        r#"<InitialUnknowns>
+      <Unknown index="4"/>"#
+    ));
+    assert!(xml.contains(&format!(r#"guid="{}""#, xml::guid(&Bomb::INFO))));
+    let mut changed = Bomb::INFO;
+    changed.version = "2";
+    assert_ne!(
+        xml::guid(&changed),
+        xml::guid(&Bomb::INFO),
+        "the GUID follows the description"
+    );
+}
