@@ -49,10 +49,12 @@ pub fn airspeed(p: &KiteParams, theta: f64) -> f64 {
 
 /// Eq. 1a-1c with the (already delayed) input `u_delayed = u(t - τ)`.
 pub fn rates(p: &KiteParams, s: &KiteState, u_delayed: f64) -> KiteRates {
-    let w_bar = airspeed(p, s.theta);
-    let theta_dot = w_bar / p.l * (s.psi.cos() - s.theta.tan() / p.e);
-    let phi_dot = -w_bar / (p.l * s.theta.sin()) * s.psi.sin();
-    let psi_dot = w_bar * p.g * u_delayed + phi_dot * s.theta.cos();
+    let (sin_theta, cos_theta) = s.theta.sin_cos();
+    let (sin_psi, cos_psi) = s.psi.sin_cos();
+    let w_bar = p.w * p.e * cos_theta; // Eq. 2
+    let theta_dot = w_bar / p.l * (cos_psi - sin_theta / (cos_theta * p.e));
+    let phi_dot = -w_bar / (p.l * sin_theta) * sin_psi;
+    let psi_dot = w_bar * p.g * u_delayed + phi_dot * cos_theta;
     KiteRates {
         theta_dot,
         phi_dot,
