@@ -6,7 +6,7 @@
 //! cannot take the others down.
 
 use fmi2_cosim::ffi::*;
-use harness::instance::{Instance, LogRecord, StepStatus};
+use harness::instance::{Echo, Instance, LogRecord, StepStatus};
 use harness::Fmu;
 use std::ffi::CStr;
 use std::path::PathBuf;
@@ -51,7 +51,7 @@ fn load() -> Fmu {
 }
 
 fn instance(fmu: &Fmu) -> Instance {
-    Instance::new(fmu, "plant", true, Status::Fatal).expect("instantiate")
+    Instance::new(fmu, "plant", true, Echo::Nothing).expect("instantiate")
 }
 
 fn vr(fmu: &Fmu, name: &str) -> u32 {
@@ -164,7 +164,7 @@ isolated! {
     /// fmi2Instantiate returns NULL for a GUID that is not the FMU's, and logs both.
     fn wrong_guid_returns_null() {
         let fmu = load();
-        let err = Instance::with_arguments(&fmu, "plant", "{00000000-0000-0000-0000-000000000000}", fmi2CoSimulation, false, Status::Fatal)
+        let err = Instance::with_arguments(&fmu, "plant", "{00000000-0000-0000-0000-000000000000}", fmi2CoSimulation, false, Echo::Nothing)
             .unwrap_err()
             .to_string();
         assert!(err.contains("fmi2Instantiate returned NULL"), "{err}");
@@ -177,7 +177,7 @@ isolated! {
     fn model_exchange_type_returns_null() {
         let fmu = load();
         let guid = fmu.model_description.guid.clone();
-        let err = Instance::with_arguments(&fmu, "plant", &guid, fmi2ModelExchange, false, Status::Fatal)
+        let err = Instance::with_arguments(&fmu, "plant", &guid, fmi2ModelExchange, false, Echo::Nothing)
             .unwrap_err()
             .to_string();
         assert!(err.contains("fmuType = 0") && err.contains("co-simulation"), "{err}");
@@ -384,13 +384,13 @@ isolated! {
     /// Debug logging follows fmi2SetDebugLogging and its categories.
     fn debug_logging_respects_categories() {
         let fmu = load();
-        let inst = Instance::new(&fmu, "quiet", false, Status::Fatal).unwrap();
+        let inst = Instance::new(&fmu, "quiet", false, Echo::Nothing).unwrap();
         let (api, c) = inst.raw();
         let categories = [c"logStatusError".as_ptr()];
         assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2False, 1, categories.as_ptr()) }, fmi2OK);
         assert_eq!(get_real(&inst, vr(&fmu, "theta")).0, fmi2Error, "illegal in Instantiated");
         assert!(inst.log().is_empty(), "errors were switched off: {:?}", inst.log());
-        let inst = Instance::new(&fmu, "events", false, Status::Fatal).unwrap();
+        let inst = Instance::new(&fmu, "events", false, Echo::Nothing).unwrap();
         let (api, c) = inst.raw();
         let events = [c"logEvents".as_ptr()];
         assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 1, events.as_ptr()) }, fmi2OK);

@@ -3,10 +3,9 @@
 
 use crate::error::Result;
 use crate::fmu::Fmu;
-use crate::instance::{Instance, StepStatus};
+use crate::instance::{Echo, Instance, StepStatus};
 use crate::master::{RunOptions, Simulation};
 use crate::ssp::SystemDef;
-use fmi2_cosim::ffi::Status;
 use std::path::Path;
 use std::time::Instant;
 
@@ -35,7 +34,7 @@ pub fn do_step_ns(fmu_path: &Path, h: f64, steps: usize, repeats: usize) -> Resu
     let fmu = Fmu::load(fmu_path)?;
     let mut samples = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
-        let mut instance = Instance::new(&fmu, "bench", false, Status::Error)?;
+        let mut instance = Instance::new(&fmu, "bench", false, Echo::Nothing)?;
         instance.setup_experiment(0.0, None)?;
         instance.enter_initialization_mode()?;
         instance.exit_initialization_mode()?;

@@ -18,17 +18,32 @@ pub struct LogRecord {
 /// How many log records an instance keeps (the newest).
 const KEPT_RECORDS: usize = 200;
 
+/// Which log messages an instance prints to stderr as they come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Echo {
+    Nothing,
+    /// `fmi2Warning` messages only: discards and errors reach the user through the
+    /// harness's own report, which quotes them.
+    Warnings,
+    Everything,
+}
+
 /// Where an instance's log messages go: kept for error reports, optionally echoed.
 #[derive(Debug)]
 pub struct LogSink {
     instance: String,
-    echo_at: Status,
+    echo: Echo,
     records: Mutex<VecDeque<LogRecord>>,
 }
 
 impl LogSink {
     fn push(&self, record: LogRecord) {
-        if record.status >= self.echo_at {
+        let echo = match self.echo {
+            Echo::Nothing => false,
+            Echo::Warnings => record.status == Status::Warning,
+            Echo::Everything => true,
+        };
+        if echo {
             eprintln!(
                 "[{}] {}: {}",
                 self.instance,
@@ -141,11 +156,10 @@ impl std::fmt::Debug for Instance {
 }
 
 impl Instance {
-    /// Instantiates `fmu` as co-simulation slave `name`. Log messages of status `echo_at`
-    /// or worse are printed to stderr as they come.
-    pub fn new(fmu: &Fmu, name: &str, logging_on: bool, echo_at: Status) -> Result<Self> {
+    /// Instantiates `fmu` as co-simulation slave `name`, printing the messages `echo` selects.
+    pub fn new(fmu: &Fmu, name: &str, logging_on: bool, echo: Echo) -> Result<Self> {
         let guid = fmu.model_description.guid.clone();
-        Self::with_arguments(fmu, name, &guid, fmi2CoSimulation, logging_on, echo_at)
+        Self::with_arguments(fmu, name, &guid, fmi2CoSimulation, logging_on, echo)
     }
 
     /// `fmi2Instantiate` with a chosen GUID and FMU type (conformance tests pass wrong ones).
@@ -155,11 +169,11 @@ impl Instance {
         guid: &str,
         fmu_type: fmi2Type,
         logging_on: bool,
-        echo_at: Status,
+        echo: Echo,
     ) -> Result<Self> {
         let sink = Box::new(LogSink {
             instance: name.to_string(),
-            echo_at,
+            echo,
             records: Mutex::new(VecDeque::new()),
         });
         let callbacks = Box::new(fmi2CallbackFunctions {

@@ -7,12 +7,11 @@
 
 use crate::error::{Error, Result};
 use crate::fmu::Fmu;
-use crate::instance::{Instance, StepStatus};
+use crate::instance::{Echo, Instance, StepStatus};
 use crate::model_description::{ScalarVariable, VarType};
 use crate::record::CsvRecorder;
 use crate::signal::Signal;
 use crate::ssp::SystemDef;
-use fmi2_cosim::ffi::Status;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -192,7 +191,7 @@ struct Slot {
 
 impl Slot {
     fn new(name: &str, fmu: &Fmu, logging: bool) -> Result<Self> {
-        let echo = if logging { Status::Ok } else { Status::Warning };
+        let echo = if logging { Echo::Everything } else { Echo::Warnings };
         let instance = Instance::new(fmu, name, logging, echo)?;
         let mut slot = Slot {
             name: name.to_string(),

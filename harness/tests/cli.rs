@@ -1,0 +1,132 @@
+//! The `harness` command line: exit status, messages and files a user sees.
+
+use harness::package::{package_workspace, PackageOptions};
+use harness::record::Table;
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn harness(args: &[&str]) -> Output {
+    static PACKAGED: OnceLock<()> = OnceLock::new();
+    PACKAGED.get_or_init(|| {
+        package_workspace(&PackageOptions::for_this_workspace()).expect("FMUs package");
+    });
+    Command::new(env!("CARGO_BIN_EXE_harness"))
+        .args(args)
+        .output()
+        .expect("harness runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn a_crash_stops_the_run_with_status_2_and_keeps_the_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("crash.csv");
+    let out = harness(&[
+        "simulate",
+        "--stop",
+        "30",
+        "--param",
+        "plant.tau=0",
+        "--input",
+        "plant.u=const:0.3",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("plant discarded the step") && stdout.contains("touched the ground"),
+        "{stdout}"
+    );
+    let table = Table::read(&csv).unwrap();
+    let crashed = table.column("plant.crashed").unwrap();
+    assert_eq!(crashed.last(), Some(&1.0));
+    assert!(crashed[..crashed.len() - 1].iter().all(|c| *c == 0.0));
+    let time = table.column("time").unwrap();
+    assert!(*time.last().unwrap() < 30.0);
+}
+
+#[test]
+fn bad_parameters_and_signals_are_one_clear_line_and_status_1() {
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["simulate", "--param", "plant.tauu=0.1"],
+            "has no variable \"tauu\"; it has: u, L, E",
+        ),
+        (
+            &["simulate", "--param", "plant.tau=9"],
+            "\"tau\" = 9 is above its max 5",
+        ),
+        (
+            &["simulate", "--param", "kite.tau=0.1"],
+            "unknown component \"kite\"",
+        ),
+        (
+            &["simulate", "--input", "plant.u=ramp:1"],
+            "expected const:V | step:T:BEFORE:AFTER",
+        ),
+    ];
+    for (args, expected) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("x.csv");
+        let mut all = args.to_vec();
+        all.extend(["-o", csv.to_str().unwrap()]);
+        let out = harness(&all);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = text(&out.stderr);
+        assert!(
+            stderr.contains("error: ") && stderr.contains(expected),
+            "{args:?}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn record_selects_columns_and_jacobi_equals_gauss_seidel_for_one_component() {
+    let dir = tempfile::tempdir().unwrap();
+    let gs = dir.path().join("gs.csv");
+    let jacobi = dir.path().join("jacobi.csv");
+    let common = [
+        "simulate",
+        "--stop",
+        "5",
+        "--input",
+        "plant.u=sine:0.02:0.5",
+        "--record",
+        "plant.theta,plant.psi",
+    ];
+    let a = harness(&[&common[..], &["-o", gs.to_str().unwrap()]].concat());
+    let b = harness(&[&common[..], &["--jacobi", "-o", jacobi.to_str().unwrap()]].concat());
+    assert!(
+        a.status.success() && b.status.success(),
+        "{}{}",
+        text(&a.stderr),
+        text(&b.stderr)
+    );
+    let table = Table::read(&gs).unwrap();
+    assert_eq!(table.columns, ["time", "plant.theta", "plant.psi"]);
+    assert_eq!(
+        table.rows.len(),
+        168,
+        "t = 0 and 167 steps of 0.03 s to 5 s"
+    );
+    assert_eq!(std::fs::read(&gs).unwrap(), std::fs::read(&jacobi).unwrap());
+}
+
+#[test]
+fn help_shows_examples_and_exit_statuses() {
+    let out = Command::new(env!("CARGO_BIN_EXE_harness"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let help = text(&out.stdout);
+    assert!(
+        help.contains("Examples:")
+            && help.contains("--input plant.u=sine")
+            && help.contains("Exit status"),
+        "{help}"
+    );
+}
