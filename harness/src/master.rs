@@ -191,7 +191,11 @@ struct Slot {
 
 impl Slot {
     fn new(name: &str, fmu: &Fmu, logging: bool) -> Result<Self> {
-        let echo = if logging { Echo::Everything } else { Echo::Warnings };
+        let echo = if logging {
+            Echo::Everything
+        } else {
+            Echo::Warnings
+        };
         let instance = Instance::new(fmu, name, logging, echo)?;
         let mut slot = Slot {
             name: name.to_string(),
