@@ -67,25 +67,9 @@ unsafe extern "C" fn logger(
     log.lock().unwrap().push(text);
 }
 
-type Plain =
-    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
-
 fn callbacks(log: &Mutex<Vec<String>>) -> fmi2CallbackFunctions {
     fmi2CallbackFunctions {
-        // SAFETY: the FMU passes no variadic arguments (see fmi2_cosim::instance::log).
-        logger: Some(unsafe {
-            std::mem::transmute::<
-                Plain,
-                unsafe extern "C" fn(
-                    fmi2ComponentEnvironment,
-                    fmi2String,
-                    fmi2Status,
-                    fmi2String,
-                    fmi2String,
-                    ...
-                ),
-            >(logger)
-        }),
+        logger: logger_without_varargs(logger),
         allocateMemory: None,
         freeMemory: None,
         stepFinished: None,

@@ -68,14 +68,9 @@ impl LogSink {
     }
 }
 
-/// The logger this harness gives every FMU.
-///
-/// FMI 2.0 declares the logger variadic (`printf`-style); Rust cannot define variadic
-/// functions on stable, so this one takes the five fixed arguments and is cast to the
-/// variadic type. On the System V x86-64 ABI (linux64, the only platform loaded here) a
-/// variadic call passes the fixed arguments exactly as a plain call does. The message is
-/// taken as it is, with `%%` read as `%`: FMUs that format themselves (ours, the Reference
-/// FMUs) pass finished text.
+/// The logger this harness gives every FMU, cast to the variadic type by
+/// [`logger_without_varargs`]. The message is taken as it is, with `%%` read as `%`: FMUs
+/// that format themselves (ours, the Reference FMUs) pass finished text.
 unsafe extern "C" fn log_message(
     env: fmi2ComponentEnvironment,
     _instance_name: fmi2String,
@@ -103,26 +98,6 @@ unsafe extern "C" fn log_message(
             message: text(message),
         });
     });
-}
-
-type PlainLogger =
-    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
-
-fn variadic_logger() -> fmi2CallbackLogger {
-    // SAFETY: see `log_message`; both are function pointers of the same size.
-    Some(unsafe {
-        std::mem::transmute::<
-            PlainLogger,
-            unsafe extern "C" fn(
-                fmi2ComponentEnvironment,
-                fmi2String,
-                fmi2Status,
-                fmi2String,
-                fmi2String,
-                ...
-            ),
-        >(log_message)
-    })
 }
 
 /// How a step ended, short of an error.
@@ -177,7 +152,7 @@ impl Instance {
             records: Mutex::new(VecDeque::new()),
         });
         let callbacks = Box::new(fmi2CallbackFunctions {
-            logger: variadic_logger(),
+            logger: logger_without_varargs(log_message),
             allocateMemory: None,
             freeMemory: None,
             stepFinished: None,

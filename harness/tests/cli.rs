@@ -130,3 +130,32 @@ fn help_shows_examples_and_exit_statuses() {
         "{help}"
     );
 }
+
+#[test]
+fn an_fmu_error_mid_run_names_the_fmu_and_keeps_the_rows_so_far() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("error.csv");
+    // u = 2 is outside the plant's declared range [-1, 1]: fmi2SetReal fails at the first
+    // communication point at or after 1 s, 34 * 0.03 = 1.02 s, after the row of 1.02 s.
+    let out = harness(&[
+        "simulate",
+        "--stop",
+        "5",
+        "--input",
+        "plant.u=step:1:0:2",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("plant failed") && stdout.contains("\"u\" = 2 is above its max 1"),
+        "{stdout}"
+    );
+    let time = Table::read(&csv).unwrap().column("time").unwrap();
+    assert!(
+        (time.last().unwrap() - 1.02).abs() < 1e-12,
+        "rows up to the last good step: {:?}",
+        time.last()
+    );
+}
