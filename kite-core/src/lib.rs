@@ -10,5 +10,7 @@
 #![deny(missing_docs)]
 
 pub mod delay;
+pub mod path;
 pub mod model;
 pub mod plant;
+pub mod sphere;

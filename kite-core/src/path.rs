@@ -1,0 +1,457 @@
+//! The desired path (Section III): a closed curve on the unit sphere with the periodic
+//! arc-length parametrisation of Eq. 4, `c_d(s) = c̄_d(s - floor(s / l_d) l_d)`.
+//!
+//! Two sources: a built-in figure-of-eight ([`FigureEight`], a lemniscate of Gerono laid on
+//! the sphere around its centre) and a list of (θ, φ) points in flight order, joined by a
+//! periodic cubic spline. Either is resampled at [`SAMPLES`] points equally spaced in arc
+//! length. A path is accepted only if it stays above the ground (and below θ = π/2) and
+//! its geodesic curvature stays within what the steering can fly (Eq. 16:
+//! `|κ_g| <= κ_max = L g u_max`).
+
+use crate::sphere::{self, Vec3};
+
+/// Points of the arc-length resampling.
+pub const SAMPLES: usize = 4096;
+
+/// Half-width, in samples, of the finite-difference stencil of the curvature.
+const CURVATURE_STENCIL: i64 = 16;
+
+/// Why a path cannot be flown (the messages say what each field is).
+#[allow(missing_docs)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PathError {
+    #[error("a path needs at least {min} points, this one has {got}")]
+    TooFewPoints { min: usize, got: usize },
+    #[error("point {index} (theta = {theta}, phi = {phi}) is not finite or repeats its predecessor")]
+    BadPoint { index: usize, theta: f64, phi: f64 },
+    #[error("the path touches the ground (z <= 0) near s = {s:.4} rad: theta = {theta:.4}, phi = {phi:.4} rad")]
+    Ground { s: f64, theta: f64, phi: f64 },
+    #[error("the path reaches theta >= pi/2 (above the ground station) near s = {s:.4} rad: theta = {theta:.4}, phi = {phi:.4} rad")]
+    Zenith { s: f64, theta: f64, phi: f64 },
+    #[error("the path's geodesic curvature {kappa:.3} rad^-1 near s = {s:.4} rad (theta = {theta:.4}, phi = {phi:.4}) exceeds kappa_max = L g u_max = {kappa_max:.3} rad^-1")]
+    TooCurved { kappa: f64, kappa_max: f64, s: f64, theta: f64, phi: f64 },
+    #[error("path file: {0}")]
+    File(String),
+    #[error("figure-of-eight: {0}")]
+    Shape(String),
+}
+
+/// The built-in path: a lemniscate of Bernoulli in the tangent plane at its centre,
+/// stretched to the given width and height and mapped onto the sphere by the exponential
+/// map. Arc length 0 is the crossing, flown downwards; the kite climbs at the sides, as
+/// kites fly crosswind eights. (The Bernoulli lemniscate's peak curvature, `3/a` at the
+/// tips for half-width `a`, is lower than a Gerono lemniscate's of the same length.)
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FigureEight {
+    /// Centre θ [rad].
+    pub theta_c: f64,
+    /// Centre φ [rad].
+    pub phi_c: f64,
+    /// Geodesic width (along `e_φ`) [rad].
+    pub width: f64,
+    /// Geodesic height (along `e_θ`) [rad].
+    pub height: f64,
+}
+
+impl Default for FigureEight {
+    /// Centred at θ = 0.5 rad (29° elevation) in the middle of the wind window, 0.84 rad
+    /// wide and 0.3 rad high (the lemniscate's own proportions): 2.2 rad long like the
+    /// paper's `l_d ≈ 2.18`, with a peak geodesic curvature of about 7.2 rad⁻¹ against
+    /// the 9 rad⁻¹ of the default steering limit `L g u_max`.
+    fn default() -> Self {
+        FigureEight {
+            theta_c: 0.5,
+            phi_c: 0.0,
+            width: 0.84,
+            height: 0.3,
+        }
+    }
+}
+
+impl FigureEight {
+    /// The point at parameter `t` (one lap over `[0, 2π)`, the crossing at t = 0).
+    fn point(&self, t: f64) -> Vec3 {
+        let t = t + std::f64::consts::FRAC_PI_2;
+        let (st, ct) = t.sin_cos();
+        let scale = 1.0 / (1.0 + st * st);
+        // max |sin t cos t / (1 + sin² t)| is 1/(2√2), at sin² t = 1/3.
+        let across = 0.5 * self.width * ct * scale;
+        let up = std::f64::consts::SQRT_2 * self.height * st * ct * scale;
+        let v = sphere::e_phi(self.phi_c) * across + sphere::e_theta(self.theta_c, self.phi_c) * up;
+        sphere::exp_map(&sphere::position(self.theta_c, self.phi_c), &v)
+    }
+}
+
+/// A closed path resampled by arc length.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Path {
+    /// `points[i] = c̄_d(i ds)`, unit vectors, `i < SAMPLES`; the last joins the first.
+    points: Vec<Vec3>,
+    ds: f64,
+    length: f64,
+}
+
+impl Path {
+    /// The built-in figure-of-eight.
+    pub fn figure_eight(shape: &FigureEight) -> Result<Self, PathError> {
+        let ok = |x: f64| x.is_finite() && x > 0.0 && x < 1.5;
+        if !(ok(shape.width) && ok(shape.height)) {
+            return Err(PathError::Shape(format!(
+                "width {} and height {} must be in (0, 1.5) rad",
+                shape.width, shape.height
+            )));
+        }
+        let n = 8 * SAMPLES;
+        let dense: Vec<Vec3> = (0..n)
+            .map(|i| shape.point(std::f64::consts::TAU * i as f64 / n as f64))
+            .collect();
+        Self::from_dense(&dense)
+    }
+
+    /// A path through `(θ, φ)` points in flight order (closed: the last joins the first; a
+    /// last point equal to the first is dropped), joined by a periodic cubic spline.
+    pub fn through(points: &[(f64, f64)]) -> Result<Self, PathError> {
+        const MIN: usize = 20;
+        let mut vectors: Vec<Vec3> = Vec::with_capacity(points.len());
+        for (index, &(theta, phi)) in points.iter().enumerate() {
+            let p = sphere::position(theta, phi);
+            let repeats = vectors.last().is_some_and(|q: &Vec3| (p - q).norm() < 1e-12);
+            if !(theta.is_finite() && phi.is_finite()) || repeats {
+                return Err(PathError::BadPoint { index, theta, phi });
+            }
+            vectors.push(p);
+        }
+        if vectors.len() > 1 && (vectors[0] - vectors[vectors.len() - 1]).norm() < 1e-9 {
+            vectors.pop();
+        }
+        if vectors.len() < MIN {
+            return Err(PathError::TooFewPoints { min: MIN, got: vectors.len() });
+        }
+        let dense = periodic_spline(&vectors, 256);
+        Self::from_dense(&dense)
+    }
+
+    /// A path file: a header `theta,phi`, then one point per line in radians.
+    pub fn from_csv(text: &str) -> Result<Self, PathError> {
+        let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#'));
+        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').map(str::trim).collect();
+        if header != ["theta", "phi"] {
+            return Err(PathError::File(format!(
+                "the header must be \"theta,phi\", found \"{}\"",
+                header.join(",")
+            )));
+        }
+        let mut points = Vec::new();
+        for (i, line) in lines.enumerate() {
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            let parsed = match fields.as_slice() {
+                [t, p] => t.parse::<f64>().ok().zip(p.parse::<f64>().ok()),
+                _ => None,
+            };
+            let point = parsed.ok_or_else(|| {
+                PathError::File(format!("data line {}: \"{line}\" is not two numbers theta,phi", i + 1))
+            })?;
+            points.push(point);
+        }
+        Self::through(&points)
+    }
+
+    /// Resamples a dense closed polyline by geodesic arc length.
+    fn from_dense(dense: &[Vec3]) -> Result<Self, PathError> {
+        let n = dense.len();
+        let mut cumulative = Vec::with_capacity(n + 1);
+        cumulative.push(0.0);
+        for i in 0..n {
+            let step = sphere::distance(&dense[i], &dense[(i + 1) % n]);
+            cumulative.push(cumulative[i] + step);
+        }
+        let length = cumulative[n];
+        if !(length.is_finite() && length > 0.0) {
+            return Err(PathError::Shape("the path has no length".into()));
+        }
+        let ds = length / SAMPLES as f64;
+        let mut points = Vec::with_capacity(SAMPLES);
+        let mut segment = 0;
+        for j in 0..SAMPLES {
+            let s = j as f64 * ds;
+            while cumulative[segment + 1] < s {
+                segment += 1;
+            }
+            let span = cumulative[segment + 1] - cumulative[segment];
+            let f = if span > 0.0 { (s - cumulative[segment]) / span } else { 0.0 };
+            let p = dense[segment] * (1.0 - f) + dense[(segment + 1) % n] * f;
+            points.push(p.normalize());
+        }
+        Ok(Path { points, ds, length })
+    }
+
+    /// The path's length `l_d` [rad].
+    pub fn length(&self) -> f64 {
+        self.length
+    }
+
+    /// The arc-length spacing of the samples [rad].
+    pub fn spacing(&self) -> f64 {
+        self.ds
+    }
+
+    /// `s` folded into `[0, l_d)` (Eq. 4).
+    pub fn wrap(&self, s: f64) -> f64 {
+        s - (s / self.length).floor() * self.length
+    }
+
+    fn sample(&self, i: i64) -> &Vec3 {
+        &self.points[i.rem_euclid(SAMPLES as i64) as usize]
+    }
+
+    /// `c_d(s)` for any real `s` (Eq. 4).
+    pub fn point(&self, s: f64) -> Vec3 {
+        let x = self.wrap(s) / self.ds;
+        let i = x.floor();
+        let f = x - i;
+        let i = i as i64;
+        (self.sample(i) * (1.0 - f) + self.sample(i + 1) * f).normalize()
+    }
+
+    /// The unit tangent at `s`, in the direction of flight.
+    pub fn tangent(&self, s: f64) -> Vec3 {
+        let h = 0.5 * self.ds;
+        let d = self.point(s + h) - self.point(s - h);
+        let p = self.point(s);
+        (d - p * p.dot(&d)).normalize()
+    }
+
+    /// The signed geodesic curvature at sample `i`, `det(p, p', p'')` for the unit-speed
+    /// curve: positive where the path turns towards `p × T`, the turn that a positive input
+    /// (increasing γ) flies. The stencil spans ±[`CURVATURE_STENCIL`] samples so that the
+    /// resampling's interpolation error (of order 1e-9 rad) is not amplified by `1/ds²`.
+    fn curvature_at(&self, i: i64) -> f64 {
+        let k = CURVATURE_STENCIL;
+        let h = k as f64 * self.ds;
+        let (a, p, b) = (self.sample(i - k), self.sample(i), self.sample(i + k));
+        let d1 = (b - a) / (2.0 * h);
+        let d2 = (b - p * 2.0 + a) / (h * h);
+        p.dot(&d1.cross(&d2))
+    }
+
+    /// The largest |geodesic curvature| and the arc length where it occurs.
+    pub fn max_curvature(&self) -> (f64, f64) {
+        (0..SAMPLES as i64)
+            .map(|i| (self.curvature_at(i).abs(), i as f64 * self.ds))
+            .fold((0.0, 0.0), |best, x| if x.0 > best.0 { x } else { best })
+    }
+
+    /// The signed geodesic curvature at `s`.
+    pub fn curvature(&self, s: f64) -> f64 {
+        self.curvature_at((self.wrap(s) / self.ds).round() as i64)
+    }
+
+    /// Accepts the path if it stays above the ground and below θ = π/2, and within
+    /// `kappa_max` of geodesic curvature; otherwise says where it fails.
+    pub fn check(&self, kappa_max: f64) -> Result<(), PathError> {
+        for (i, p) in self.points.iter().enumerate() {
+            let (theta, phi) = sphere::angles(p);
+            let s = i as f64 * self.ds;
+            if p.z <= 0.0 {
+                return Err(PathError::Ground { s, theta, phi });
+            }
+            if theta >= std::f64::consts::FRAC_PI_2 {
+                return Err(PathError::Zenith { s, theta, phi });
+            }
+        }
+        let (kappa, s) = self.max_curvature();
+        if kappa > kappa_max {
+            let (theta, phi) = sphere::angles(&self.point(s));
+            return Err(PathError::TooCurved { kappa, kappa_max, s, theta, phi });
+        }
+        Ok(())
+    }
+
+    /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there
+    /// (resolution one sample, refined by a parabola through the neighbours).
+    pub fn closest_in(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {
+        let n = (((to - from) / self.ds).ceil() as usize).max(1);
+        let step = (to - from) / n as f64;
+        let distance = |s: f64| sphere::distance(&self.point(s), p);
+        let (mut best_s, mut best_d) = (from, distance(from));
+        for k in 1..=n {
+            let s = from + k as f64 * step;
+            let d = distance(s);
+            if d < best_d {
+                best_s = s;
+                best_d = d;
+            }
+        }
+        if best_s > from && best_s < to {
+            let (l, r) = (distance(best_s - step), distance(best_s + step));
+            let curvature = l - 2.0 * best_d + r;
+            if curvature > 0.0 {
+                let offset = (0.5 * (l - r) / curvature).clamp(-1.0, 1.0) * step;
+                let d = distance(best_s + offset);
+                if d < best_d {
+                    return (best_s + offset, d);
+                }
+            }
+        }
+        (best_s, best_d)
+    }
+
+    /// The geodesic distance from `p` to the path (the cross-track error) and the arc
+    /// length of the closest point in `[0, l_d)`.
+    pub fn distance_to(&self, p: &Vec3) -> (f64, f64) {
+        let (s, d) = self.closest_in(p, 0.0, self.length);
+        (d, self.wrap(s))
+    }
+}
+
+/// A periodic (C2) cubic spline through `points` with chord-length knots, sampled
+/// `per_segment` times per segment and put back on the unit sphere.
+fn periodic_spline(points: &[Vec3], per_segment: usize) -> Vec<Vec3> {
+    let n = points.len();
+    let h: Vec<f64> = (0..n).map(|i| (points[(i + 1) % n] - points[i]).norm()).collect();
+    // h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = 6 (Δ_i - Δ_{i-1}), cyclic.
+    let slope = |i: usize| (points[(i + 1) % n] - points[i]) / h[i];
+    let lower: Vec<f64> = (0..n).map(|i| h[(i + n - 1) % n]).collect();
+    let diagonal: Vec<f64> = (0..n).map(|i| 2.0 * (h[(i + n - 1) % n] + h[i])).collect();
+    let upper: Vec<f64> = h.clone();
+    let rhs: Vec<Vec3> = (0..n).map(|i| (slope(i) - slope((i + n - 1) % n)) * 6.0).collect();
+    let m = solve_cyclic(&lower, &diagonal, &upper, &rhs);
+    let mut dense = Vec::with_capacity(n * per_segment);
+    for i in 0..n {
+        let (p0, p1, m0, m1, hi) = (points[i], points[(i + 1) % n], m[i], m[(i + 1) % n], h[i]);
+        for k in 0..per_segment {
+            let t = hi * k as f64 / per_segment as f64;
+            let u = hi - t;
+            let s = m0 * (u * u * u / (6.0 * hi))
+                + m1 * (t * t * t / (6.0 * hi))
+                + (p0 / hi - m0 * (hi / 6.0)) * u
+                + (p1 / hi - m1 * (hi / 6.0)) * t;
+            dense.push(s.normalize());
+        }
+    }
+    dense
+}
+
+/// Solves the cyclic tridiagonal system `lower_i x_{i-1} + diagonal_i x_i + upper_i x_{i+1}
+/// = rhs_i` (indices mod n) by the Sherman-Morrison correction of the Thomas algorithm.
+fn solve_cyclic(lower: &[f64], diagonal: &[f64], upper: &[f64], rhs: &[Vec3]) -> Vec<Vec3> {
+    let n = diagonal.len();
+    let (alpha, beta) = (upper[n - 1], lower[0]); // bottom-left and top-right corners
+    let gamma = -diagonal[0];
+    let mut b = diagonal.to_vec();
+    b[0] -= gamma;
+    b[n - 1] -= alpha * beta / gamma;
+    let thomas = |d: &[Vec3]| -> Vec<Vec3> {
+        let mut c_prime = vec![0.0; n];
+        let mut d_prime = vec![Vec3::zeros(); n];
+        c_prime[0] = upper[0] / b[0];
+        d_prime[0] = d[0] / b[0];
+        for i in 1..n {
+            let denominator = b[i] - lower[i] * c_prime[i - 1];
+            c_prime[i] = upper[i] / denominator;
+            d_prime[i] = (d[i] - d_prime[i - 1] * lower[i]) / denominator;
+        }
+        let mut x = vec![Vec3::zeros(); n];
+        x[n - 1] = d_prime[n - 1];
+        for i in (0..n - 1).rev() {
+            x[i] = d_prime[i] - x[i + 1] * c_prime[i];
+        }
+        x
+    };
+    let x = thomas(rhs);
+    let mut u = vec![Vec3::zeros(); n];
+    u[0] = Vec3::repeat(gamma);
+    u[n - 1] = Vec3::repeat(alpha);
+    let z = thomas(&u);
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut v = Vec3::zeros();
+        for k in 0..3 {
+            let fact = (x[0][k] + beta * x[n - 1][k] / gamma) / (1.0 + z[0][k] + beta * z[n - 1][k] / gamma);
+            v[k] = x[i][k] - fact * z[i][k];
+        }
+        out.push(v);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    /// A small circle of geodesic radius r around `c`, as (θ, φ) points.
+    fn circle(c: (f64, f64), r: f64, n: usize) -> Vec<(f64, f64)> {
+        let centre = sphere::position(c.0, c.1);
+        let (e1, e2) = (sphere::e_theta(c.0, c.1), sphere::e_phi(c.1));
+        (0..n)
+            .map(|k| {
+                let a = TAU * k as f64 / n as f64;
+                sphere::angles(&sphere::exp_map(&centre, &(e1 * (r * a.cos()) + e2 * (r * a.sin()))))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_spline_circle_has_the_length_and_curvature_of_a_small_circle() {
+        // A circle of geodesic radius r on the unit sphere: length 2π sin r, geodesic
+        // curvature cot r.
+        let r = 0.25;
+        let path = Path::through(&circle((0.6, 0.1), r, 40)).unwrap();
+        assert!((path.length() - TAU * r.sin()).abs() < 1e-5, "{}", path.length());
+        let (kappa, _) = path.max_curvature();
+        assert!((kappa - 1.0 / r.tan()).abs() < 5e-3 * kappa, "{kappa} vs {}", 1.0 / r.tan());
+        // Points equally spaced in arc length, and Eq. 4 periodic.
+        let s = 0.37;
+        assert!((path.point(s) - path.point(s + 3.0 * path.length())).norm() < 1e-12);
+        let (a, b) = (path.point(0.2), path.point(0.2 + path.spacing() * 10.0));
+        assert!((sphere::distance(&a, &b) - path.spacing() * 10.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_default_figure_eight_is_about_as_long_as_the_papers_and_flyable() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        assert!((path.length() - 2.2).abs() < 0.05, "l_d = {}", path.length());
+        let (kappa, _) = path.max_curvature();
+        // 3/a for the half-width a = 0.42 of a planar lemniscate of Bernoulli.
+        assert!((kappa - 3.0 / 0.42).abs() < 0.1, "peak curvature {kappa}");
+        path.check(25.0 * 1.2 * 0.3).unwrap();
+        // The eight turns both ways.
+        let signs: Vec<f64> = (0..8).map(|k| path.curvature(path.length() * (k as f64 + 0.5) / 8.0)).collect();
+        assert!(signs.iter().any(|k| *k > 1.0) && signs.iter().any(|k| *k < -1.0), "{signs:?}");
+    }
+
+    #[test]
+    fn paths_that_cannot_be_flown_are_refused_with_where() {
+        let tight = Path::through(&circle((0.6, 0.0), 0.08, 30)).unwrap();
+        match tight.check(9.0) {
+            Err(PathError::TooCurved { kappa, .. }) => assert!(kappa > 12.0),
+            other => panic!("{other:?}"),
+        }
+        let low = Path::through(&circle((0.15, 0.0), 0.2, 30)).unwrap();
+        assert!(matches!(low.check(100.0), Err(PathError::Ground { .. })), "{:?}", low.check(100.0));
+        assert!(matches!(Path::through(&circle((0.6, 0.0), 0.1, 10)), Err(PathError::TooFewPoints { got: 10, .. })));
+    }
+
+    #[test]
+    fn csv_files_need_the_header_and_numbers() {
+        let mut text = String::from("theta,phi\n");
+        for (t, p) in circle((0.6, 0.0), 0.3, 24) {
+            text.push_str(&format!("{t},{p}\n"));
+        }
+        assert!(Path::from_csv(&text).is_ok());
+        assert!(matches!(Path::from_csv(&text.replace("theta,phi", "phi,theta")), Err(PathError::File(_))));
+        let bad = text.replacen("\n0.", "\nx0.", 1);
+        assert!(matches!(Path::from_csv(&bad), Err(PathError::File(e)) if e.contains("not two numbers")));
+    }
+
+    #[test]
+    fn the_closest_point_of_a_circle_is_found_to_within_a_fraction_of_a_sample() {
+        let r = 0.25;
+        let path = Path::through(&circle((0.6, 0.1), r, 48)).unwrap();
+        let centre = sphere::position(0.6, 0.1);
+        let outside = sphere::exp_map(&centre, &(sphere::e_theta(0.6, 0.1) * 0.4));
+        let (d, _) = path.distance_to(&outside);
+        assert!((d - 0.15).abs() < 1e-6, "{d}");
+    }
+}
