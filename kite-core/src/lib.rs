@@ -10,7 +10,9 @@
 #![deny(missing_docs)]
 
 pub mod delay;
+pub mod lms;
 pub mod path;
 pub mod model;
 pub mod plant;
 pub mod sphere;
+pub mod steering;

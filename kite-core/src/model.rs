@@ -49,12 +49,18 @@ pub fn airspeed(p: &KiteParams, theta: f64) -> f64 {
 
 /// Eq. 1a-1c with the (already delayed) input `u_delayed = u(t - τ)`.
 pub fn rates(p: &KiteParams, s: &KiteState, u_delayed: f64) -> KiteRates {
+    rates_with_turn(p, s, p.g * u_delayed)
+}
+
+/// Eq. 1a-1c with the steering term given as `g u(t - τ)` (so that a turn-rate model
+/// other than Eq. 1c, such as the adaptive filter of Eq. 6, can drive the same equations).
+pub fn rates_with_turn(p: &KiteParams, s: &KiteState, g_u: f64) -> KiteRates {
     let (sin_theta, cos_theta) = s.theta.sin_cos();
     let (sin_psi, cos_psi) = s.psi.sin_cos();
     let w_bar = p.w * p.e * cos_theta; // Eq. 2
     let theta_dot = w_bar / p.l * (cos_psi - sin_theta / (cos_theta * p.e));
     let phi_dot = -w_bar / (p.l * sin_theta) * sin_psi;
-    let psi_dot = w_bar * p.g * u_delayed + phi_dot * cos_theta;
+    let psi_dot = w_bar * g_u + phi_dot * cos_theta;
     KiteRates {
         theta_dot,
         phi_dot,
@@ -123,21 +129,33 @@ pub fn domain_exit(s: &KiteState) -> Option<DomainExit> {
 
 /// One classical fourth-order Runge-Kutta step of Eq. 1 with the input held at `u_delayed`.
 pub fn rk4_step(p: &KiteParams, s: &KiteState, u_delayed: f64, dt: f64) -> KiteState {
+    rk4_step_with_turn(p, s, p.g * u_delayed, dt)
+}
+
+/// [`rk4_step`] with the steering term `g u` given (see [`rates_with_turn`]).
+pub fn rk4_step_with_turn(p: &KiteParams, s: &KiteState, g_u: f64, dt: f64) -> KiteState {
     let add = |s: &KiteState, k: &KiteRates, f: f64| KiteState {
         theta: s.theta + f * k.theta_dot,
         phi: s.phi + f * k.phi_dot,
         psi: s.psi + f * k.psi_dot,
     };
-    let k1 = rates(p, s, u_delayed);
-    let k2 = rates(p, &add(s, &k1, dt / 2.0), u_delayed);
-    let k3 = rates(p, &add(s, &k2, dt / 2.0), u_delayed);
-    let k4 = rates(p, &add(s, &k3, dt), u_delayed);
+    let k1 = rates_with_turn(p, s, g_u);
+    let k2 = rates_with_turn(p, &add(s, &k1, dt / 2.0), g_u);
+    let k3 = rates_with_turn(p, &add(s, &k2, dt / 2.0), g_u);
+    let k4 = rates_with_turn(p, &add(s, &k3, dt), g_u);
+    let mean = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
     KiteState {
-        theta: s.theta
-            + dt / 6.0 * (k1.theta_dot + 2.0 * k2.theta_dot + 2.0 * k3.theta_dot + k4.theta_dot),
-        phi: s.phi + dt / 6.0 * (k1.phi_dot + 2.0 * k2.phi_dot + 2.0 * k3.phi_dot + k4.phi_dot),
-        psi: s.psi + dt / 6.0 * (k1.psi_dot + 2.0 * k2.psi_dot + 2.0 * k3.psi_dot + k4.psi_dot),
+        theta: s.theta + dt * mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+        phi: s.phi + dt * mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+        psi: s.psi + dt * mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
     }
+}
+
+/// The heading ψ that gives velocity angle γ at θ (Eq. 3 inverted): the root of
+/// `sin(ψ - γ) = -(tan θ / E) sin γ` next to γ.
+pub fn heading_for(p: &KiteParams, theta: f64, gamma: f64) -> f64 {
+    let offset = (-theta.tan() / p.e * gamma.sin()).clamp(-1.0, 1.0).asin();
+    wrap_angle(gamma + offset)
 }
 
 /// An angle wrapped to (-π, π].
@@ -267,6 +285,15 @@ mod tests {
         let e2 = (run(64).psi - reference.psi).abs();
         let ratio = e1 / e2;
         assert!((12.0..20.0).contains(&ratio), "error ratio {ratio}");
+    }
+
+    #[test]
+    fn heading_for_inverts_eq3() {
+        for gamma in [-2.5, -1.0, 0.0, 0.4, 1.5, 3.0] {
+            let psi = heading_for(&P, 0.6, gamma);
+            let s = KiteState { theta: 0.6, phi: 0.0, psi };
+            assert!((velocity_angle(&P, &s) - gamma).abs() < 1e-12, "gamma {gamma}");
+        }
     }
 
     #[test]
