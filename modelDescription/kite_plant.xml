@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_plant"
-  guid="{ca4719ee-307a-cba8-5ad9-fd347bc697f0}"
+  guid="{73a71600-86a0-10b9-85ef-1056c4b586e6}"
   description="Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -103,7 +103,7 @@
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 14 -->
-    <ScalarVariable name="psi_dot" valueReference="13" description="Turn rate, Eq. 1c with the delayed input that acts from this communication point on" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="psi_dot" valueReference="13" description="Turn rate, Eq. 1c with the delayed input that acts from this communication point on (for tau = 0: the input of the step just finished; outputs change only in fmi2DoStep)" causality="output" variability="continuous" initial="calculated">
       <Real unit="rad/s"/>
     </ScalarVariable>
     <!-- index 15 -->
@@ -131,7 +131,7 @@
       <Boolean/>
     </ScalarVariable>
     <!-- index 21 -->
-    <ScalarVariable name="u_delayed" valueReference="20" description="The delayed input u(t - tau) that acts from this communication point on" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="u_delayed" valueReference="20" description="The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)" causality="output" variability="continuous" initial="calculated">
       <Real/>
     </ScalarVariable>
   </ModelVariables>

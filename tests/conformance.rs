@@ -672,3 +672,59 @@ isolated! {
         assert_eq!(fly(&mut inst, &fmu, 0.0, 50), fresh);
     }
 }
+
+isolated! {
+    /// Freed, foreign or made-up component and state pointers are refused, not read.
+    fn stale_and_foreign_pointers_are_refused() {
+        let fmu = load();
+        let guid = std::ffi::CString::new(fmu.model_description.guid.clone()).unwrap();
+        let functions = fmi2CallbackFunctions {
+            logger: None,
+            allocateMemory: None,
+            freeMemory: None,
+            stepFinished: None,
+            componentEnvironment: null_mut(),
+        };
+        let api = &fmu.api;
+        unsafe {
+            let c = (api.fmi2Instantiate)(c"p".as_ptr(), fmi2CoSimulation, guid.as_ptr(), null(), &functions, fmi2False, fmi2False);
+            assert!(!c.is_null());
+            let mut state: fmi2FMUstate = null_mut();
+            assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
+            (api.fmi2FreeInstance)(c);
+            assert_eq!((api.fmi2Reset)(c), fmi2Error, "a freed instance");
+            (api.fmi2FreeInstance)(c); // twice: ignored
+            let other = (api.fmi2Instantiate)(c"q".as_ptr(), fmi2CoSimulation, guid.as_ptr(), null(), &functions, fmi2False, fmi2False);
+            assert_eq!((api.fmi2SetFMUstate)(other, state), fmi2Error, "a state freed with its instance");
+            (api.fmi2Reset)(other);
+            let mut made_up = [0u64; 64];
+            let fake = made_up.as_mut_ptr() as fmi2Component;
+            assert_eq!((api.fmi2DoStep)(fake, 0.0, 0.03, fmi2True), fmi2Error, "a made-up pointer");
+            assert_eq!((api.fmi2SetFMUstate)(other, fake), fmi2Error);
+            (api.fmi2FreeInstance)(other);
+        }
+    }
+}
+
+isolated! {
+    /// fmi2DeSerializeFMUstate reuses a state handle it is given, as fmi2GetFMUstate does.
+    fn deserialize_into_an_existing_state_reuses_it() {
+        let fmu = load();
+        let mut a = initialized(&fmu);
+        fly(&mut a, &fmu, 0.0, 30);
+        let bytes = serialize(&a);
+        let expected = fly(&mut a, &fmu, 0.9, 20);
+        let mut b = instance(&fmu);
+        let (api, c) = b.raw();
+        let mut state: fmi2FMUstate = null_mut();
+        unsafe {
+            assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
+            let before = state;
+            assert_eq!((api.fmi2DeSerializeFMUstate)(c, bytes.as_ptr() as *const fmi2Byte, bytes.len(), &mut state), fmi2OK);
+            assert_eq!(state, before, "the handle is reused");
+            assert_eq!((api.fmi2SetFMUstate)(c, state), fmi2OK);
+            assert_eq!((api.fmi2FreeFMUstate)(c, &mut state), fmi2OK);
+        }
+        assert_eq!(fly(&mut b, &fmu, 0.9, 20), expected);
+    }
+}

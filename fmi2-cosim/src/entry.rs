@@ -13,7 +13,7 @@
 #![allow(clippy::missing_safety_doc)] // one contract for all, stated above
 
 use crate::ffi::*;
-use crate::instance::{allowed, c_str_arg, Instance, MachineState, StateMask};
+use crate::instance::{allowed, c_str_arg, Instance, MachineState, Snapshot, StateMask};
 use crate::model::Model;
 use crate::values::Value;
 use crate::variables::{validate_table, Kind};
@@ -66,26 +66,47 @@ unsafe fn guard<M: Model>(
             }
             Err(payload) => {
                 let text = panic_text(payload.as_ref());
+                // A payload whose Drop panics would unwind out of here: never drop it.
+                std::mem::forget(payload);
                 instance.fail(function, &format!("internal error (panic): {text}"));
                 fmi2Error
             }
         }
     }));
-    outcome.unwrap_or(fmi2Fatal)
+    outcome.unwrap_or_else(|payload| {
+        std::mem::forget(payload);
+        fmi2Fatal
+    })
 }
 
 fn instance_state_bit<M: Model>(instance: &Instance<M>) -> StateMask {
     instance.core.state as StateMask
 }
 
-/// A slice from a C array, or an error naming the argument when it is NULL.
+/// Checks what `slice::from_raw_parts` requires of a C array that the master passed.
+fn check_array<T>(ptr: *const T, n: usize, what: &str) -> Result<(), String> {
+    if ptr.is_null() {
+        return Err(format!("argument {what} is NULL with {n} elements"));
+    }
+    if !ptr.is_aligned() {
+        return Err(format!("argument {what} is not aligned for its type"));
+    }
+    if n.checked_mul(std::mem::size_of::<T>())
+        .is_none_or(|bytes| bytes > isize::MAX as usize)
+    {
+        return Err(format!(
+            "argument {what}: {n} elements is more than memory holds"
+        ));
+    }
+    Ok(())
+}
+
+/// A slice from a C array, or an error naming the argument when it is NULL or misaligned.
 unsafe fn array<'a, T>(ptr: *const T, n: usize, what: &str) -> Result<&'a [T], String> {
     if n == 0 {
         return Ok(&[]);
     }
-    if ptr.is_null() {
-        return Err(format!("argument {what} is NULL with {n} elements"));
-    }
+    check_array(ptr, n, what)?;
     Ok(slice::from_raw_parts(ptr, n))
 }
 
@@ -93,9 +114,7 @@ unsafe fn array_mut<'a, T>(ptr: *mut T, n: usize, what: &str) -> Result<&'a mut 
     if n == 0 {
         return Ok(&mut []);
     }
-    if ptr.is_null() {
-        return Err(format!("argument {what} is NULL with {n} elements"));
-    }
+    check_array(ptr, n, what)?;
     Ok(slice::from_raw_parts_mut(ptr, n))
 }
 
@@ -150,7 +169,9 @@ pub unsafe fn instantiate<M: Model>(
         match check() {
             Ok(()) => {
                 instance.log(Status::Ok, "fmi2Instantiate: instance created");
-                Box::into_raw(Box::new(instance)) as fmi2Component
+                let c = Box::into_raw(Box::new(instance)) as fmi2Component;
+                crate::registry::add_instance(c as usize);
+                c
             }
             Err(message) => {
                 instance.log(Status::Error, &format!("fmi2Instantiate: {message}"));
@@ -158,16 +179,25 @@ pub unsafe fn instantiate<M: Model>(
             }
         }
     }));
-    outcome.unwrap_or(std::ptr::null_mut())
+    outcome.unwrap_or_else(|payload| {
+        std::mem::forget(payload);
+        std::ptr::null_mut()
+    })
 }
 
+/// `fmi2FreeInstance`: frees the instance and every FMU state it made that was not freed.
 pub unsafe fn free_instance<M: Model>(c: fmi2Component) {
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        if let Some(instance) = unsafe { Instance::<M>::from_component(c) } {
-            instance.retire();
+    let outcome = catch_unwind(AssertUnwindSafe(|| {
+        if unsafe { Instance::<M>::from_component(c) }.is_some() {
+            for state in crate::registry::remove_instance(c as usize) {
+                drop(unsafe { Box::from_raw(state as *mut Snapshot<M>) });
+            }
             drop(unsafe { Box::from_raw(c as *mut Instance<M>) });
         }
     }));
+    if let Err(payload) = outcome {
+        std::mem::forget(payload);
+    }
 }
 
 pub unsafe fn set_debug_logging<M: Model>(
@@ -416,6 +446,7 @@ pub unsafe fn get_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstate
         let snapshot = inst.snapshot();
         if slot.is_null() {
             *slot = Box::into_raw(Box::new(snapshot)) as fmi2FMUstate;
+            crate::registry::add_state(*slot as usize, inst as *mut Instance<M> as usize);
         } else {
             let existing = unsafe { Instance::<M>::snapshot_of(*slot) }
                 .ok_or("*FMUstate is not a state of this FMU")?;
@@ -444,10 +475,10 @@ pub unsafe fn free_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstat
         if slot.is_null() {
             return Ok(Status::Ok);
         }
-        let snapshot = unsafe { Instance::<M>::snapshot_of(*slot) }
-            .ok_or("*FMUstate is not a state of this FMU")?;
-        snapshot.retire();
-        drop(unsafe { Box::from_raw(*slot as *mut crate::instance::Snapshot<M>) });
+        unsafe { Instance::<M>::snapshot_of(*slot) }
+            .ok_or("*FMUstate is not a live state of this FMU")?;
+        crate::registry::remove_state(*slot as usize);
+        drop(unsafe { Box::from_raw(*slot as *mut Snapshot<M>) });
         *slot = std::ptr::null_mut();
         Ok(Status::Ok)
     })
@@ -520,9 +551,15 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
             if bytes.is_null() {
                 return Err("argument serializedState is NULL".into());
             }
-            let raw = unsafe { slice::from_raw_parts(bytes as *const u8, size) };
+            let raw = unsafe { array(bytes as *const u8, size, "serializedState") }?;
             let snapshot = inst.deserialize(raw)?;
-            *slot = Box::into_raw(Box::new(snapshot)) as fmi2FMUstate;
+            // A non-NULL *FMUstate of ours is reused, as fmi2GetFMUstate does.
+            if let Some(existing) = unsafe { Instance::<M>::snapshot_of(*slot) } {
+                *existing = snapshot;
+            } else {
+                *slot = Box::into_raw(Box::new(snapshot)) as fmi2FMUstate;
+                crate::registry::add_state(*slot as usize, inst as *mut Instance<M> as usize);
+            }
             Ok(Status::Ok)
         },
     )

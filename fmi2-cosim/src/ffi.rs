@@ -61,6 +61,7 @@ pub type fmi2CallbackLoggerFixed =
 /// Sound on the System V x86-64 ABI (linux64, the platform of this workspace), where a
 /// variadic call passes the fixed arguments exactly as a plain call does; the callee sees
 /// the finished message, since the FMUs here pass no variadic arguments (`%` is escaped).
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
 pub fn logger_without_varargs(logger: fmi2CallbackLoggerFixed) -> fmi2CallbackLogger {
     // SAFETY: both are function pointers of the same size; see above for the ABI.
     Some(unsafe {

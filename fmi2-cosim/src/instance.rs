@@ -5,7 +5,7 @@ use crate::codec::{fnv1a64, CodecError, StateReader, StateWriter, FNV_OFFSET};
 use crate::ffi::*;
 use crate::model::{Model, StepOutcome};
 use crate::values::{Value, Values};
-use crate::variables::{Kind, VarDecl};
+use crate::variables::{Causality, Kind, VarDecl};
 use crate::xml::LOG_CATEGORIES;
 use std::ffi::{c_char, CStr, CString};
 
@@ -77,8 +77,7 @@ pub fn time_tolerance(t: f64) -> f64 {
     1e-9 * t.abs().max(1.0)
 }
 
-/// A tag distinct for each model, checked on every call so that a pointer of another FMU
-/// (or a freed one) is refused rather than misread.
+/// A tag distinct for each model, checked after the registry on every call.
 const fn instance_tag(model_identifier: &str) -> u64 {
     let bytes = model_identifier.as_bytes();
     let mut hash = FNV_OFFSET ^ 0x4b49_5445_464d_5549; // "KITEFMUI"
@@ -92,7 +91,6 @@ const fn instance_tag(model_identifier: &str) -> u64 {
 }
 
 const SNAPSHOT_SALT: u64 = 0x5354_4154_4553_4e41; // "STATESNA"
-const FREED_TAG: u64 = 0xdead_dead_dead_dead;
 
 /// The part of an instance that the FMU state holds besides values and model.
 #[derive(Clone, Debug, PartialEq)]
@@ -187,18 +185,17 @@ impl<M: Model> Instance<M> {
     /// The instance behind a component pointer, if it is a live instance of this model.
     ///
     /// # Safety
-    /// `c` is null or was returned by this model's `fmi2Instantiate`.
+    /// No other reference to the instance is alive.
     pub(crate) unsafe fn from_component<'a>(c: fmi2Component) -> Option<&'a mut Self> {
+        if !crate::registry::is_instance(c as usize) {
+            return None;
+        }
         let instance = (c as *mut Self).as_mut()?;
         (instance.tag == instance_tag(M::INFO.model_identifier)).then_some(instance)
     }
 
-    /// Marks the instance dead before it is dropped, so a dangling pointer is refused.
-    pub(crate) fn retire(&mut self) {
-        self.tag = FREED_TAG;
-    }
-
-    /// Logs through the master's callback, if the message's category is enabled.
+    /// Logs through the master's callback, if the message's category is enabled. The
+    /// logger must not call back into this FMU (FMI 2.0 does not allow it either).
     pub fn log(&self, status: Status, message: &str) {
         let category = match status {
             Status::Ok | Status::Pending => 0,
@@ -328,11 +325,21 @@ impl<M: Model> Instance<M> {
             decl.settable(before_end)?;
             check_range(decl, value)?;
         }
+        let tunable_changed = !before_end
+            && vrs.iter().any(|&vr| {
+                M::INFO.variables[vr as usize].causality == crate::variables::Causality::Parameter
+            });
         for (&vr, value) in vrs.iter().zip(values) {
             self.values.put(vr, value);
         }
         if before_end {
             self.core.model_stale = true;
+        } else if tunable_changed {
+            if let Some(model) = self.model.as_mut() {
+                model
+                    .update_parameters(&self.values)
+                    .map_err(|e| e.to_string())?;
+            }
         }
         Ok(())
     }
@@ -412,6 +419,7 @@ impl<M: Model> Instance<M> {
             w.put_u8(*b);
         }
         w.put_u32(SERIAL_FORMAT);
+        w.put_u32(M::STATE_VERSION);
         w.put_str(M::INFO.model_identifier);
         w.put_str(&self.guid);
         let core = &snapshot.core;
@@ -456,6 +464,13 @@ impl<M: Model> Instance<M> {
                 "format {format}, this FMU reads {SERIAL_FORMAT}"
             )));
         }
+        let version = r.get_u32().map_err(codec)?;
+        if version != M::STATE_VERSION {
+            return Err(format!(
+                "serialized state of layout version {version}, this build of {id} reads {}",
+                M::STATE_VERSION
+            ));
+        }
         let other_id = r.get_str().map_err(codec)?;
         if other_id != id {
             return Err(format!(
@@ -485,6 +500,13 @@ impl<M: Model> Instance<M> {
             model_stale: r.get_bool().map_err(codec)?,
         };
         let values = Values::load(&mut r, M::INFO.variables).map_err(codec)?;
+        for decl in M::INFO.variables {
+            if matches!(decl.causality, Causality::Parameter | Causality::Input) {
+                if let Some(value) = values.get(decl.vr) {
+                    check_range(decl, value).map_err(|e| not_ours(format!("variable {e}")))?;
+                }
+            }
+        }
         let model = if r.get_bool().map_err(codec)? {
             Some(M::load_state(&mut r).map_err(codec)?)
         } else {
@@ -499,20 +521,16 @@ impl<M: Model> Instance<M> {
         })
     }
 
-    /// The snapshot behind an `fmi2FMUstate`, if it is one of this model's.
+    /// The snapshot behind an `fmi2FMUstate`, if it is a live one of this model's.
     ///
     /// # Safety
-    /// `state` is null or was returned by this model's `fmi2GetFMUstate` or
-    /// `fmi2DeSerializeFMUstate` and not freed.
+    /// No other reference to the snapshot is alive.
     pub(crate) unsafe fn snapshot_of<'a>(state: fmi2FMUstate) -> Option<&'a mut Snapshot<M>> {
+        if !crate::registry::is_state(state as usize) {
+            return None;
+        }
         let snapshot = (state as *mut Snapshot<M>).as_mut()?;
         (snapshot.tag == instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT).then_some(snapshot)
-    }
-}
-
-impl<M: Model> Snapshot<M> {
-    pub(crate) fn retire(&mut self) {
-        self.tag = FREED_TAG;
     }
 }
 

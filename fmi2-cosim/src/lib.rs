@@ -10,12 +10,17 @@
 //! returns `Result`. No panic crosses `extern "C"`: workspace profiles keep
 //! `panic = "unwind"` so that `catch_unwind` works.
 
+// catch_unwind, which keeps panics from crossing `extern "C"`, does nothing under abort.
+#[cfg(panic = "abort")]
+compile_error!("FMUs must be built with panic = \"unwind\": see the workspace Cargo.toml");
+
 pub mod codec;
 pub mod entry;
 mod export;
 pub mod ffi;
 pub mod instance;
 pub mod model;
+mod registry;
 pub mod values;
 pub mod variables;
 pub mod xml;

@@ -59,6 +59,10 @@ impl ModelError {
 pub trait Model: Clone + Sized + 'static {
     const INFO: ModelInfo;
 
+    /// The layout version of [`Model::save_state`]: bump it when the layout changes, so
+    /// that states serialized by an older build are refused rather than misread.
+    const STATE_VERSION: u32 = 1;
+
     /// Builds the model from the parameters and inputs in `values` at `start_time` and writes
     /// the initial outputs. Called whenever outputs are read during initialization mode after
     /// a value changed, and once more when initialization ends.
@@ -72,6 +76,14 @@ pub trait Model: Clone + Sized + 'static {
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError>;
+
+    /// Called when the master sets a tunable parameter after initialization; the new value
+    /// is already in `values`. A model that declares tunable parameters must take it here.
+    fn update_parameters(&mut self, _values: &Values) -> Result<(), ModelError> {
+        Err(ModelError::new(
+            "this model does not take new parameter values after initialization",
+        ))
+    }
 
     /// Called by `fmi2Terminate` (hardware releases its device here).
     fn terminate(&mut self, _values: &mut Values) -> Result<(), ModelError> {

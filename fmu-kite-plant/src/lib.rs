@@ -39,7 +39,7 @@ fmi2_cosim::variables! {
     pub PSI: RealVar = VarDecl::real(12, "psi").output().unit("rad")
         .describe("Heading psi, wrapped to (-pi, pi]");
     pub PSI_DOT: RealVar = VarDecl::real(13, "psi_dot").output().unit("rad/s")
-        .describe("Turn rate, Eq. 1c with the delayed input that acts from this communication point on");
+        .describe("Turn rate, Eq. 1c with the delayed input that acts from this communication point on (for tau = 0: the input of the step just finished; outputs change only in fmi2DoStep)");
     pub GAMMA: RealVar = VarDecl::real(14, "gamma").output().unit("rad")
         .describe("Velocity angle, Eq. 3 as atan2(sin psi, cos psi - tan theta / E): from +theta towards -phi");
     pub X: RealVar = VarDecl::real(15, "x").output().unit("m")
@@ -53,7 +53,7 @@ fmi2_cosim::variables! {
     pub CRASHED: BooleanVar = VarDecl::boolean(19, "crashed").output()
         .describe("True once the kite touched the ground (z <= 0) or left the model's domain");
     pub U_DELAYED: RealVar = VarDecl::real(20, "u_delayed").output()
-        .describe("The delayed input u(t - tau) that acts from this communication point on");
+        .describe("The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -209,6 +209,7 @@ impl Model for KitePlant {
     }
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
+        let invalid = |what: &str| CodecError::Invalid(what.to_string());
         let params = KiteParams {
             l: r.get_finite()?,
             e: r.get_finite()?,
@@ -216,22 +217,28 @@ impl Model for KitePlant {
             w: r.get_finite()?,
         };
         let substeps = r.get_u32()?;
-        if substeps == 0 {
-            return Err(CodecError::Invalid("zero sub-steps".into()));
+        if !(1..=10_000).contains(&substeps) {
+            return Err(invalid("sub-steps outside [1, 10000]"));
         }
         let state = KiteState {
-            theta: r.get_f64()?,
-            phi: r.get_f64()?,
-            psi: r.get_f64()?,
+            theta: r.get_finite()?,
+            phi: r.get_finite()?,
+            psi: r.get_finite()?,
         };
-        let time = r.get_f64()?;
+        let time = r.get_finite()?;
         let tau = r.get_finite()?;
-        let initial = r.get_f64()?;
-        let held = r.get_f64_vec()?;
-        if held.len() % 2 != 0 {
-            return Err(CodecError::Invalid("odd input history".into()));
+        if !(0.0..=5.0).contains(&tau) {
+            return Err(invalid("delay outside [0, 5] s"));
         }
-        let held = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+        let initial = r.get_finite()?;
+        let held = r.get_f64_vec()?;
+        if held.len() % 2 != 0 || held.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("input history not pairs of finite numbers"));
+        }
+        let held: Vec<(f64, f64)> = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+        if held.windows(2).any(|w| w[1].0 <= w[0].0) {
+            return Err(invalid("input history out of time order"));
+        }
         let crashed = r.get_bool()?;
         Ok(KitePlant {
             plant: Plant {

@@ -11,8 +11,8 @@
 
 pub mod delay;
 pub mod lms;
-pub mod path;
 pub mod model;
+pub mod path;
 pub mod plant;
 pub mod sphere;
 pub mod steering;

@@ -132,7 +132,9 @@ mod tests {
             let regressor = history.regressor(2, 5);
             let target: f64 = truth.iter().zip(&regressor).map(|(h, u)| h * u).sum();
             last_error = lms.update(&regressor, target);
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             history.push(0.3 * (((seed >> 33) as f64 / (1u64 << 31) as f64) - 1.0));
         }
         for (h, t) in lms.weights.iter().zip(truth) {

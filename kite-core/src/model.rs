@@ -291,8 +291,15 @@ mod tests {
     fn heading_for_inverts_eq3() {
         for gamma in [-2.5, -1.0, 0.0, 0.4, 1.5, 3.0] {
             let psi = heading_for(&P, 0.6, gamma);
-            let s = KiteState { theta: 0.6, phi: 0.0, psi };
-            assert!((velocity_angle(&P, &s) - gamma).abs() < 1e-12, "gamma {gamma}");
+            let s = KiteState {
+                theta: 0.6,
+                phi: 0.0,
+                psi,
+            };
+            assert!(
+                (velocity_angle(&P, &s) - gamma).abs() < 1e-12,
+                "gamma {gamma}"
+            );
         }
     }
 

@@ -22,14 +22,22 @@ const CURVATURE_STENCIL: i64 = 16;
 pub enum PathError {
     #[error("a path needs at least {min} points, this one has {got}")]
     TooFewPoints { min: usize, got: usize },
-    #[error("point {index} (theta = {theta}, phi = {phi}) is not finite or repeats its predecessor")]
+    #[error(
+        "point {index} (theta = {theta}, phi = {phi}) is not finite or repeats its predecessor"
+    )]
     BadPoint { index: usize, theta: f64, phi: f64 },
     #[error("the path touches the ground (z <= 0) near s = {s:.4} rad: theta = {theta:.4}, phi = {phi:.4} rad")]
     Ground { s: f64, theta: f64, phi: f64 },
     #[error("the path reaches theta >= pi/2 (above the ground station) near s = {s:.4} rad: theta = {theta:.4}, phi = {phi:.4} rad")]
     Zenith { s: f64, theta: f64, phi: f64 },
     #[error("the path's geodesic curvature {kappa:.3} rad^-1 near s = {s:.4} rad (theta = {theta:.4}, phi = {phi:.4}) exceeds kappa_max = L g u_max = {kappa_max:.3} rad^-1")]
-    TooCurved { kappa: f64, kappa_max: f64, s: f64, theta: f64, phi: f64 },
+    TooCurved {
+        kappa: f64,
+        kappa_max: f64,
+        s: f64,
+        theta: f64,
+        phi: f64,
+    },
     #[error("path file: {0}")]
     File(String),
     #[error("figure-of-eight: {0}")]
@@ -115,7 +123,9 @@ impl Path {
         let mut vectors: Vec<Vec3> = Vec::with_capacity(points.len());
         for (index, &(theta, phi)) in points.iter().enumerate() {
             let p = sphere::position(theta, phi);
-            let repeats = vectors.last().is_some_and(|q: &Vec3| (p - q).norm() < 1e-12);
+            let repeats = vectors
+                .last()
+                .is_some_and(|q: &Vec3| (p - q).norm() < 1e-12);
             if !(theta.is_finite() && phi.is_finite()) || repeats {
                 return Err(PathError::BadPoint { index, theta, phi });
             }
@@ -125,7 +135,10 @@ impl Path {
             vectors.pop();
         }
         if vectors.len() < MIN {
-            return Err(PathError::TooFewPoints { min: MIN, got: vectors.len() });
+            return Err(PathError::TooFewPoints {
+                min: MIN,
+                got: vectors.len(),
+            });
         }
         let dense = periodic_spline(&vectors, 256);
         Self::from_dense(&dense)
@@ -133,8 +146,16 @@ impl Path {
 
     /// A path file: a header `theta,phi`, then one point per line in radians.
     pub fn from_csv(text: &str) -> Result<Self, PathError> {
-        let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#'));
-        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').map(str::trim).collect();
+        let mut lines = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with('#'));
+        let header: Vec<&str> = lines
+            .next()
+            .unwrap_or_default()
+            .split(',')
+            .map(str::trim)
+            .collect();
         if header != ["theta", "phi"] {
             return Err(PathError::File(format!(
                 "the header must be \"theta,phi\", found \"{}\"",
@@ -149,7 +170,10 @@ impl Path {
                 _ => None,
             };
             let point = parsed.ok_or_else(|| {
-                PathError::File(format!("data line {}: \"{line}\" is not two numbers theta,phi", i + 1))
+                PathError::File(format!(
+                    "data line {}: \"{line}\" is not two numbers theta,phi",
+                    i + 1
+                ))
             })?;
             points.push(point);
         }
@@ -178,7 +202,11 @@ impl Path {
                 segment += 1;
             }
             let span = cumulative[segment + 1] - cumulative[segment];
-            let f = if span > 0.0 { (s - cumulative[segment]) / span } else { 0.0 };
+            let f = if span > 0.0 {
+                (s - cumulative[segment]) / span
+            } else {
+                0.0
+            };
             let p = dense[segment] * (1.0 - f) + dense[(segment + 1) % n] * f;
             points.push(p.normalize());
         }
@@ -262,7 +290,13 @@ impl Path {
         let (kappa, s) = self.max_curvature();
         if kappa > kappa_max {
             let (theta, phi) = sphere::angles(&self.point(s));
-            return Err(PathError::TooCurved { kappa, kappa_max, s, theta, phi });
+            return Err(PathError::TooCurved {
+                kappa,
+                kappa_max,
+                s,
+                theta,
+                phi,
+            });
         }
         Ok(())
     }
@@ -308,13 +342,17 @@ impl Path {
 /// `per_segment` times per segment and put back on the unit sphere.
 fn periodic_spline(points: &[Vec3], per_segment: usize) -> Vec<Vec3> {
     let n = points.len();
-    let h: Vec<f64> = (0..n).map(|i| (points[(i + 1) % n] - points[i]).norm()).collect();
+    let h: Vec<f64> = (0..n)
+        .map(|i| (points[(i + 1) % n] - points[i]).norm())
+        .collect();
     // h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = 6 (Δ_i - Δ_{i-1}), cyclic.
     let slope = |i: usize| (points[(i + 1) % n] - points[i]) / h[i];
     let lower: Vec<f64> = (0..n).map(|i| h[(i + n - 1) % n]).collect();
     let diagonal: Vec<f64> = (0..n).map(|i| 2.0 * (h[(i + n - 1) % n] + h[i])).collect();
     let upper: Vec<f64> = h.clone();
-    let rhs: Vec<Vec3> = (0..n).map(|i| (slope(i) - slope((i + n - 1) % n)) * 6.0).collect();
+    let rhs: Vec<Vec3> = (0..n)
+        .map(|i| (slope(i) - slope((i + n - 1) % n)) * 6.0)
+        .collect();
     let m = solve_cyclic(&lower, &diagonal, &upper, &rhs);
     let mut dense = Vec::with_capacity(n * per_segment);
     for i in 0..n {
@@ -367,7 +405,8 @@ fn solve_cyclic(lower: &[f64], diagonal: &[f64], upper: &[f64], rhs: &[Vec3]) ->
     for i in 0..n {
         let mut v = Vec3::zeros();
         for k in 0..3 {
-            let fact = (x[0][k] + beta * x[n - 1][k] / gamma) / (1.0 + z[0][k] + beta * z[n - 1][k] / gamma);
+            let fact = (x[0][k] + beta * x[n - 1][k] / gamma)
+                / (1.0 + z[0][k] + beta * z[n - 1][k] / gamma);
             v[k] = x[i][k] - fact * z[i][k];
         }
         out.push(v);
@@ -387,7 +426,10 @@ mod tests {
         (0..n)
             .map(|k| {
                 let a = TAU * k as f64 / n as f64;
-                sphere::angles(&sphere::exp_map(&centre, &(e1 * (r * a.cos()) + e2 * (r * a.sin()))))
+                sphere::angles(&sphere::exp_map(
+                    &centre,
+                    &(e1 * (r * a.cos()) + e2 * (r * a.sin())),
+                ))
             })
             .collect()
     }
@@ -398,9 +440,17 @@ mod tests {
         // curvature cot r.
         let r = 0.25;
         let path = Path::through(&circle((0.6, 0.1), r, 40)).unwrap();
-        assert!((path.length() - TAU * r.sin()).abs() < 1e-5, "{}", path.length());
+        assert!(
+            (path.length() - TAU * r.sin()).abs() < 1e-5,
+            "{}",
+            path.length()
+        );
         let (kappa, _) = path.max_curvature();
-        assert!((kappa - 1.0 / r.tan()).abs() < 5e-3 * kappa, "{kappa} vs {}", 1.0 / r.tan());
+        assert!(
+            (kappa - 1.0 / r.tan()).abs() < 5e-3 * kappa,
+            "{kappa} vs {}",
+            1.0 / r.tan()
+        );
         // Points equally spaced in arc length, and Eq. 4 periodic.
         let s = 0.37;
         assert!((path.point(s) - path.point(s + 3.0 * path.length())).norm() < 1e-12);
@@ -411,14 +461,23 @@ mod tests {
     #[test]
     fn the_default_figure_eight_is_about_as_long_as_the_papers_and_flyable() {
         let path = Path::figure_eight(&FigureEight::default()).unwrap();
-        assert!((path.length() - 2.2).abs() < 0.05, "l_d = {}", path.length());
+        assert!(
+            (path.length() - 2.2).abs() < 0.05,
+            "l_d = {}",
+            path.length()
+        );
         let (kappa, _) = path.max_curvature();
         // 3/a for the half-width a = 0.42 of a planar lemniscate of Bernoulli.
         assert!((kappa - 3.0 / 0.42).abs() < 0.1, "peak curvature {kappa}");
         path.check(25.0 * 1.2 * 0.3).unwrap();
         // The eight turns both ways.
-        let signs: Vec<f64> = (0..8).map(|k| path.curvature(path.length() * (k as f64 + 0.5) / 8.0)).collect();
-        assert!(signs.iter().any(|k| *k > 1.0) && signs.iter().any(|k| *k < -1.0), "{signs:?}");
+        let signs: Vec<f64> = (0..8)
+            .map(|k| path.curvature(path.length() * (k as f64 + 0.5) / 8.0))
+            .collect();
+        assert!(
+            signs.iter().any(|k| *k > 1.0) && signs.iter().any(|k| *k < -1.0),
+            "{signs:?}"
+        );
     }
 
     #[test]
@@ -429,8 +488,15 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let low = Path::through(&circle((0.15, 0.0), 0.2, 30)).unwrap();
-        assert!(matches!(low.check(100.0), Err(PathError::Ground { .. })), "{:?}", low.check(100.0));
-        assert!(matches!(Path::through(&circle((0.6, 0.0), 0.1, 10)), Err(PathError::TooFewPoints { got: 10, .. })));
+        assert!(
+            matches!(low.check(100.0), Err(PathError::Ground { .. })),
+            "{:?}",
+            low.check(100.0)
+        );
+        assert!(matches!(
+            Path::through(&circle((0.6, 0.0), 0.1, 10)),
+            Err(PathError::TooFewPoints { got: 10, .. })
+        ));
     }
 
     #[test]
@@ -440,9 +506,14 @@ mod tests {
             text.push_str(&format!("{t},{p}\n"));
         }
         assert!(Path::from_csv(&text).is_ok());
-        assert!(matches!(Path::from_csv(&text.replace("theta,phi", "phi,theta")), Err(PathError::File(_))));
+        assert!(matches!(
+            Path::from_csv(&text.replace("theta,phi", "phi,theta")),
+            Err(PathError::File(_))
+        ));
         let bad = text.replacen("\n0.", "\nx0.", 1);
-        assert!(matches!(Path::from_csv(&bad), Err(PathError::File(e)) if e.contains("not two numbers")));
+        assert!(
+            matches!(Path::from_csv(&bad), Err(PathError::File(e)) if e.contains("not two numbers"))
+        );
     }
 
     #[test]

@@ -6,7 +6,14 @@ use std::f64::consts::PI;
 
 /// Eq. 14-15: `u = K_P wrap(γ_des - γ̂) / (L g)`, saturated at `±u_max`. The error is
 /// wrapped to (-π, π] so the kite always turns the short way. Returns `(u, e)`.
-pub fn proportional(k_p: f64, l: f64, g: f64, u_max: f64, gamma_des: f64, gamma_hat: f64) -> (f64, f64) {
+pub fn proportional(
+    k_p: f64,
+    l: f64,
+    g: f64,
+    u_max: f64,
+    gamma_des: f64,
+    gamma_hat: f64,
+) -> (f64, f64) {
     let e = wrap_angle(gamma_des - gamma_hat);
     ((k_p * e / (l * g)).clamp(-u_max, u_max), e)
 }
@@ -68,7 +75,14 @@ mod tests {
         assert_eq!(proportional(20.0, 25.0, 1.2, 0.3, 1.0, 0.0).0, 0.3);
         assert_eq!(proportional(20.0, 25.0, 1.2, 0.3, -1.0, 0.0).0, -0.3);
         // The short way round: from 170° to -170° is +20°, not -340°.
-        let (_, e) = proportional(1.0, 1.0, 1.0, 1.0, (-170f64).to_radians(), 170f64.to_radians());
+        let (_, e) = proportional(
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+            (-170f64).to_radians(),
+            170f64.to_radians(),
+        );
         assert!((e - 20f64.to_radians()).abs() < 1e-12);
     }
 
@@ -81,7 +95,10 @@ mod tests {
         let mut filter = LowPass::new(f_c, ts, 0.0).unwrap();
         for n in 0..50 {
             let y = filter.step(1.0);
-            assert!((y - (1.0 - (1.0 - b) * p.powi(n))).abs() < 1e-14, "sample {n}");
+            assert!(
+                (y - (1.0 - (1.0 - b) * p.powi(n))).abs() < 1e-14,
+                "sample {n}"
+            );
         }
     }
 
@@ -104,6 +121,9 @@ mod tests {
                 peak = peak.max(y.abs());
             }
         }
-        assert!((peak - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3, "{peak}");
+        assert!(
+            (peak - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3,
+            "{peak}"
+        );
     }
 }
