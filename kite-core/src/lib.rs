@@ -10,9 +10,11 @@
 #![deny(missing_docs)]
 
 pub mod delay;
+pub mod estimate;
 pub mod lms;
 pub mod model;
 pub mod path;
 pub mod plant;
+pub mod predict;
 pub mod sphere;
 pub mod steering;

@@ -1,0 +1,135 @@
+//! The heading estimate from position (Sec. IV-A: only the line angles are measured).
+//!
+//! The paper differentiates θ and φ smoothly, which adds the filter's lag to the delay
+//! the prediction must cover. This observer avoids the lag instead: an extended Kalman
+//! filter on `(θ, φ, ψ)` whose process model is Eq. 1 driven by the controller's own
+//! (delayed) commands through the adaptive turn-rate law, and whose measurements are θ and
+//! φ. It needs no derivative of the measurements and weighs sensor noise against the model.
+
+use crate::model::{wrap_angle, KiteParams, KiteState};
+use crate::predict;
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
+
+/// The observer's noise model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObserverTuning {
+    /// Standard deviation of the θ and φ measurements [rad].
+    pub sigma_measurement: f64,
+    /// Process noise density of θ and φ [rad²/s].
+    pub q_position: f64,
+    /// Process noise density of ψ [rad²/s]: how far the turn-rate law may be wrong.
+    pub q_heading: f64,
+}
+
+impl Default for ObserverTuning {
+    fn default() -> Self {
+        ObserverTuning {
+            sigma_measurement: 1e-3,
+            q_position: 1e-6,
+            q_heading: 1e-2,
+        }
+    }
+}
+
+/// An extended Kalman filter on `(θ, φ, ψ)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeadingObserver {
+    /// The estimate.
+    pub state: KiteState,
+    /// Its covariance.
+    pub covariance: Matrix3<f64>,
+    /// The noise model.
+    pub tuning: ObserverTuning,
+}
+
+fn to_vector(s: &KiteState) -> Vector3<f64> {
+    Vector3::new(s.theta, s.phi, s.psi)
+}
+
+fn to_state(v: &Vector3<f64>) -> KiteState {
+    KiteState { theta: v[0], phi: v[1], psi: v[2] }
+}
+
+impl HeadingObserver {
+    /// An observer at a first fix `(θ, φ)` with an unknown heading `psi_guess` of
+    /// standard deviation `sigma_psi`.
+    pub fn new(tuning: ObserverTuning, theta: f64, phi: f64, psi_guess: f64, sigma_psi: f64) -> Self {
+        let r = tuning.sigma_measurement.powi(2);
+        HeadingObserver {
+            state: KiteState { theta, phi, psi: psi_guess },
+            covariance: Matrix3::from_diagonal(&Vector3::new(r, r, sigma_psi * sigma_psi)),
+            tuning,
+        }
+    }
+
+    /// Propagates the estimate over one sample with the turn law `ψ̄̇ = ŵ̄ · turn`
+    /// (see [`predict::advance`]) and the covariance with the model's Jacobian.
+    pub fn predict(&mut self, model: &KiteParams, turn: f64, ts: f64) {
+        let x = to_vector(&self.state);
+        let f = |v: &Vector3<f64>| to_vector(&predict::advance(model, &to_state(v), turn, ts));
+        let fx = f(&x);
+        let mut jacobian = Matrix3::zeros();
+        let h = 1e-7;
+        for i in 0..3 {
+            let mut dx = x;
+            dx[i] += h;
+            jacobian.set_column(i, &((f(&dx) - fx) / h));
+        }
+        let t = &self.tuning;
+        let q = Matrix3::from_diagonal(&Vector3::new(t.q_position, t.q_position, t.q_heading)) * ts;
+        self.state = to_state(&fx);
+        self.covariance = jacobian * self.covariance * jacobian.transpose() + q;
+    }
+
+    /// Corrects the estimate with measured `(θ, φ)` (Joseph form, which keeps the
+    /// covariance symmetric and positive).
+    pub fn correct(&mut self, theta: f64, phi: f64) {
+        let h = Matrix2x3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+        let r = Matrix2::identity() * self.tuning.sigma_measurement.powi(2);
+        let p = self.covariance;
+        let s = h * p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return;
+        };
+        let k: Matrix3x2<f64> = p * h.transpose() * s_inv;
+        let innovation = Vector2::new(theta - self.state.theta, wrap_angle(phi - self.state.phi));
+        let x = to_vector(&self.state) + k * innovation;
+        self.state = to_state(&x);
+        let i_kh = Matrix3::identity() - k * h;
+        self.covariance = i_kh * p * i_kh.transpose() + k * r * k.transpose();
+    }
+
+    /// The standard deviation of the heading estimate [rad].
+    pub fn sigma_psi(&self) -> f64 {
+        self.covariance[(2, 2)].max(0.0).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::Plant;
+
+    #[test]
+    fn the_heading_converges_from_a_wrong_guess_without_lag() {
+        let p = KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 };
+        let ts = 0.03;
+        let start = KiteState { theta: 0.5, phi: 0.0, psi: 1.2 };
+        let mut plant = Plant::new(p, 0.0, 10, start, 0.0, 0.0);
+        let mut observer = HeadingObserver::new(ObserverTuning::default(), 0.5, 0.0, 0.0, 1.5);
+        let u = |k: usize| 0.02 * (0.5 * k as f64).sin();
+        let mut worst_late: f64 = 0.0;
+        for k in 0..100 {
+            let flying = plant.advance(k as f64 * ts, ts, u(k));
+            assert_eq!(flying, crate::plant::Advance::Flying, "sample {k}");
+            observer.predict(&p, p.g * u(k), ts);
+            observer.correct(plant.state.theta, plant.state.phi);
+            let error = wrap_angle(observer.state.psi - plant.state.psi).abs();
+            if k >= 20 {
+                worst_late = worst_late.max(error);
+            }
+        }
+        // With the exact model and no noise the estimate locks on within 20 samples (0.06°).
+        assert!(worst_late < 1e-3, "heading error after 0.6 s: {worst_late}");
+    }
+}

@@ -1,0 +1,96 @@
+//! The prediction of Section III-A-2: the state `N_d` samples ahead, from Eq. 1a-1b with
+//! the fixed wind estimate and the adaptive turn-rate law (Eq. 6) over the inputs that
+//! were already commanded and have not acted yet.
+
+use crate::lms::{InputHistory, TurnRateLms};
+use crate::model::{self, KiteParams, KiteState};
+
+/// RK4 sub-steps per sample of the prediction.
+pub const SUBSTEPS: u32 = 10;
+
+/// `N_d = floor(τ̂ / T_s)`, computed robustly: a ratio within 1e-9 of a whole number is
+/// that number (`0.3 / 0.1` is 2.9999999999999996 and `0.29 / 0.01` is
+/// 28.999999999999996 in floating point; they mean 3 and 29).
+pub fn delay_samples(tau_hat: f64, ts: f64) -> usize {
+    let ratio = tau_hat / ts;
+    let nearest = ratio.round();
+    if (ratio - nearest).abs() <= 1e-9 * nearest.max(1.0) {
+        nearest as usize
+    } else {
+        ratio.floor().max(0.0) as usize
+    }
+}
+
+/// Integrates one sample `ts` from `state` with the turn law `ψ̄̇ = ŵ̄(θ) · turn`, where
+/// `turn` = `h^T u` (Eq. 6, the filter's estimate of `g u`). `model` carries L, E and the
+/// wind estimate ŵ; its `g` is not used.
+pub fn advance(model: &KiteParams, state: &KiteState, turn: f64, ts: f64) -> KiteState {
+    let dt = ts / f64::from(SUBSTEPS);
+    let mut s = *state;
+    for _ in 0..SUBSTEPS {
+        s = model::rk4_step_with_turn(model, &s, turn, dt);
+    }
+    s
+}
+
+/// The predicted state at sample `k + N_d` from the estimate at sample `k`, using the inputs
+/// `u_{k-N_d} .. u_{k-1}` of `history` (the newest is `u_{k-1}`).
+pub fn predict(
+    model: &KiteParams,
+    lms: &TurnRateLms,
+    history: &InputHistory,
+    n_d: usize,
+    ts: f64,
+    state: &KiteState,
+) -> KiteState {
+    let mut s = *state;
+    for j in 0..n_d {
+        let turn = lms.predict(&history.regressor(n_d - 1 - j, lms.len()));
+        s = advance(model, &s, turn, ts);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::Plant;
+
+    #[test]
+    fn n_d_is_the_intended_whole_number_of_samples() {
+        assert_eq!((0.3f64 / 0.1).floor(), 2.0, "the naive floor");
+        assert_eq!(delay_samples(0.3, 0.1), 3);
+        assert_eq!(delay_samples(0.29, 0.01), 29);
+        assert_eq!(delay_samples(0.15, 0.05), 3);
+        assert_eq!(delay_samples(0.18, 0.03), 6);
+        assert_eq!(delay_samples(0.09, 0.03), 3);
+        assert_eq!(delay_samples(0.27, 0.03), 9);
+        assert_eq!(delay_samples(0.2, 0.03), 6, "a real floor stays a floor");
+        assert_eq!(delay_samples(0.0, 0.03), 0);
+    }
+
+    #[test]
+    fn with_the_exact_model_and_weights_the_prediction_is_the_true_future_state() {
+        let p = KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 };
+        let (ts, n_d) = (0.03, 6);
+        let lms = TurnRateLms::new(vec![p.g, 0.0, 0.0], 0.0);
+        let start = KiteState { theta: 0.5, phi: 0.1, psi: 0.8 };
+        let mut plant = Plant::new(p, n_d as f64 * ts, 10, start, 0.0, 0.0);
+        let mut history = InputHistory::new(64, 0.0);
+        let u = |k: usize| 0.1 * (0.4 * k as f64).sin();
+        for k in 0..40 {
+            if k == 20 {
+                // At sample 20, predict sample 26 before commanding u_20.
+                let predicted = predict(&p, &lms, &history, n_d, ts, &plant.state);
+                let mut future = plant.clone();
+                for j in 0..n_d {
+                    future.advance((k + j) as f64 * ts, ts, u(k + j));
+                }
+                let (a, b) = (predicted, future.state);
+                assert!((a.theta - b.theta).abs() < 1e-12 && (a.phi - b.phi).abs() < 1e-12 && (a.psi - b.psi).abs() < 1e-12, "{a:?} vs {b:?}");
+            }
+            plant.advance(k as f64 * ts, ts, u(k));
+            history.push(u(k));
+        }
+    }
+}
