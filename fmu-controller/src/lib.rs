@@ -1,5 +1,489 @@
-//! The controller FMU (`kite_controller`) of the paper's Section III.
+//! The controller FMU (`kite_controller`): the variable table and its binding to
+//! [`kite_core::controller::Controller`]. Everything FMI is in `fmi2-cosim`.
 //!
-//! The foundation issue only reserves this crate's place in the workspace; the controller
-//! itself (LMS turn-rate model, prediction, NLGL guidance, steering) is built on
-//! `fmi2-cosim` and `kite-core` by the controller issue, which makes this crate a cdylib.
+//! A discrete controller with sample period `Ts`: one `fmi2DoStep` of `h = n Ts` runs `n`
+//! samples on the inputs set before the step (the measurements at its start), and the
+//! outputs afterwards hold the last sample's `u_k` and internals. A Gauss-Seidel master
+//! that steps the controller before the plant therefore adds no sample of loop delay.
+
+use fmi2_cosim::{
+    CodecError, DefaultExperiment, Model, ModelError, ModelInfo, StateReader, StateWriter,
+    StepOutcome, Values, VarDecl,
+};
+use kite_core::controller::{ControlSample, Controller, ControllerConfig, Measurement};
+use kite_core::estimate::{HeadingObserver, ObserverTuning};
+use kite_core::guidance::{Guidance, GuidanceParams};
+use kite_core::lms::{InputHistory, TurnRateLms};
+use kite_core::model::{KiteParams, KiteState};
+use kite_core::path::{FigureEight, Path};
+use kite_core::sphere::Vec3;
+use kite_core::steering::LowPass;
+
+fmi2_cosim::variables! {
+    pub static VARIABLES;
+    pub THETA: RealVar = VarDecl::real(0, "theta").input().start(0.5).unit("rad")
+        .describe("Measured theta (angle from the wind axis), at the start of the step");
+    pub PHI: RealVar = VarDecl::real(1, "phi").input().start(0.0).unit("rad")
+        .describe("Measured phi, at the start of the step");
+    pub PSI: RealVar = VarDecl::real(2, "psi").input().start(0.0).unit("rad")
+        .describe("Measured heading psi (used only with use_measured_heading)");
+    pub PSI_DOT: RealVar = VarDecl::real(3, "psi_dot").input().start(0.0).unit("rad/s")
+        .describe("Measured turn rate (used only with use_measured_heading)");
+    pub TS: RealVar = VarDecl::real(4, "Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
+        .describe("Sample period; a step must be a whole multiple of it");
+    pub TAU_HAT: RealVar = VarDecl::real(5, "tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
+        .describe("Estimated input delay; N_d = tau_hat / Ts samples are predicted");
+    pub L: RealVar = VarDecl::real(6, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+        .describe("Tether length L (Eq. 1, 15)");
+    pub E: RealVar = VarDecl::real(7, "E").parameter().start(5.0).min(0.5).max(50.0)
+        .describe("Glide ratio E of the prediction model (Eq. 1a, 3)");
+    pub G: RealVar = VarDecl::real(8, "g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+        .describe("Steering gain g (Eq. 15, and the LMS start weight)");
+    pub W_HAT: RealVar = VarDecl::real(9, "w_hat").parameter().start(7.0).min(0.1).max(50.0).unit("m/s")
+        .describe("Fixed wind-speed estimate of the prediction (Eq. 2)");
+    pub K_P: RealVar = VarDecl::real(10, "k_p").parameter().start(16.0).min(0.0).max(1000.0)
+        .describe("Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error");
+    pub M: RealVar = VarDecl::real(11, "m").parameter().start(0.11).min(0.001).max(1.0).unit("rad")
+        .describe("Geodesic radius of the NLGL auxiliary circle");
+    pub DELTA: RealVar = VarDecl::real(12, "delta").parameter().start(0.31).min(0.001).max(6.0).unit("rad")
+        .describe("NLGL search window [s_k, s_k + delta] along the path (l_d / 7 for the default path)");
+    pub V_MIN: RealVar = VarDecl::real(13, "v_min").parameter().start(0.0).min(0.0).max(100.0).unit("rad/s")
+        .describe("Least VTP speed along the unit-sphere path (Eq. 12)");
+    pub V_MAX: RealVar = VarDecl::real(14, "v_max").parameter().start(2.1).min(0.0).max(100.0).unit("rad/s")
+        .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path");
+    pub U_MAX: RealVar = VarDecl::real(15, "u_max").parameter().start(0.3).min(0.0).max(1.0)
+        .describe("Input saturation");
+    pub F_C: RealVar = VarDecl::real(16, "f_c").parameter().start(3.0).min(0.01).max(1000.0).unit("Hz")
+        .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))");
+    pub MU: RealVar = VarDecl::real(17, "mu").parameter().start(0.05).min(0.0).max(1.9)
+        .describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample");
+    pub L_LMS: IntegerVar = VarDecl::integer(18, "l_lms").parameter().start_integer(20).min(1.0).max(200.0)
+        .describe("LMS filter length (look-back l_lms * Ts)");
+    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean(19, "delay_compensation").parameter().start_boolean(true)
+        .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)");
+    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean(20, "use_measured_heading").parameter().start_boolean(false)
+        .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
+    pub PATH_FILE: StringVar = VarDecl::string(21, "path_file").parameter().start_string("")
+        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points); empty: the built-in figure-of-eight");
+    pub PATH_THETA_C: RealVar = VarDecl::real(22, "path_theta_c").parameter().start(0.5).min(0.01).max(1.56).unit("rad")
+        .describe("Built-in figure-of-eight: centre theta");
+    pub PATH_PHI_C: RealVar = VarDecl::real(23, "path_phi_c").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
+        .describe("Built-in figure-of-eight: centre phi");
+    pub PATH_WIDTH: RealVar = VarDecl::real(24, "path_width").parameter().start(0.84).min(0.01).max(1.4).unit("rad")
+        .describe("Built-in figure-of-eight: geodesic width");
+    pub PATH_HEIGHT: RealVar = VarDecl::real(25, "path_height").parameter().start(0.3).min(0.01).max(1.4).unit("rad")
+        .describe("Built-in figure-of-eight: geodesic height");
+    pub LMS_WARM_START: BooleanVar = VarDecl::boolean(26, "lms_warm_start").parameter().start_boolean(true)
+        .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros");
+    pub OBSERVER_SIGMA: RealVar = VarDecl::real(27, "observer_sigma").parameter().start(0.001).min(1e-6).max(1.0).unit("rad")
+        .describe("Heading observer: standard deviation of the theta and phi measurements");
+    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real(28, "observer_q_heading").parameter().start(0.01).min(1e-9).max(100.0)
+        .describe("Heading observer: process noise density of psi [rad^2/s], trust in the turn-rate law");
+    pub U: RealVar = VarDecl::real(29, "u").output()
+        .describe("Steering command u_k after saturation and the low-pass filter");
+    pub GAMMA: RealVar = VarDecl::real(30, "gamma").output().unit("rad")
+        .describe("Current velocity angle estimate (Eq. 3)");
+    pub GAMMA_DES: RealVar = VarDecl::real(31, "gamma_des").output().unit("rad")
+        .describe("Desired velocity angle towards the VTP (Eq. 13)");
+    pub GAMMA_HAT: RealVar = VarDecl::real(32, "gamma_hat").output().unit("rad")
+        .describe("Velocity angle of the predicted state (Eq. 14)");
+    pub THETA_HAT: RealVar = VarDecl::real(33, "theta_hat").output().unit("rad")
+        .describe("Predicted theta N_d samples ahead (the current estimate without compensation)");
+    pub PHI_HAT: RealVar = VarDecl::real(34, "phi_hat").output().unit("rad")
+        .describe("Predicted phi N_d samples ahead");
+    pub PSI_HAT: RealVar = VarDecl::real(35, "psi_hat").output().unit("rad")
+        .describe("Predicted psi N_d samples ahead");
+    pub S_VTP: RealVar = VarDecl::real(36, "s_vtp").output().unit("rad")
+        .describe("Arc length of the virtual target point, in [0, l_d)");
+    pub CROSS_TRACK: RealVar = VarDecl::real(37, "cross_track").output().unit("rad")
+        .describe("Signed geodesic distance of the current estimate from the path");
+    pub LMS_ERROR: RealVar = VarDecl::real(38, "lms_error").output().unit("rad/s")
+        .describe("LMS error e_k of the corrected turn rate (Eq. 7)");
+    pub N_D: IntegerVar = VarDecl::integer(39, "n_d").output()
+        .describe("Delay in samples N_d");
+    pub U_RAW: RealVar = VarDecl::real(40, "u_raw").output()
+        .describe("Command of Eq. 15 after saturation, before the filter");
+    pub SATURATED: BooleanVar = VarDecl::boolean(41, "saturated").output()
+        .describe("Eq. 15 reached u_max at this sample");
+    pub THETA_EST: RealVar = VarDecl::real(42, "theta_est").output().unit("rad")
+        .describe("Current estimate of theta");
+    pub PHI_EST: RealVar = VarDecl::real(43, "phi_est").output().unit("rad")
+        .describe("Current estimate of phi");
+    pub PSI_EST: RealVar = VarDecl::real(44, "psi_est").output().unit("rad")
+        .describe("Current estimate of psi (observer, or the input with use_measured_heading)");
+    pub PSI_DOT_EST: RealVar = VarDecl::real(45, "psi_dot_est").output().unit("rad/s")
+        .describe("Turn rate of the adaptive model at the current estimate");
+    pub PATH_LENGTH: RealVar = VarDecl::real(46, "path_length").output().unit("rad")
+        .describe("Length l_d of the desired path");
+}
+
+const DOCUMENTATION: &str = r#"
+<h2>Controller</h2>
+<p>The delay-compensating path follower of Fagiano et al., <em>Improved Path Following for
+Kites with Input Delay Compensation</em>, Section III, sampled at <code>Ts</code>:</p>
+<ol>
+<li><b>Heading</b>: an extended Kalman filter on (theta, phi, psi) with Eq. 1 driven by the
+controller's own delayed commands estimates psi from the measured theta and phi without
+differentiation lag (or, with <code>use_measured_heading</code>, the psi and psi_dot inputs).</li>
+<li><b>Adaptive turn-rate law</b> (Eq. 5-8): a normalised-LMS FIR filter of length
+<code>l_lms</code> over the inputs delayed by <code>N_d = tau_hat / Ts</code> models
+<code>(psi_dot - phi_dot cos theta) / w_bar</code>, w_bar = w_hat E cos theta (Eq. 2).</li>
+<li><b>Prediction</b>: Eq. 1a-1b with the adaptive turn law, integrated over the
+<code>N_d</code> commands that have not acted yet, gives the state <code>N_d</code> samples ahead.</li>
+<li><b>Guidance</b> (Eq. 9-13): the virtual target point where a circle of geodesic radius
+<code>m</code> around the predicted position cuts the path in <code>[s_k, s_k + delta]</code>,
+moving at a speed in <code>[v_min, v_max]</code>; gamma_des points along the geodesic to it.</li>
+<li><b>Steering</b> (Eq. 14-16): <code>u = K_P wrap(gamma_des - gamma_hat) / (L g)</code>,
+saturated at <code>u_max</code>, then a first-order Butterworth low-pass at <code>f_c</code>.</li>
+</ol>
+<p>Velocity angles are measured from the direction of increasing theta towards decreasing
+phi (Eq. 3 with the sign of Eq. 1b), so a positive <code>u</code> increases gamma. The
+local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</p>
+"#;
+
+/// The controller FMU's model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KiteController {
+    controller: Controller,
+}
+
+fn config(values: &Values) -> ControllerConfig {
+    ControllerConfig {
+        ts: values.real(TS),
+        tau_hat: values.real(TAU_HAT),
+        model: KiteParams {
+            l: values.real(L),
+            e: values.real(E),
+            g: values.real(G),
+            w: values.real(W_HAT),
+        },
+        k_p: values.real(K_P),
+        guidance: GuidanceParams {
+            m: values.real(M),
+            delta: values.real(DELTA),
+            v_min: values.real(V_MIN),
+            v_max: values.real(V_MAX),
+            ts: values.real(TS),
+        },
+        u_max: values.real(U_MAX),
+        f_c: values.real(F_C),
+        mu: values.real(MU),
+        l_lms: values.integer(L_LMS).max(1) as usize,
+        lms_warm_start: values.boolean(LMS_WARM_START),
+        delay_compensation: values.boolean(DELAY_COMPENSATION),
+        use_measured_heading: values.boolean(USE_MEASURED_HEADING),
+        observer: ObserverTuning {
+            sigma_measurement: values.real(OBSERVER_SIGMA),
+            q_heading: values.real(OBSERVER_Q_HEADING),
+            ..ObserverTuning::default()
+        },
+    }
+}
+
+fn path(values: &Values) -> Result<Path, ModelError> {
+    let file = values.string(PATH_FILE);
+    if file.is_empty() {
+        let shape = FigureEight {
+            theta_c: values.real(PATH_THETA_C),
+            phi_c: values.real(PATH_PHI_C),
+            width: values.real(PATH_WIDTH),
+            height: values.real(PATH_HEIGHT),
+        };
+        Path::figure_eight(&shape).map_err(|e| ModelError(format!("built-in path: {e}")))
+    } else {
+        let text = std::fs::read_to_string(&file)
+            .map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))?;
+        Path::from_csv(&text).map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))
+    }
+}
+
+fn write_outputs(values: &mut Values, c: &ControlSample) {
+    values.set_real(U, c.u);
+    values.set_real(GAMMA, c.gamma);
+    values.set_real(GAMMA_DES, c.gamma_des);
+    values.set_real(GAMMA_HAT, c.gamma_hat);
+    values.set_real(THETA_HAT, c.theta_hat);
+    values.set_real(PHI_HAT, c.phi_hat);
+    values.set_real(PSI_HAT, c.psi_hat);
+    values.set_real(S_VTP, c.s_vtp);
+    values.set_real(CROSS_TRACK, c.cross_track);
+    values.set_real(LMS_ERROR, c.lms_error);
+    values.set_integer(N_D, c.n_d as i32);
+    values.set_real(U_RAW, c.u_raw);
+    values.set_boolean(SATURATED, c.saturated);
+    values.set_real(THETA_EST, c.theta_est);
+    values.set_real(PHI_EST, c.phi_est);
+    values.set_real(PSI_EST, c.psi_est);
+    values.set_real(PSI_DOT_EST, c.psi_dot_est);
+}
+
+impl Model for KiteController {
+    const INFO: ModelInfo = ModelInfo {
+        model_identifier: "kite_controller",
+        model_name: "kite_controller",
+        description: "Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering",
+        version: env!("CARGO_PKG_VERSION"),
+        variables: VARIABLES,
+        default_experiment: DefaultExperiment {
+            start_time: 0.0,
+            stop_time: 60.0,
+            step_size: 0.03,
+        },
+        can_get_and_set_fmu_state: true,
+        documentation_html: DOCUMENTATION,
+    };
+
+    fn initialize(values: &mut Values, _start_time: f64) -> Result<Self, ModelError> {
+        let controller = Controller::new(config(values), path(values)?)
+            .map_err(|e| ModelError(e.to_string()))?;
+        let idle = ControlSample {
+            theta_est: values.real(THETA),
+            phi_est: values.real(PHI),
+            theta_hat: values.real(THETA),
+            phi_hat: values.real(PHI),
+            n_d: controller.n_d,
+            ..ControlSample::default()
+        };
+        write_outputs(values, &idle);
+        values.set_real(PATH_LENGTH, controller.path.length());
+        Ok(KiteController { controller })
+    }
+
+    fn do_step(
+        &mut self,
+        values: &mut Values,
+        _time: f64,
+        step: f64,
+    ) -> Result<StepOutcome, ModelError> {
+        let ts = self.controller.config.ts;
+        let samples = (step / ts).round();
+        if samples < 1.0 || (samples * ts - step).abs() > 1e-9 * step.max(1.0) {
+            return Err(ModelError(format!(
+                "communicationStepSize = {step} s is not a whole multiple of Ts = {ts} s"
+            )));
+        }
+        let measurement = Measurement {
+            theta: values.real(THETA),
+            phi: values.real(PHI),
+            psi: values.real(PSI),
+            psi_dot: values.real(PSI_DOT),
+        };
+        let mut last = None;
+        for _ in 0..samples as u64 {
+            last = Some(self.controller.step(&measurement));
+        }
+        if let Some(sample) = last {
+            write_outputs(values, &sample);
+        }
+        Ok(StepOutcome::Complete)
+    }
+
+    fn save_state(&self, w: &mut StateWriter) {
+        let c = &self.controller;
+        let cfg = &c.config;
+        for x in [
+            cfg.ts,
+            cfg.tau_hat,
+            cfg.model.l,
+            cfg.model.e,
+            cfg.model.g,
+            cfg.model.w,
+            cfg.k_p,
+            cfg.guidance.m,
+            cfg.guidance.delta,
+            cfg.guidance.v_min,
+            cfg.guidance.v_max,
+            cfg.u_max,
+            cfg.f_c,
+            cfg.mu,
+            cfg.observer.sigma_measurement,
+            cfg.observer.q_position,
+            cfg.observer.q_heading,
+        ] {
+            w.put_f64(x);
+        }
+        w.put_u64(cfg.l_lms as u64);
+        for b in [
+            cfg.lms_warm_start,
+            cfg.delay_compensation,
+            cfg.use_measured_heading,
+        ] {
+            w.put_bool(b);
+        }
+        let points: Vec<f64> = c
+            .path
+            .samples()
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        w.put_f64_slice(&points);
+        w.put_f64(c.path.length());
+        w.put_bool(c.guidance.s.is_some());
+        w.put_f64(c.guidance.s.unwrap_or(0.0));
+        w.put_f64_slice(&c.lms.weights);
+        w.put_f64_slice(&c.history.as_vec());
+        let (x, y) = c.filter.state();
+        w.put_f64(x);
+        w.put_f64(y);
+        w.put_bool(c.observer.is_some());
+        if let Some(o) = &c.observer {
+            for x in [o.state.theta, o.state.phi, o.state.psi] {
+                w.put_f64(x);
+            }
+            w.put_f64_slice(o.covariance.as_slice());
+        }
+        w.put_bool(c.previous.is_some());
+        let p = c.previous.unwrap_or(Measurement {
+            theta: 0.0,
+            phi: 0.0,
+            psi: 0.0,
+            psi_dot: 0.0,
+        });
+        for x in [p.theta, p.phi, p.psi, p.psi_dot] {
+            w.put_f64(x);
+        }
+        w.put_u64(c.k);
+    }
+
+    fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
+        let invalid = |what: &str| CodecError::Invalid(what.to_string());
+        let mut f = || r.get_finite();
+        let numbers: Vec<f64> = (0..17).map(|_| f()).collect::<Result<_, _>>()?;
+        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading] =
+            numbers[..]
+        else {
+            return Err(invalid("controller parameters"));
+        };
+        let l_lms = usize::try_from(r.get_u64()?).map_err(|_| invalid("l_lms"))?;
+        let (lms_warm_start, delay_compensation, use_measured_heading) =
+            (r.get_bool()?, r.get_bool()?, r.get_bool()?);
+        let config = ControllerConfig {
+            ts,
+            tau_hat,
+            model: KiteParams { l, e, g, w: w_hat },
+            k_p,
+            guidance: GuidanceParams {
+                m,
+                delta,
+                v_min,
+                v_max,
+                ts,
+            },
+            u_max,
+            f_c,
+            mu,
+            l_lms,
+            lms_warm_start,
+            delay_compensation,
+            use_measured_heading,
+            observer: ObserverTuning {
+                sigma_measurement: sigma,
+                q_position,
+                q_heading,
+            },
+        };
+        let coordinates = r.get_f64_vec()?;
+        let points: Vec<Vec3> = coordinates
+            .chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        let length = r.get_finite()?;
+        let path = Path::from_samples(points, length).ok_or_else(|| invalid("path"))?;
+        let mut controller = Controller::new(config, path).map_err(|e| CodecError::Invalid(e.0))?;
+        let has_vtp = r.get_bool()?;
+        let s = r.get_finite()?;
+        controller.guidance = Guidance {
+            s: has_vtp.then_some(s),
+        };
+        let weights = r.get_f64_vec()?;
+        if weights.len() != l_lms {
+            return Err(invalid("LMS weights"));
+        }
+        controller.lms = TurnRateLms::new(weights, mu);
+        let history = r.get_f64_vec()?;
+        if history.len() != controller.history.as_vec().len() {
+            return Err(invalid("input history"));
+        }
+        controller.history = InputHistory::from_vec(history);
+        let filter_state = (r.get_finite()?, r.get_finite()?);
+        controller.filter = LowPass::new(f_c, ts, 0.0).ok_or_else(|| invalid("filter"))?;
+        controller.filter.set_state(filter_state);
+        controller.observer = if r.get_bool()? {
+            let state = KiteState {
+                theta: r.get_finite()?,
+                phi: r.get_finite()?,
+                psi: r.get_finite()?,
+            };
+            let covariance = r.get_f64_vec()?;
+            if covariance.len() != 9 {
+                return Err(invalid("observer covariance"));
+            }
+            let mut observer = HeadingObserver::new(controller.config.observer, 0.0, 0.0, 0.0, 1.0);
+            observer.state = state;
+            observer.covariance.copy_from_slice(&covariance);
+            Some(observer)
+        } else {
+            None
+        };
+        let has_previous = r.get_bool()?;
+        let previous = Measurement {
+            theta: r.get_f64()?,
+            phi: r.get_f64()?,
+            psi: r.get_f64()?,
+            psi_dot: r.get_f64()?,
+        };
+        controller.previous = has_previous.then_some(previous);
+        controller.k = r.get_u64()?;
+        Ok(KiteController { controller })
+    }
+}
+
+fmi2_cosim::export_fmu!(KiteController);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_variable_table_follows_the_fmi_rules() {
+        fmi2_cosim::validate_table(VARIABLES).unwrap();
+        fmi2_cosim::xml::check_units(&KiteController::INFO).unwrap();
+    }
+
+    #[test]
+    fn generated_model_description_equals_the_committed_copy() {
+        let generated = fmi2_cosim::xml::model_description(&KiteController::INFO);
+        let committed = include_str!("../../modelDescription/kite_controller.xml");
+        assert!(
+            generated == committed,
+            "modelDescription/kite_controller.xml is out of date: regenerate it with \
+             `cargo run --release -p harness -- package --write-model-descriptions`"
+        );
+    }
+
+    #[test]
+    fn saved_state_reloads_equal() {
+        let mut values = Values::from_start(VARIABLES);
+        let mut model = KiteController::initialize(&mut values, 0.0).unwrap();
+        for k in 0..20 {
+            values.set_real(THETA, 0.5 + 0.001 * k as f64);
+            values.set_real(PHI, 0.01 * k as f64);
+            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+        }
+        let mut w = StateWriter::new();
+        model.save_state(&mut w);
+        let bytes = w.into_bytes();
+        let mut r = StateReader::new(&bytes);
+        assert_eq!(KiteController::load_state(&mut r).unwrap(), model);
+        r.finish().unwrap();
+    }
+
+    #[test]
+    fn a_step_that_is_not_a_multiple_of_ts_is_an_error() {
+        let mut values = Values::from_start(VARIABLES);
+        let mut model = KiteController::initialize(&mut values, 0.0).unwrap();
+        let err = model.do_step(&mut values, 0.0, 0.045).unwrap_err();
+        assert!(err.0.contains("not a whole multiple of Ts = 0.03"), "{err}");
+        assert!(model.do_step(&mut values, 0.0, 0.09).is_ok());
+    }
+}

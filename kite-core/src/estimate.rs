@@ -47,16 +47,30 @@ fn to_vector(s: &KiteState) -> Vector3<f64> {
 }
 
 fn to_state(v: &Vector3<f64>) -> KiteState {
-    KiteState { theta: v[0], phi: v[1], psi: v[2] }
+    KiteState {
+        theta: v[0],
+        phi: v[1],
+        psi: v[2],
+    }
 }
 
 impl HeadingObserver {
     /// An observer at a first fix `(θ, φ)` with an unknown heading `psi_guess` of
     /// standard deviation `sigma_psi`.
-    pub fn new(tuning: ObserverTuning, theta: f64, phi: f64, psi_guess: f64, sigma_psi: f64) -> Self {
+    pub fn new(
+        tuning: ObserverTuning,
+        theta: f64,
+        phi: f64,
+        psi_guess: f64,
+        sigma_psi: f64,
+    ) -> Self {
         let r = tuning.sigma_measurement.powi(2);
         HeadingObserver {
-            state: KiteState { theta, phi, psi: psi_guess },
+            state: KiteState {
+                theta,
+                phi,
+                psi: psi_guess,
+            },
             covariance: Matrix3::from_diagonal(&Vector3::new(r, r, sigma_psi * sigma_psi)),
             tuning,
         }
@@ -112,9 +126,18 @@ mod tests {
 
     #[test]
     fn the_heading_converges_from_a_wrong_guess_without_lag() {
-        let p = KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 };
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
         let ts = 0.03;
-        let start = KiteState { theta: 0.5, phi: 0.0, psi: 1.2 };
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.0,
+            psi: 1.2,
+        };
         let mut plant = Plant::new(p, 0.0, 10, start, 0.0, 0.0);
         let mut observer = HeadingObserver::new(ObserverTuning::default(), 0.5, 0.0, 0.0, 1.5);
         let u = |k: usize| 0.02 * (0.5 * k as f64).sin();

@@ -9,8 +9,10 @@
 //! - [`plant`]: the model and the delay integrated over a communication step (RK4).
 #![deny(missing_docs)]
 
+pub mod controller;
 pub mod delay;
 pub mod estimate;
+pub mod guidance;
 pub mod lms;
 pub mod model;
 pub mod path;

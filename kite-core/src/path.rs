@@ -13,6 +13,9 @@ use crate::sphere::{self, Vec3};
 /// Points of the arc-length resampling.
 pub const SAMPLES: usize = 4096;
 
+/// Samples between the points of the coarse pass of [`Path::closest_in`].
+const COARSE_STRIDE: usize = 8;
+
 /// Half-width, in samples, of the finite-difference stencil of the curvature.
 const CURVATURE_STENCIL: i64 = 16;
 
@@ -213,6 +216,33 @@ impl Path {
         Ok(Path { points, ds, length })
     }
 
+    /// The resampled points (for saving a controller's state).
+    pub fn samples(&self) -> &[Vec3] {
+        &self.points
+    }
+
+    /// A path from the points and length of a saved one ([`Path::samples`],
+    /// [`Path::length`]); `None` unless there are [`SAMPLES`] unit vectors whose polyline
+    /// is as long as `length` (to 1e-6).
+    pub fn from_samples(points: Vec<Vec3>, length: f64) -> Option<Self> {
+        let unit = |p: &Vec3| p.iter().all(|x| x.is_finite()) && (p.norm() - 1.0).abs() < 1e-9;
+        if points.len() != SAMPLES || !points.iter().all(unit) {
+            return None;
+        }
+        let n = points.len();
+        let polyline: f64 = (0..n)
+            .map(|i| sphere::distance(&points[i], &points[(i + 1) % n]))
+            .sum();
+        if !(length.is_finite() && length > 0.0 && (polyline - length).abs() <= 1e-6 * length) {
+            return None;
+        }
+        Some(Path {
+            points,
+            ds: length / SAMPLES as f64,
+            length,
+        })
+    }
+
     /// The path's length `l_d` [rad].
     pub fn length(&self) -> f64 {
         self.length
@@ -301,33 +331,62 @@ impl Path {
         Ok(())
     }
 
-    /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there
-    /// (resolution one sample, refined by a parabola through the neighbours).
+    /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there.
+    ///
+    /// A coarse pass every [`COARSE_STRIDE`] samples, a fine pass around its best, then a
+    /// parabola through the neighbours; distances are compared by chord length, which
+    /// orders points as the geodesic distance does and costs no trigonometry.
     pub fn closest_in(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {
-        let n = (((to - from) / self.ds).ceil() as usize).max(1);
-        let step = (to - from) / n as f64;
-        let distance = |s: f64| sphere::distance(&self.point(s), p);
-        let (mut best_s, mut best_d) = (from, distance(from));
-        for k in 1..=n {
-            let s = from + k as f64 * step;
-            let d = distance(s);
-            if d < best_d {
-                best_s = s;
-                best_d = d;
+        let chord = |s: f64| (self.point(s) - p).norm_squared();
+        let best_on = |from: f64, to: f64, step: f64| {
+            let n = (((to - from) / step).ceil() as usize).max(1);
+            let step = (to - from) / n as f64;
+            let mut best = (from, chord(from));
+            for k in 1..=n {
+                let s = from + k as f64 * step;
+                let d = chord(s);
+                if d < best.1 {
+                    best = (s, d);
+                }
             }
-        }
-        if best_s > from && best_s < to {
-            let (l, r) = (distance(best_s - step), distance(best_s + step));
-            let curvature = l - 2.0 * best_d + r;
+            (best.0, step)
+        };
+        let (coarse, coarse_step) = best_on(from, to, self.ds * COARSE_STRIDE as f64);
+        let (mut best_s, step) = best_on(
+            (coarse - coarse_step).max(from),
+            (coarse + coarse_step).min(to),
+            self.ds,
+        );
+        if best_s > from + step && best_s < to - step {
+            let (l, c, r) = (chord(best_s - step), chord(best_s), chord(best_s + step));
+            let curvature = l - 2.0 * c + r;
             if curvature > 0.0 {
                 let offset = (0.5 * (l - r) / curvature).clamp(-1.0, 1.0) * step;
-                let d = distance(best_s + offset);
-                if d < best_d {
-                    return (best_s + offset, d);
+                if chord(best_s + offset) < c {
+                    best_s += offset;
                 }
             }
         }
-        (best_s, best_d)
+        (best_s, sphere::distance(&self.point(best_s), p))
+    }
+
+    /// The kite state on the path at `s` flying along it (θ, φ of the point, ψ whose
+    /// velocity angle, Eq. 3 with glide ratio `e`, is the tangent's): an engaged start.
+    pub fn engaged_state(&self, s: f64, e: f64) -> crate::model::KiteState {
+        let a = self.point(s);
+        let (theta, phi) = sphere::angles(&a);
+        let gamma = sphere::heading_towards(&a, &(a + self.tangent(s) * 1e-6));
+        let p = crate::model::KiteParams {
+            l: 1.0,
+            e,
+            g: 0.0,
+            w: 0.0,
+        };
+        crate::model::KiteState {
+            theta,
+            phi,
+            psi: crate::model::heading_for(&p, theta, gamma),
+        }
     }
 
     /// The geodesic distance from `p` to the path (the cross-track error) and the arc

@@ -71,10 +71,19 @@ mod tests {
 
     #[test]
     fn with_the_exact_model_and_weights_the_prediction_is_the_true_future_state() {
-        let p = KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 };
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
         let (ts, n_d) = (0.03, 6);
         let lms = TurnRateLms::new(vec![p.g, 0.0, 0.0], 0.0);
-        let start = KiteState { theta: 0.5, phi: 0.1, psi: 0.8 };
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.1,
+            psi: 0.8,
+        };
         let mut plant = Plant::new(p, n_d as f64 * ts, 10, start, 0.0, 0.0);
         let mut history = InputHistory::new(64, 0.0);
         let u = |k: usize| 0.1 * (0.4 * k as f64).sin();
@@ -87,7 +96,12 @@ mod tests {
                     future.advance((k + j) as f64 * ts, ts, u(k + j));
                 }
                 let (a, b) = (predicted, future.state);
-                assert!((a.theta - b.theta).abs() < 1e-12 && (a.phi - b.phi).abs() < 1e-12 && (a.psi - b.psi).abs() < 1e-12, "{a:?} vs {b:?}");
+                assert!(
+                    (a.theta - b.theta).abs() < 1e-12
+                        && (a.phi - b.phi).abs() < 1e-12
+                        && (a.psi - b.psi).abs() < 1e-12,
+                    "{a:?} vs {b:?}"
+                );
             }
             plant.advance(k as f64 * ts, ts, u(k));
             history.push(u(k));

@@ -1,0 +1,333 @@
+//! The whole path-following controller of Section III, one sample at a time (Fig. 1):
+//! heading estimate → adaptive turn-rate law → prediction `N_d` samples ahead → NLGL
+//! guidance → proportional steering, saturated and low-pass filtered.
+
+use crate::estimate::{HeadingObserver, ObserverTuning};
+use crate::guidance::{Guidance, GuidanceParams};
+use crate::lms::{InputHistory, TurnRateLms};
+use crate::model::{self, airspeed, wrap_angle, KiteParams, KiteState};
+use crate::path::Path;
+use crate::predict;
+use crate::sphere;
+use crate::steering::{self, LowPass};
+
+/// Samples at the start during which the observer finds the heading and `u` stays 0
+/// (the first fix, then the first velocity from two fixes).
+pub const WARM_UP_SAMPLES: u64 = 2;
+
+/// The controller's parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// Sample period `T_s` [s].
+    pub ts: f64,
+    /// Estimated delay `τ̂` [s]; `N_d = τ̂ / T_s` samples (see [`predict::delay_samples`]).
+    pub tau_hat: f64,
+    /// L, E, g and the fixed wind estimate `ŵ` (as `w`).
+    pub model: KiteParams,
+    /// Proportional gain `K_P` of Eq. 15 [1/rad of error per rad of geodesic curvature].
+    pub k_p: f64,
+    /// Guidance: `m`, `δ`, `v_min`, `v_max` (its `ts` is overwritten with `ts`).
+    pub guidance: GuidanceParams,
+    /// Input saturation `u_max`.
+    pub u_max: f64,
+    /// Low-pass cut-off `f_c` [Hz].
+    pub f_c: f64,
+    /// LMS step size μ (normalised LMS).
+    pub mu: f64,
+    /// LMS length `l`.
+    pub l_lms: usize,
+    /// Start the LMS at `[g, 0, ..., 0]` (the turn law of Eq. 5) instead of zeros.
+    pub lms_warm_start: bool,
+    /// Predict `N_d` samples ahead (Sec. III-A); off: steer on the current estimate.
+    pub delay_compensation: bool,
+    /// Use the measured ψ and ψ̇ instead of the observer.
+    pub use_measured_heading: bool,
+    /// The observer's noise model.
+    pub observer: ObserverTuning,
+}
+
+/// One sample's measurements.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    /// θ [rad].
+    pub theta: f64,
+    /// φ [rad].
+    pub phi: f64,
+    /// ψ [rad], used with `use_measured_heading`.
+    pub psi: f64,
+    /// ψ̇ [rad/s], used with `use_measured_heading`.
+    pub psi_dot: f64,
+}
+
+/// What the controller computed at one sample.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ControlSample {
+    /// The command after saturation and filter.
+    pub u: f64,
+    /// The command before the filter (after saturation).
+    pub u_raw: f64,
+    /// Whether Eq. 15 hit the saturation.
+    pub saturated: bool,
+    /// The current velocity angle estimate [rad].
+    pub gamma: f64,
+    /// The desired velocity angle, Eq. 13 [rad].
+    pub gamma_des: f64,
+    /// The predicted (or, without compensation, current) state the steering used.
+    pub theta_hat: f64,
+    /// See `theta_hat`.
+    pub phi_hat: f64,
+    /// See `theta_hat`.
+    pub psi_hat: f64,
+    /// γ̂ of the predicted state, Eq. 14 [rad].
+    pub gamma_hat: f64,
+    /// The current estimate θ [rad].
+    pub theta_est: f64,
+    /// The current estimate φ [rad].
+    pub phi_est: f64,
+    /// The current estimate ψ [rad].
+    pub psi_est: f64,
+    /// The model's current turn rate `ŵ̄ h^T u + φ̇ cos θ` [rad/s].
+    pub psi_dot_est: f64,
+    /// The VTP's arc length in `[0, l_d)` [rad].
+    pub s_vtp: f64,
+    /// Signed geodesic distance of the current estimate from the path [rad] (positive on
+    /// the side of `p × T`).
+    pub cross_track: f64,
+    /// The LMS error `ē` of this sample [rad/s].
+    pub lms_error: f64,
+    /// `N_d`.
+    pub n_d: usize,
+}
+
+/// Why a configuration cannot run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct ConfigError(pub String);
+
+/// The controller's state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Controller {
+    /// Parameters.
+    pub config: ControllerConfig,
+    /// The desired path.
+    pub path: Path,
+    /// `N_d`.
+    pub n_d: usize,
+    /// NLGL state.
+    pub guidance: Guidance,
+    /// The adaptive turn-rate law.
+    pub lms: TurnRateLms,
+    /// Commanded inputs, newest first.
+    pub history: InputHistory,
+    /// The output filter.
+    pub filter: LowPass,
+    /// The heading observer (`None` before the first sample or with measured heading).
+    pub observer: Option<HeadingObserver>,
+    /// The previous sample's measurement (for the first velocity and the measured ψ̇).
+    pub previous: Option<Measurement>,
+    /// Samples done.
+    pub k: u64,
+}
+
+impl Controller {
+    /// Checks the configuration and the path (`κ_max = L g u_max`).
+    pub fn new(mut config: ControllerConfig, path: Path) -> Result<Self, ConfigError> {
+        let bad = |m: String| Err(ConfigError(m));
+        if !(config.ts > 0.0 && config.ts.is_finite()) {
+            return bad(format!("Ts = {} must be > 0", config.ts));
+        }
+        if config.l_lms == 0 {
+            return bad("l_lms must be at least 1".into());
+        }
+        let Some(filter) = LowPass::new(config.f_c, config.ts, 0.0) else {
+            return bad(format!(
+                "f_c = {} Hz must be above 0 and below the Nyquist frequency 1/(2 Ts) = {} Hz",
+                config.f_c,
+                0.5 / config.ts
+            ));
+        };
+        let kappa_max = config.model.l * config.model.g * config.u_max;
+        path.check(kappa_max)
+            .map_err(|e| ConfigError(e.to_string()))?;
+        config.guidance.ts = config.ts;
+        let n_d = predict::delay_samples(config.tau_hat, config.ts);
+        let mut weights = vec![0.0; config.l_lms];
+        if config.lms_warm_start {
+            weights[0] = config.model.g;
+        }
+        let lms = TurnRateLms::new(weights, config.mu);
+        let history = InputHistory::new(n_d + config.l_lms + 1, 0.0);
+        Ok(Controller {
+            config,
+            path,
+            n_d,
+            guidance: Guidance::default(),
+            lms,
+            history,
+            filter,
+            observer: None,
+            previous: None,
+            k: 0,
+        })
+    }
+
+    /// The turn-law model for prediction: L, E and ŵ (g is carried by the LMS weights).
+    fn turn_model(&self) -> KiteParams {
+        self.config.model
+    }
+
+    /// The current state estimate and the LMS target of the interval just finished
+    /// (`ψ̄̇ / ŵ̄`), from the measurement or the observer.
+    fn estimate(&mut self, m: &Measurement) -> (KiteState, Option<f64>) {
+        let p = self.turn_model();
+        let ts = self.config.ts;
+        if self.config.use_measured_heading {
+            let state = KiteState {
+                theta: m.theta,
+                phi: m.phi,
+                psi: m.psi,
+            };
+            // ψ̇ measured at the previous sample acts with u_{k-1-N_d} (Eq. 5).
+            let target = self.previous.map(|prev| {
+                let s = KiteState {
+                    theta: prev.theta,
+                    phi: prev.phi,
+                    psi: prev.psi,
+                };
+                let phi_dot = model::rates_with_turn(&p, &s, 0.0).phi_dot;
+                (prev.psi_dot - phi_dot * prev.theta.cos()) / airspeed(&p, prev.theta)
+            });
+            return (state, target);
+        }
+        let tuning = self.config.observer;
+        match (self.observer.as_mut(), self.previous) {
+            (None, _) => {
+                // The first fix: heading unknown.
+                self.observer = Some(HeadingObserver::new(
+                    tuning,
+                    m.theta,
+                    m.phi,
+                    0.0,
+                    std::f64::consts::PI,
+                ));
+                (
+                    KiteState {
+                        theta: m.theta,
+                        phi: m.phi,
+                        psi: 0.0,
+                    },
+                    None,
+                )
+            }
+            (Some(_), Some(prev)) if self.k == 1 => {
+                // The second fix: the heading of the velocity between the two (Eq. 3 inverted).
+                let a = sphere::position(prev.theta, prev.phi);
+                let b = sphere::position(m.theta, m.phi);
+                let gamma = sphere::heading_towards(&b, &(b * 2.0 - a));
+                let psi = model::heading_for(&p, m.theta, gamma);
+                let observer = HeadingObserver::new(tuning, m.theta, m.phi, psi, 0.1);
+                self.observer = Some(observer);
+                (
+                    KiteState {
+                        theta: m.theta,
+                        phi: m.phi,
+                        psi,
+                    },
+                    None,
+                )
+            }
+            (Some(observer), _) => {
+                let before = observer.state;
+                let turn = self
+                    .lms
+                    .predict(&self.history.regressor(self.n_d, self.lms.len()));
+                observer.predict(&p, turn, ts);
+                observer.correct(m.theta, m.phi);
+                let after = observer.state;
+                // Mean corrected turn rate over the interval, normalised by the airspeed.
+                let rate =
+                    |s: &KiteState| model::rates_with_turn(&p, s, 0.0).phi_dot * s.theta.cos();
+                let coupling = 0.5 * (rate(&before) + rate(&after));
+                let w_bar = 0.5 * (airspeed(&p, before.theta) + airspeed(&p, after.theta));
+                let target = ((after.psi - before.psi) / ts - coupling) / w_bar;
+                (after, Some(target))
+            }
+        }
+    }
+
+    /// One sample: reads `m`, returns `u_k` and the internals.
+    pub fn step(&mut self, m: &Measurement) -> ControlSample {
+        let p = self.turn_model();
+        let (current, target) = self.estimate(m);
+        let mut lms_error = 0.0;
+        if let Some(target) = target {
+            let regressor = self.history.regressor(self.n_d, self.lms.len());
+            lms_error = self.lms.update(&regressor, target) * airspeed(&p, current.theta);
+        }
+        let ahead = if self.config.delay_compensation {
+            predict::predict(
+                &p,
+                &self.lms,
+                &self.history,
+                self.n_d,
+                self.config.ts,
+                &current,
+            )
+        } else {
+            current
+        };
+        let a = sphere::position(ahead.theta, ahead.phi);
+        let target_point = self.guidance.step(&self.path, &self.config.guidance, &a);
+        let gamma_hat = model::velocity_angle(&p, &ahead);
+        let (mut u_raw, _) = steering::proportional(
+            self.config.k_p,
+            p.l,
+            p.g,
+            self.config.u_max,
+            target_point.gamma_des,
+            gamma_hat,
+        );
+        let saturated = u_raw.abs() >= self.config.u_max;
+        let warming_up = !self.config.use_measured_heading && self.k < WARM_UP_SAMPLES;
+        if warming_up {
+            u_raw = 0.0;
+        }
+        let u = self.filter.step(u_raw);
+        self.history.push(u);
+        self.previous = Some(*m);
+        self.k += 1;
+
+        let here = sphere::position(current.theta, current.phi);
+        let window = self.config.guidance.m + self.config.guidance.delta;
+        let (s_near, distance) = self.path.closest_in(
+            &here,
+            target_point.s - 2.0 * window,
+            target_point.s + window,
+        );
+        let side = here.dot(&self.path.point(s_near).cross(&self.path.tangent(s_near)));
+        // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
+        let turn = self
+            .lms
+            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let rates = model::rates_with_turn(&p, &current, turn);
+        ControlSample {
+            u,
+            u_raw,
+            saturated: saturated && !warming_up,
+            gamma: model::velocity_angle(&p, &current),
+            gamma_des: target_point.gamma_des,
+            theta_hat: ahead.theta,
+            phi_hat: ahead.phi,
+            psi_hat: wrap_angle(ahead.psi),
+            gamma_hat,
+            theta_est: current.theta,
+            phi_est: current.phi,
+            psi_est: wrap_angle(current.psi),
+            psi_dot_est: rates.psi_dot,
+            s_vtp: self.path.wrap(target_point.s),
+            cross_track: distance.copysign(side),
+            lms_error,
+            n_d: self.n_d,
+        }
+    }
+}

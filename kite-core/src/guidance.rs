@@ -1,0 +1,215 @@
+//! The Nonlinear Guidance Law on the sphere, Eq. 9-13: the virtual target point (VTP) is
+//! where an auxiliary circle of geodesic radius `m` around the kite cuts the path, searched
+//! only in the window `[s_k, s_k + δ]` ahead of the last VTP, and its speed along the path
+//! is limited to `[v_min, v_max]` (Eq. 12). The desired velocity angle points along the
+//! geodesic from the kite to the VTP (Eq. 13).
+//!
+//! Table II of the paper is garbled around `δ`, `v_max` and `v_min` (values and units are
+//! shifted by a row). Interpretation used here: `δ = l_d / 7` is an arc length [rad], and
+//! `v_min = 0`, `v_max = l_d / (35 T_s)` are VTP speeds along the unit-sphere path
+//! [rad/s], so the VTP advances at most a 35th of the path per sample. With the default
+//! path that is 2.1 rad/s, faster than the kite's 1.2 rad/s (30 m/s on a 25 m tether),
+//! so the VTP can always keep ahead of the kite, and never moves backwards.
+
+use crate::path::Path;
+use crate::sphere::{self, Vec3};
+
+/// Samples of the path per root-search interval inside the window.
+const STRIDE: usize = 4;
+
+/// The guidance parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GuidanceParams {
+    /// Geodesic radius of the auxiliary circle `m` [rad].
+    pub m: f64,
+    /// Search window `δ` [rad of path].
+    pub delta: f64,
+    /// Least VTP speed `v_min` [rad/s].
+    pub v_min: f64,
+    /// Greatest VTP speed `v_max` [rad/s].
+    pub v_max: f64,
+    /// Sample period `T_s` [s].
+    pub ts: f64,
+}
+
+/// What the guidance decided at one sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    /// The VTP's arc length, unwrapped (it only grows).
+    pub s: f64,
+    /// The VTP.
+    pub point: Vec3,
+    /// The desired velocity angle, Eq. 13 [rad].
+    pub gamma_des: f64,
+    /// How many intersections of the circle with the window were found (0: Eq. 10 used).
+    pub intersections: usize,
+}
+
+/// The NLGL state: the last VTP's arc length.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Guidance {
+    /// `s_k`, or `None` before the first sample.
+    pub s: Option<f64>,
+}
+
+impl Guidance {
+    /// Chooses the next VTP for the kite at `a` (a unit vector) and the velocity angle to it.
+    pub fn step(&mut self, path: &Path, params: &GuidanceParams, a: &Vec3) -> Target {
+        // Eq. 9: the first VTP is the point of the path closest to the kite.
+        let s_k = self
+            .s
+            .unwrap_or_else(|| path.closest_in(a, 0.0, path.length()).0);
+        let roots = intersections(path, a, params.m, s_k, s_k + params.delta);
+        let candidate = match roots
+            .iter()
+            .copied()
+            .min_by(|x, y| (x - s_k).abs().total_cmp(&(y - s_k).abs()))
+        {
+            // Eq. 11: the intersection closest to s_k.
+            Some(s) => s,
+            // Eq. 10: no intersection, the closest point of the window.
+            None => path.closest_in(a, s_k, s_k + params.delta).0,
+        };
+        // Eq. 12: the VTP moves at a speed within [v_min, v_max].
+        let s = candidate.clamp(
+            s_k + params.v_min * params.ts,
+            s_k + params.v_max * params.ts,
+        );
+        self.s = Some(s);
+        let point = path.point(s);
+        Target {
+            s,
+            point,
+            gamma_des: sphere::heading_towards(a, &point),
+            intersections: roots.len(),
+        }
+    }
+}
+
+/// The arc lengths in `[from, to]` where the path is at geodesic distance `m` from `a`.
+pub fn intersections(path: &Path, a: &Vec3, m: f64, from: f64, to: f64) -> Vec<f64> {
+    let step = path.spacing() * STRIDE as f64;
+    let n = (((to - from) / step).ceil() as usize).max(1);
+    let step = (to - from) / n as f64;
+    let f = |s: f64| sphere::distance(&path.point(s), a) - m;
+    let mut roots = Vec::new();
+    let mut previous = f(from);
+    for k in 1..=n {
+        let s = from + k as f64 * step;
+        let value = f(s);
+        if (previous < 0.0) != (value < 0.0) {
+            // Linear interpolation, then one secant step: the distance is smooth in s.
+            let mut s0 = s - step;
+            let mut s1 = s0 + step * previous / (previous - value);
+            for _ in 0..2 {
+                let (f0, f1) = (f(s0), f(s1));
+                if f1 == f0 {
+                    break;
+                }
+                let next = s1 - f1 * (s1 - s0) / (f1 - f0);
+                s0 = s1;
+                s1 = next.clamp(s - step, s);
+            }
+            roots.push(s1);
+        }
+        previous = value;
+    }
+    roots
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    /// A circle path of geodesic radius `r` around (θ, φ) = (0.6, 0), flown with φ
+    /// decreasing at the top.
+    fn circle(r: f64) -> (Path, Vec3) {
+        let (theta, phi) = (0.6, 0.0);
+        let c = sphere::position(theta, phi);
+        let (e1, e2) = (sphere::e_theta(theta, phi), sphere::e_phi(phi));
+        let points: Vec<(f64, f64)> = (0..200)
+            .map(|k| {
+                let t = TAU * k as f64 / 200.0;
+                sphere::angles(&sphere::exp_map(
+                    &c,
+                    &(e1 * (r * t.cos()) + e2 * (r * t.sin())),
+                ))
+            })
+            .collect();
+        (Path::through(&points).unwrap(), c)
+    }
+
+    #[test]
+    fn the_auxiliary_circle_meets_a_circle_path_where_spherical_trigonometry_says() {
+        // Kite on the path circle (radius r around c); the auxiliary circle of radius m
+        // around it cuts the path at the points whose central angle α (seen from c)
+        // satisfies cos m = cos² r + sin² r cos α.
+        let (r, m) = (0.3, 0.1);
+        let (path, c) = circle(r);
+        let a = path.point(0.0);
+        let roots = intersections(&path, &a, m, -0.5, 0.5);
+        assert_eq!(roots.len(), 2, "{roots:?}");
+        let alpha = ((m.cos() - r.cos().powi(2)) / r.sin().powi(2)).acos();
+        for s in &roots {
+            let q = path.point(*s);
+            assert!((sphere::distance(&q, &a) - m).abs() < 1e-9);
+            let seen = ((q - c * q.dot(&c)).normalize())
+                .dot(&(a - c * a.dot(&c)).normalize())
+                .acos();
+            assert!((seen - alpha).abs() < 1e-6, "{seen} vs {alpha}");
+            assert!((s.abs() - alpha * r.sin()).abs() < 1e-4, "arc length {s}");
+        }
+    }
+
+    #[test]
+    fn the_vtp_is_the_intersection_ahead_and_gamma_des_points_at_it() {
+        let (r, m) = (0.3, 0.1);
+        let (path, _) = circle(r);
+        let params = GuidanceParams {
+            m,
+            delta: 0.5,
+            v_min: 0.0,
+            v_max: 100.0,
+            ts: 0.03,
+        };
+        let mut guidance = Guidance::default();
+        let a = path.point(0.2);
+        let target = guidance.step(&path, &params, &a);
+        // Eq. 9 starts at s = 0.2 (the kite is on the path); the window then holds only
+        // the forward intersection.
+        assert_eq!(target.intersections, 1);
+        assert!((sphere::distance(&target.point, &a) - m).abs() < 1e-9);
+        assert!(target.s > 0.2);
+        let (theta, phi) = sphere::angles(&a);
+        let d = sphere::direction(theta, phi, target.gamma_des);
+        let towards = (target.point - a * a.dot(&target.point)).normalize();
+        assert!((d - towards).norm() < 1e-12);
+    }
+
+    #[test]
+    fn far_from_the_path_the_vtp_is_the_closest_point_and_its_speed_is_limited() {
+        let (path, c) = circle(0.3);
+        let params = GuidanceParams {
+            m: 0.05,
+            delta: 0.4,
+            v_min: 0.0,
+            v_max: 1.0,
+            ts: 0.03,
+        };
+        // At the centre, 0.3 rad from every point: no intersection.
+        let mut guidance = Guidance { s: Some(1.0) };
+        let target = guidance.step(&path, &params, &c);
+        assert_eq!(target.intersections, 0);
+        assert!(
+            (target.s - (1.0 + 0.03)).abs() < 1e-12,
+            "limited to v_max T_s: {}",
+            target.s
+        );
+        // Never backwards (v_min = 0).
+        let behind = path.point(0.5);
+        let mut guidance = Guidance { s: Some(1.0) };
+        let target = guidance.step(&path, &params, &behind);
+        assert!(target.s >= 1.0);
+    }
+}
