@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod error;
 pub mod fmu;
+pub mod identify;
 pub mod instance;
 pub mod master;
 pub mod model_description;

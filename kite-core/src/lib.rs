@@ -13,6 +13,7 @@ pub mod controller;
 pub mod delay;
 pub mod estimate;
 pub mod guidance;
+pub mod identify;
 pub mod lms;
 pub mod model;
 pub mod path;

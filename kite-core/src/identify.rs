@@ -1,0 +1,1 @@
+//! Delay and gain identification from logs, Eq. 17 (being written).

@@ -1,0 +1,1 @@
+//! Closed-loop tests (being written).
