@@ -11,6 +11,7 @@ pub mod fmu;
 pub mod identify;
 pub mod instance;
 pub mod master;
+pub mod metrics;
 pub mod model_description;
 pub mod package;
 pub mod record;
@@ -28,7 +29,12 @@ pub fn systems_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("systems")
 }
 
-/// The system `cargo run --release` simulates.
+/// The system `cargo run --release` simulates: the closed loop.
 pub fn default_system() -> std::path::PathBuf {
+    systems_dir().join("closed_loop.ssd")
+}
+
+/// The kite plant alone, open loop.
+pub fn open_loop_system() -> std::path::PathBuf {
     systems_dir().join("open_loop.ssd")
 }

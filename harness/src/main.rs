@@ -3,7 +3,9 @@
 
 use clap::{Args, Parser, Subcommand};
 use harness::master::{InputOverride, ParamOverride};
+use harness::metrics::{self, EvaluateOptions, Metrics};
 use harness::package::{package_workspace, PackageOptions};
+use harness::record::Table;
 use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -16,7 +18,8 @@ use std::process::ExitCode;
     about = "Co-simulation master for the kitefmu FMI 2.0 FMUs",
     long_about = "Co-simulation master for the kitefmu FMI 2.0 FMUs.\n\n\
         Without a command it packages the workspace's FMUs and flies the default system \
-        (harness/systems/open_loop.ssd), writing target/results/open_loop.csv.",
+        (harness/systems/closed_loop.ssd: the controller flying the kite, 60 s at tau = 0.18 s), \
+        writing target/results/closed_loop.csv and printing the path-following metrics.",
     after_help = "Examples:\n  \
         harness package\n  \
         harness simulate harness/systems/open_loop.ssd --stop 20 --input plant.u=sine:0.05:0.2 -o run.csv\n  \
@@ -42,6 +45,20 @@ enum Command {
     },
     /// Simulate an SSP system and write a CSV of every output.
     Simulate(SimulateArgs),
+    /// Path-following metrics of a result CSV: cross-track error, laps, lowest elevation.
+    Evaluate {
+        /// The result CSV (from `simulate`).
+        result: PathBuf,
+        /// The system that made it, for the desired path (default: the closed loop).
+        #[arg(long)]
+        system: Option<PathBuf>,
+        /// The overrides the run used, for the path parameters: component.variable=value.
+        #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
+        params: Vec<String>,
+        /// Seconds at the start that the cross-track statistics leave out.
+        #[arg(long, default_value_t = 10.0)]
+        settle: f64,
+    },
     /// Measure the plant's fmi2DoStep cost and the harness's throughput.
     Bench {
         /// Steps per measured batch.
@@ -58,7 +75,7 @@ enum Command {
 
 #[derive(Args)]
 struct SimulateArgs {
-    /// The system structure file (.ssd); default: harness/systems/open_loop.ssd.
+    /// The system structure file (.ssd); default: harness/systems/closed_loop.ssd.
     system: Option<PathBuf>,
     /// Start time [s] (default: the system's DefaultExperiment, else 0).
     #[arg(long)]
@@ -90,7 +107,13 @@ struct SimulateArgs {
     debug_logging: bool,
 }
 
-fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Result<RunReport> {
+/// A run's report and, for a system with the controller, its path-following metrics.
+struct Simulated {
+    report: RunReport,
+    metrics: Option<harness::Result<Metrics>>,
+}
+
+fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Result<Simulated> {
     let path = args.system.unwrap_or_else(harness::default_system);
     let system = SystemDef::load(&path)?;
     let output = args
@@ -119,7 +142,22 @@ fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Res
     options.record = args.record;
     options.debug_logging = args.debug_logging;
     options.progress = std::io::stderr().is_terminal();
-    Simulation::load(system)?.run(&options)
+    let simulation = Simulation::load(system)?;
+    let report = simulation.run(&options)?;
+    let metrics = metrics::path_of(&simulation, &options.params).map(|path| {
+        let table = Table::read(&report.output)?;
+        metrics::evaluate(&table, &path?, &EvaluateOptions::default())
+    });
+    Ok(Simulated { report, metrics })
+}
+
+fn print_simulated(run: &Simulated) {
+    print_report(&run.report);
+    match &run.metrics {
+        Some(Ok(m)) => println!("{m}"),
+        Some(Err(e)) => println!("metrics: {e}"),
+        None => {}
+    }
 }
 
 fn print_report(report: &RunReport) {
@@ -193,7 +231,7 @@ fn bench(steps: usize, repeats: usize, no_package: bool) -> harness::Result<()> 
         "kite_plant fmi2DoStep (h = 0.03 s, 10 RK4 sub-steps): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {steps} steps)",
         step.median, step.min, step.max
     );
-    let rate = harness::bench::throughput(&harness::default_system(), 600.0, repeats)?;
+    let rate = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;
     println!(
         "harness open_loop (600 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",
         rate.median, rate.min, rate.max
@@ -205,7 +243,8 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
     match cli.command {
         None => {
             package(false, false)?;
-            let output = harness::package::default_workspace().join("target/results/open_loop.csv");
+            let output =
+                harness::package::default_workspace().join("target/results/closed_loop.csv");
             let args = SimulateArgs {
                 system: None,
                 start: None,
@@ -218,9 +257,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 record: None,
                 debug_logging: false,
             };
-            let report = simulate(args, None)?;
-            print_report(&report);
-            Ok(exit_code(&report))
+            let run = simulate(args, None)?;
+            print_simulated(&run);
+            Ok(exit_code(&run.report))
         }
         Some(Command::Package {
             write_model_descriptions,
@@ -230,9 +269,37 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Simulate(args)) => {
-            let report = simulate(args, None)?;
-            print_report(&report);
-            Ok(exit_code(&report))
+            let run = simulate(args, None)?;
+            print_simulated(&run);
+            Ok(exit_code(&run.report))
+        }
+        Some(Command::Evaluate {
+            result,
+            system,
+            params,
+            settle,
+        }) => {
+            let simulation = Simulation::load(SystemDef::load(
+                system.unwrap_or_else(harness::default_system),
+            )?)?;
+            let overrides = params
+                .iter()
+                .map(|p| ParamOverride::parse(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let path = metrics::path_of(&simulation, &overrides).ok_or_else(|| {
+                harness::Error::Usage(
+                    "the system has no kite_controller component to take the path from".into(),
+                )
+            })??;
+            let options = EvaluateOptions {
+                settle,
+                ..EvaluateOptions::default()
+            };
+            println!(
+                "{}",
+                metrics::evaluate(&Table::read(&result)?, &path, &options)?
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench {
             steps,

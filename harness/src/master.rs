@@ -389,6 +389,52 @@ impl Simulation {
         Ok(Simulation { system, fmus })
     }
 
+    /// The system.
+    pub fn system(&self) -> &SystemDef {
+        &self.system
+    }
+
+    /// The value a run gives `component.variable` before initialization, as text: the
+    /// `--param` override, else the system's binding, else the start value of the model
+    /// description. `None` for an unknown component or variable.
+    pub fn parameter(
+        &self,
+        component: &str,
+        variable: &str,
+        overrides: &[ParamOverride],
+    ) -> Option<String> {
+        let index = self
+            .system
+            .components
+            .iter()
+            .position(|c| c.name == component)?;
+        let var = self.fmus[index].model_description.variable(variable)?;
+        let from_override = overrides
+            .iter()
+            .rev()
+            .find(|p| p.component == component && p.variable == variable)
+            .map(|p| p.value.clone());
+        let from_binding = self.system.components[index]
+            .parameters
+            .iter()
+            .rev()
+            .find(|(name, _)| name == variable)
+            .map(|(_, value)| value.clone());
+        from_override
+            .or(from_binding)
+            .or_else(|| var.attributes().start)
+    }
+
+    /// The name of the first component whose FMU has this model identifier.
+    pub fn component_of(&self, model_identifier: &str) -> Option<&str> {
+        self.system
+            .components
+            .iter()
+            .zip(&self.fmus)
+            .find(|(_, f)| f.model_identifier == model_identifier)
+            .map(|(c, _)| c.name.as_str())
+    }
+
     /// The default step: the smallest `stepSize` of the FMUs' default experiments.
     fn default_step(&self) -> Option<f64> {
         self.fmus

@@ -16,6 +16,9 @@ fn harness(args: &[&str]) -> Output {
         .expect("harness runs")
 }
 
+/// The plant alone (the default system is the closed loop, whose u is connected).
+const OPEN_LOOP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/systems/open_loop.ssd");
+
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
@@ -26,6 +29,7 @@ fn a_crash_stops_the_run_with_status_2_and_keeps_the_results() {
     let csv = dir.path().join("crash.csv");
     let out = harness(&[
         "simulate",
+        OPEN_LOOP,
         "--stop",
         "30",
         "--param",
@@ -53,19 +57,19 @@ fn a_crash_stops_the_run_with_status_2_and_keeps_the_results() {
 fn bad_parameters_and_signals_are_one_clear_line_and_status_1() {
     let cases: [(&[&str], &str); 4] = [
         (
-            &["simulate", "--param", "plant.tauu=0.1"],
+            &["simulate", OPEN_LOOP, "--param", "plant.tauu=0.1"],
             "has no variable \"tauu\"; it has: u, L, E",
         ),
         (
-            &["simulate", "--param", "plant.tau=9"],
+            &["simulate", OPEN_LOOP, "--param", "plant.tau=9"],
             "\"tau\" = 9 is above its max 5",
         ),
         (
-            &["simulate", "--param", "kite.tau=0.1"],
+            &["simulate", OPEN_LOOP, "--param", "kite.tau=0.1"],
             "unknown component \"kite\"",
         ),
         (
-            &["simulate", "--input", "plant.u=ramp:1"],
+            &["simulate", OPEN_LOOP, "--input", "plant.u=ramp:1"],
             "expected const:V | step:T:BEFORE:AFTER",
         ),
     ];
@@ -91,6 +95,7 @@ fn record_selects_columns_and_jacobi_equals_gauss_seidel_for_one_component() {
     let jacobi = dir.path().join("jacobi.csv");
     let common = [
         "simulate",
+        OPEN_LOOP,
         "--stop",
         "5",
         "--input",
@@ -139,6 +144,7 @@ fn an_fmu_error_mid_run_names_the_fmu_and_keeps_the_rows_so_far() {
     // communication point at or after 1 s, 34 * 0.03 = 1.02 s, after the row of 1.02 s.
     let out = harness(&[
         "simulate",
+        OPEN_LOOP,
         "--stop",
         "5",
         "--input",

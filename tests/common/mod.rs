@@ -34,7 +34,7 @@ pub fn plant_fmu() -> PathBuf {
 /// The shipped open-loop system.
 pub fn open_loop_system() -> PathBuf {
     fmu_dir();
-    harness::default_system()
+    harness::open_loop_system()
 }
 
 /// A fresh scratch directory, removed when dropped.

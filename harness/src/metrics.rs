@@ -1,0 +1,176 @@
+//! Path-following metrics from a recorded trajectory, computed by the harness itself: the
+//! true kite position (the plant's θ, φ) against the desired path, independently of the
+//! controller's own `cross_track` output.
+
+use crate::error::{Error, Result};
+use crate::master::{ParamOverride, Simulation};
+use crate::record::Table;
+use kite_core::path::{FigureEight, Path};
+use kite_core::sphere;
+use std::fmt;
+
+/// How to read a result.
+#[derive(Debug, Clone)]
+pub struct EvaluateOptions {
+    /// Samples before this time [s] are not counted in the cross-track statistics
+    /// (default 10 s: the controller's start and the LMS settle).
+    pub settle: f64,
+    /// The plant component (default `plant`): columns `<plant>.theta`, `.phi`, `.crashed`.
+    pub plant: String,
+    /// The controller component (default `controller`): `<controller>.saturated`.
+    pub controller: String,
+}
+
+impl Default for EvaluateOptions {
+    fn default() -> Self {
+        EvaluateOptions {
+            settle: 10.0,
+            plant: "plant".into(),
+            controller: "controller".into(),
+        }
+    }
+}
+
+/// The numbers a control engineer reads first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metrics {
+    /// Cross-track error (geodesic distance from the kite to the path) after settling [deg].
+    pub rms_deg: f64,
+    /// Mean cross-track error after settling [deg].
+    pub mean_deg: f64,
+    /// Largest cross-track error after settling [deg].
+    pub max_deg: f64,
+    /// Samples after settling.
+    pub samples: usize,
+    /// Whole laps of the path flown (progress of the closest path point).
+    pub laps: u32,
+    /// Lowest elevation `asin(sin θ cos φ)` over the run [deg].
+    pub min_elevation_deg: f64,
+    /// Whether the kite crashed.
+    pub crashed: bool,
+    /// Fraction of controller samples at the saturation, if the result records it.
+    pub saturated_fraction: Option<f64>,
+    /// The last time of the result [s].
+    pub end_time: f64,
+}
+
+impl fmt::Display for Metrics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "cross-track after settling ({} samples): RMS {:.3} deg, mean {:.3} deg, max {:.3} deg",
+            self.samples, self.rms_deg, self.mean_deg, self.max_deg
+        )?;
+        write!(
+            f,
+            "laps {}, minimum elevation {:.2} deg, crashed {}, u saturated {}, end {} s",
+            self.laps,
+            self.min_elevation_deg,
+            if self.crashed { "yes" } else { "no" },
+            self.saturated_fraction
+                .map_or("n/a".to_string(), |x| format!(
+                    "{:.1}% of samples",
+                    100.0 * x
+                )),
+            self.end_time
+        )
+    }
+}
+
+/// The desired path of a run: the controller component's path parameters as the run sets
+/// them (override, binding, or start value). `None` without a `kite_controller` component.
+pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<Result<Path>> {
+    let controller = simulation.component_of("kite_controller")?.to_string();
+    let get = |name: &str| simulation.parameter(&controller, name, overrides);
+    let number = |name: &str| -> Result<f64> {
+        get(name)
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .ok_or_else(|| Error::Usage(format!("{controller}.{name} is not a number")))
+    };
+    Some((|| {
+        let file = get("path_file").unwrap_or_default();
+        let path = if file.is_empty() {
+            Path::figure_eight(&FigureEight {
+                theta_c: number("path_theta_c")?,
+                phi_c: number("path_phi_c")?,
+                width: number("path_width")?,
+                height: number("path_height")?,
+            })
+        } else {
+            let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+            Path::from_csv(&text)
+        };
+        path.map_err(|e| Error::Usage(format!("the desired path: {e}")))
+    })())
+}
+
+/// Computes the metrics of a result table against `path`.
+pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result<Metrics> {
+    let column = |name: String| {
+        table
+            .column(&name)
+            .ok_or_else(|| Error::Usage(format!("the result has no column {name}")))
+    };
+    let time = column("time".into())?;
+    let theta = column(format!("{}.theta", options.plant))?;
+    let phi = column(format!("{}.phi", options.plant))?;
+    if time.is_empty() {
+        return Err(Error::Usage("the result has no rows".into()));
+    }
+    let crashed = table
+        .column(&format!("{}.crashed", options.plant))
+        .is_some_and(|c| c.iter().any(|x| *x != 0.0));
+    let saturated_fraction = table
+        .column(&format!("{}.saturated", options.controller))
+        .filter(|c| c.len() > 1)
+        .map(|c| c[1..].iter().filter(|x| **x != 0.0).count() as f64 / (c.len() - 1) as f64);
+
+    let (mut sum, mut sum_squares, mut max, mut samples) = (0.0, 0.0, 0.0f64, 0usize);
+    let mut min_elevation = f64::INFINITY;
+    let mut progress = 0.0;
+    let mut tracked: Option<f64> = None;
+    let l_d = path.length();
+    for ((t, th), ph) in time.iter().zip(&theta).zip(&phi) {
+        let p = sphere::position(*th, *ph);
+        min_elevation = min_elevation.min((th.sin() * ph.cos()).clamp(-1.0, 1.0).asin());
+        let (distance, s_global) = path.distance_to(&p);
+        // Laps: follow the closest point continuously, so that the crossing of the eight,
+        // where two branches are equally close, does not make the count jump.
+        let s = match tracked {
+            None => s_global,
+            Some(previous) => {
+                path.closest_in(&p, previous - 0.2 * l_d, previous + 0.3 * l_d)
+                    .0
+            }
+        };
+        if let Some(previous) = tracked {
+            progress += s - previous;
+        }
+        tracked = Some(s);
+        if *t >= options.settle {
+            let d = distance.to_degrees();
+            sum += d;
+            sum_squares += d * d;
+            max = max.max(d);
+            samples += 1;
+        }
+    }
+    let end_time = *time.last().unwrap_or(&0.0);
+    if samples == 0 {
+        return Err(Error::Usage(format!(
+            "the result ends at {end_time} s, before the settling time {} s",
+            options.settle
+        )));
+    }
+    Ok(Metrics {
+        rms_deg: (sum_squares / samples as f64).sqrt(),
+        mean_deg: sum / samples as f64,
+        max_deg: max,
+        samples,
+        laps: (progress / l_d).max(0.0).floor() as u32,
+        min_elevation_deg: min_elevation.to_degrees(),
+        crashed,
+        saturated_fraction,
+        end_time,
+    })
+}
