@@ -10,9 +10,9 @@
 use harness::master::{InputOverride, ParamOverride};
 use harness::record::Table;
 use harness::{Outcome, RunOptions, RunReport, SystemDef};
-use kitefmu_tests::{open_loop_system, plant_fmu, run, run_python, scratch};
+use kitefmu_tests::{fmu_dir, open_loop_system, plant_fmu, run, run_python, scratch};
 use std::ffi::OsStr;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The plant's default communication step, used by both masters.
 const STEP: f64 = 0.03;
@@ -136,7 +136,11 @@ fn column(table: &Table, name: &str, who: &str) -> Vec<f64> {
 /// The largest difference per column (time included) between the two results, after
 /// checking that they have the same columns and the same number of rows.
 fn differences(runs: &Runs) -> Vec<(String, f64, f64)> {
-    let (h, f) = (&runs.harness, &runs.fmpy);
+    table_differences(&runs.harness, &runs.fmpy)
+}
+
+/// [`differences`] of any two results: the harness's `h` and fmpy's `f`.
+fn table_differences(h: &Table, f: &Table) -> Vec<(String, f64, f64)> {
     let mut hc = h.columns.clone();
     let mut fc = f.columns.clone();
     hc.sort();
@@ -182,7 +186,12 @@ fn differences(runs: &Runs) -> Vec<(String, f64, f64)> {
 /// Asserts that every column agrees to [`TOLERANCE`] at every time point; returns the
 /// largest difference.
 fn assert_agree(runs: &Runs, label: &str) -> f64 {
-    let diffs = differences(runs);
+    assert_tables_agree(&runs.harness, &runs.fmpy, label, TOLERANCE)
+}
+
+/// [`assert_agree`] of any two results, to `tolerance`.
+fn assert_tables_agree(harness: &Table, fmpy: &Table, label: &str, tolerance: f64) -> f64 {
+    let diffs = table_differences(harness, fmpy);
     let mut worst = 0.0_f64;
     for (name, max, at) in &diffs {
         println!("{label}: max |harness - fmpy| of {name} = {max:e} (at t = {at})");
@@ -190,11 +199,11 @@ fn assert_agree(runs: &Runs, label: &str) -> f64 {
     }
     let bad: Vec<_> = diffs
         .iter()
-        .filter(|(_, max, _)| *max > TOLERANCE)
+        .filter(|(_, max, _)| *max > tolerance)
         .collect();
     assert!(
         bad.is_empty(),
-        "{label}: the harness and fmpy differ by more than {TOLERANCE:e} in {bad:?} \
+        "{label}: the harness and fmpy differ by more than {tolerance:e} in {bad:?} \
          (column, max difference, time of it)"
     );
     worst
@@ -347,4 +356,334 @@ fn fmpy_and_the_harness_report_a_crash_the_same_way() {
     }
     let worst = assert_agree(&runs, "crash");
     println!("crash: largest difference {worst:e}");
+}
+
+// The closed loop: tests/python/closed_loop.py is a second co-simulation master, written
+// against fmpy's FMU2Slave, that makes the harness's calls in the harness's order
+// (initialization, Gauss-Seidel controller then plant, communication points start + k h).
+// Both FMUs are deterministic, so both masters must record the same trajectory.
+
+/// The issue's requirement for the closed loop (both masters make the same calls, so the
+/// difference measured is 0).
+const CLOSED_LOOP_TOLERANCE: f64 = 1e-9;
+/// The first communication point after 20 s: 20 s itself is not a whole number of
+/// controller samples (Ts = 0.03 s), and the controller refuses the last step of 0.02 s
+/// with fmi2Error in either master.
+const CLOSED_LOOP_STOP: f64 = 20.01;
+
+fn closed_loop_system() -> PathBuf {
+    fmu_dir();
+    harness::systems_dir().join("closed_loop.ssd")
+}
+
+/// Both results of one closed-loop case, with the Python master's timings.
+struct LoopRuns {
+    report: RunReport,
+    harness: Table,
+    fmpy: Table,
+    /// Wall-clock seconds of fmpy's stepping loop alone.
+    loop_seconds: f64,
+    /// Wall-clock seconds of fmpy's run from fmi2Instantiate to fmi2Terminate.
+    total_seconds: f64,
+    _dir: tempfile::TempDir,
+}
+
+/// `key=value` from the Python master's standard output.
+fn reported(stdout: &str, key: &str) -> f64 {
+    stdout
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("closed_loop.py did not report {key}:\n{stdout}"))
+}
+
+/// Runs the closed loop to [`CLOSED_LOOP_STOP`] through the harness and through
+/// closed_loop.py, with the system's bindings and `overrides` (`component.name=value`).
+fn run_closed_loop(overrides: &[&str]) -> LoopRuns {
+    let path = closed_loop_system();
+    let system = SystemDef::load(&path).expect("closed-loop system");
+    let names: Vec<&str> = system.components.iter().map(|c| c.name.as_str()).collect();
+    // The Python master steps its two FMUs in this order, as the harness steps the system.
+    assert_eq!(
+        names,
+        ["controller", "plant"],
+        "the closed loop's components"
+    );
+
+    let dir = scratch();
+    let mut options = RunOptions::new(dir.path().join("harness.csv"));
+    options.stop = Some(CLOSED_LOOP_STOP);
+    options.step = Some(STEP);
+    options.params = overrides
+        .iter()
+        .map(|p| ParamOverride::parse(p).expect("param override"))
+        .collect();
+    let (report, harness) = run(&path, &options);
+
+    let fmpy_csv = dir.path().join("fmpy.csv");
+    let mut args: Vec<String> = system
+        .components
+        .iter()
+        .map(|c| c.source.display().to_string())
+        .collect();
+    args.push(fmpy_csv.display().to_string());
+    args.extend([
+        "--stop".into(),
+        CLOSED_LOOP_STOP.to_string(),
+        "--step".into(),
+        STEP.to_string(),
+    ]);
+    // The bindings, then the overrides: the order in which the harness applies them.
+    for c in &system.components {
+        for (name, value) in &c.parameters {
+            args.push(format!("--{}", c.name));
+            args.push(format!("{name}={value}"));
+        }
+    }
+    for p in &options.params {
+        args.push(format!("--{}", p.component));
+        args.push(format!("{}={}", p.variable, p.value));
+    }
+    for c in &system.connections {
+        args.push("--connect".into());
+        args.push(format!(
+            "{}.{}={}.{}",
+            c.start_element, c.start_connector, c.end_element, c.end_connector
+        ));
+    }
+    let os_args: Vec<&OsStr> = args.iter().map(OsStr::new).collect();
+    let stdout = run_python("closed_loop.py", &os_args);
+    let fmpy = Table::read(&fmpy_csv).expect("fmpy result CSV");
+    let rows = reported(&stdout, "rows");
+    assert_eq!(rows, fmpy.rows.len() as f64, "closed_loop.py's row count");
+
+    LoopRuns {
+        report,
+        harness,
+        fmpy,
+        loop_seconds: reported(&stdout, "loop_seconds"),
+        total_seconds: reported(&stdout, "total_seconds"),
+        _dir: dir,
+    }
+}
+
+/// The number of rows of a run that completes: every communication point.
+fn closed_loop_rows() -> usize {
+    harness::master::time_grid(0.0, CLOSED_LOOP_STOP, STEP)
+        .expect("time grid")
+        .len()
+}
+
+/// The checks of every closed-loop case: both masters record the same columns (every
+/// output of both FMUs), the same rows at bit-identical times, and every value agrees to
+/// [`CLOSED_LOOP_TOLERANCE`]. Returns the largest difference.
+fn assert_closed_loops_agree(runs: &LoopRuns, label: &str) -> f64 {
+    for name in ["controller.u", "controller.n_d", "controller.saturated"] {
+        assert!(
+            runs.harness.columns.iter().any(|c| c == name),
+            "{label}: no column {name}: {:?}",
+            runs.harness.columns
+        );
+    }
+    let worst = assert_tables_agree(&runs.harness, &runs.fmpy, label, CLOSED_LOOP_TOLERANCE);
+    let times = |t: &Table| -> Vec<u64> {
+        column(t, "time", label)
+            .iter()
+            .map(|x| x.to_bits())
+            .collect()
+    };
+    assert_eq!(
+        times(&runs.harness),
+        times(&runs.fmpy),
+        "{label}: the communication points differ"
+    );
+    assert_eq!(
+        final_value(&runs.harness, "time", "harness"),
+        runs.report.end_time,
+        "{label}: the harness's last row is its end time"
+    );
+    worst
+}
+
+/// The largest `|a - b|` over the rows.
+fn max_gap(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Checks a run that must complete: no crash, every communication point recorded, the
+/// plant starts where the system puts it, and the controller flies the kite along the
+/// path in both masters.
+fn assert_flies_the_path(runs: &LoopRuns, label: &str) {
+    assert_eq!(
+        runs.report.outcome,
+        Outcome::Completed,
+        "{label}: the kite must stay in the air"
+    );
+    assert_eq!(runs.report.end_time, CLOSED_LOOP_STOP, "{label}: end time");
+    assert_eq!(runs.harness.rows.len(), closed_loop_rows(), "{label}: rows");
+    let system = SystemDef::load(closed_loop_system()).expect("closed-loop system");
+    let binding = |name: &str| -> f64 {
+        system.components[1]
+            .parameters
+            .iter()
+            .find(|(n, _)| n == name)
+            .and_then(|(_, v)| v.parse().ok())
+            .unwrap_or_else(|| panic!("the closed loop binds plant.{name}"))
+    };
+    let (theta0, psi0) = (binding("theta0"), binding("psi0"));
+    for (table, who) in [(&runs.harness, "harness"), (&runs.fmpy, "fmpy")] {
+        let crashed = column(table, "plant.crashed", who);
+        assert!(
+            crashed.iter().all(|c| *c == 0.0),
+            "{label}: {who} reports a crash"
+        );
+        let (theta, psi) = (
+            column(table, "plant.theta", who)[0],
+            column(table, "plant.psi", who)[0],
+        );
+        assert!(
+            theta == theta0 && psi == psi0,
+            "{label}: {who}'s kite starts at theta {theta}, psi {psi} instead of the \
+             bindings {theta0}, {psi0}"
+        );
+        // N_d = tau_hat / Ts = 0.18 / 0.03 from the start.
+        let n_d = column(table, "controller.n_d", who);
+        assert!(
+            n_d.iter().all(|n| *n == 6.0),
+            "{label}: {who}'s n_d is not 6: {:?}",
+            &n_d[..5]
+        );
+        // The loop is closed: the controller steers both ways and holds the kite on the
+        // path (0.013 rad at most over the second half with either heading source).
+        let u = column(table, "controller.u", who);
+        assert!(
+            u.iter().any(|u| *u > 0.05) && u.iter().any(|u| *u < -0.05),
+            "{label}: {who}'s controller does not steer both ways"
+        );
+        let cross = column(table, "controller.cross_track", who);
+        let late = cross[cross.len() / 2..]
+            .iter()
+            .fold(0.0_f64, |m, c| m.max(c.abs()));
+        assert!(
+            late < 0.05,
+            "{label}: {who}'s kite is {late} rad from the path in the second half"
+        );
+    }
+}
+
+#[test]
+fn fmpy_closed_loop_reproduces_the_harness_trajectory() {
+    let label = "closed loop, default parameters";
+    let runs = run_closed_loop(&[]);
+    assert_flies_the_path(&runs, label);
+    for (table, who) in [(&runs.harness, "harness"), (&runs.fmpy, "fmpy")] {
+        // Delay compensation on: the predicted state is not the current estimate.
+        let gap = max_gap(
+            &column(table, "controller.theta_hat", who),
+            &column(table, "controller.theta_est", who),
+        );
+        assert!(
+            gap > 0.01,
+            "{label}: {who}'s theta_hat is theta_est ({gap})"
+        );
+        // The heading is the observer's, not the plant's psi of the previous point.
+        let psi_est = column(table, "controller.psi_est", who);
+        let psi = column(table, "plant.psi", who);
+        let gap = max_gap(&psi_est[1..], &psi[..psi.len() - 1]);
+        assert!(gap > 1e-3, "{label}: {who}'s psi_est is the measured psi");
+    }
+    let worst = assert_closed_loops_agree(&runs, label);
+    let wall = runs.report.wall.as_secs_f64();
+    println!(
+        "{label}: largest difference {worst:e}; {} steps: fmpy loop {:.4} s (fmi2Instantiate \
+         to fmi2Terminate {:.4} s), harness wall {wall:.4} s: fmpy loop / harness wall = {:.2} \
+         (fmpy run / harness wall = {:.2})",
+        runs.report.steps,
+        runs.loop_seconds,
+        runs.total_seconds,
+        runs.loop_seconds / wall,
+        runs.total_seconds / wall,
+    );
+    assert!(
+        runs.loop_seconds > 0.0 && runs.loop_seconds <= runs.total_seconds,
+        "closed_loop.py's timings: loop {} s, run {} s",
+        runs.loop_seconds,
+        runs.total_seconds
+    );
+}
+
+#[test]
+fn fmpy_closed_loop_with_measured_heading_reproduces_the_harness_trajectory() {
+    let label = "closed loop, use_measured_heading";
+    let runs = run_closed_loop(&["controller.use_measured_heading=true"]);
+    assert_flies_the_path(&runs, label);
+    for (table, who) in [(&runs.harness, "harness"), (&runs.fmpy, "fmpy")] {
+        // The override reached the controller, and Gauss-Seidel gives it the plant's
+        // outputs at t_k for its step from t_k: after it, psi_est is the plant's psi(t_k).
+        let psi_est = column(table, "controller.psi_est", who);
+        let psi = column(table, "plant.psi", who);
+        assert_eq!(
+            &psi_est[1..],
+            &psi[..psi.len() - 1],
+            "{label}: {who}'s psi_est is not the plant's psi one step earlier"
+        );
+    }
+    let worst = assert_closed_loops_agree(&runs, label);
+    println!("{label}: largest difference {worst:e}");
+}
+
+#[test]
+fn fmpy_closed_loop_without_delay_compensation_reproduces_the_harness_trajectory() {
+    let label = "closed loop, no delay compensation";
+    let runs = run_closed_loop(&["controller.delay_compensation=false"]);
+    for (table, who) in [(&runs.harness, "harness"), (&runs.fmpy, "fmpy")] {
+        // The override reached the controller: it steers on the current estimate.
+        assert_eq!(
+            column(table, "controller.theta_hat", who),
+            column(table, "controller.theta_est", who),
+            "{label}: {who}'s theta_hat is not theta_est"
+        );
+    }
+    // The kite may crash (it does, at 1.67 s, with the shipped parameters): then both
+    // masters stop at the plant's last successful time, recording the crashed state.
+    let end = final_value(&runs.fmpy, "time", "fmpy");
+    match &runs.report.outcome {
+        Outcome::Completed => {
+            assert_eq!(runs.harness.rows.len(), closed_loop_rows(), "{label}: rows");
+        }
+        Outcome::Discarded {
+            component, time, ..
+        } => {
+            assert_eq!(component, "plant", "{label}: discarded by");
+            assert!(
+                *time > 0.0 && *time < CLOSED_LOOP_STOP,
+                "{label}: crash at {time}"
+            );
+            assert_eq!(
+                end, *time,
+                "{label}: fmpy ends at {end}, the crash is at {time}"
+            );
+            for (table, who) in [(&runs.harness, "harness"), (&runs.fmpy, "fmpy")] {
+                let crashed = column(table, "plant.crashed", who);
+                assert_eq!(
+                    crashed.last(),
+                    Some(&1.0),
+                    "{label}: {who}: crashed is not true at the end"
+                );
+                assert!(
+                    crashed[..crashed.len() - 1].iter().all(|c| *c == 0.0),
+                    "{label}: {who}: crashed before the last row"
+                );
+            }
+        }
+        other => panic!("{label}: the harness's run failed: {other:?}"),
+    }
+    let worst = assert_closed_loops_agree(&runs, label);
+    println!(
+        "{label}: {:?}, both end at {end} s; largest difference {worst:e}",
+        runs.report.outcome
+    );
 }

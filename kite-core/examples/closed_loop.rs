@@ -55,14 +55,20 @@ fn main() {
         observer: ObserverTuning::default(),
     };
     let mut controller = Controller::new(config, path.clone()).unwrap();
-    let start = path.engaged_state(0.0, p.e);
+    let s0 = get(8, 0.0);
+    let u0 = if get(9, 0.0) > 0.5 {
+        path.curvature(s0) / (p.l * p.g)
+    } else {
+        0.0
+    };
+    let start = path.engaged_state(s0, p.e);
     if args.is_empty() {
         println!(
             "engaged start: theta0 = {:?}, phi0 = {:?}, psi0 = {:?}",
             start.theta, start.phi, start.psi
         );
     }
-    let mut plant = Plant::new(p, tau, 10, start, 0.0, 0.0);
+    let mut plant = Plant::new(p, tau, 10, start, 0.0, u0);
     let (mut sum, mut n, mut max, mut sat) = (0.0, 0, 0.0f64, 0);
     for k in 0..2000 {
         let o = plant.outputs();

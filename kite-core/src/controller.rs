@@ -265,45 +265,41 @@ impl Controller {
             lms_error = self.lms.update(&regressor, target) * airspeed(&p, current.theta);
         }
         let ahead = if self.config.delay_compensation {
-            predict::predict(
-                &p,
-                &self.lms,
-                &self.history,
-                self.n_d,
-                self.config.ts,
-                &current,
-            )
+            let (lms, history) = (&self.lms, &self.history);
+            predict::predict(&p, lms, history, self.n_d, self.config.ts, &current)
         } else {
             current
         };
-        let a = sphere::position(ahead.theta, ahead.phi);
-        let target_point = self.guidance.step(&self.path, &self.config.guidance, &a);
         let gamma_hat = model::velocity_angle(&p, &ahead);
-        let (mut u_raw, _) = steering::proportional(
-            self.config.k_p,
-            p.l,
-            p.g,
-            self.config.u_max,
-            target_point.gamma_des,
-            gamma_hat,
-        );
-        let saturated = u_raw.abs() >= self.config.u_max;
+        // Until the observer has a heading the prediction means nothing: no guidance yet
+        // (Eq. 9 would choose the first VTP from a wrong position), and u stays 0.
         let warming_up = !self.config.use_measured_heading && self.k < WARM_UP_SAMPLES;
-        if warming_up {
-            u_raw = 0.0;
-        }
+        let (gamma_des, s_vtp, u_raw) = if warming_up {
+            (gamma_hat, None, 0.0)
+        } else {
+            let a = sphere::position(ahead.theta, ahead.phi);
+            let target = self.guidance.step(&self.path, &self.config.guidance, &a);
+            let c = &self.config;
+            let (u_raw, _) =
+                steering::proportional(c.k_p, p.l, p.g, c.u_max, target.gamma_des, gamma_hat);
+            (target.gamma_des, Some(target.s), u_raw)
+        };
         let u = self.filter.step(u_raw);
         self.history.push(u);
         self.previous = Some(*m);
         self.k += 1;
 
         let here = sphere::position(current.theta, current.phi);
-        let window = self.config.guidance.m + self.config.guidance.delta;
-        let (s_near, distance) = self.path.closest_in(
-            &here,
-            target_point.s - 2.0 * window,
-            target_point.s + window,
-        );
+        let (s_near, distance) = match s_vtp {
+            Some(s) => {
+                let window = self.config.guidance.m + self.config.guidance.delta;
+                self.path.closest_in(&here, s - 2.0 * window, s + window)
+            }
+            None => {
+                let (d, s) = self.path.distance_to(&here);
+                (s, d)
+            }
+        };
         let side = here.dot(&self.path.point(s_near).cross(&self.path.tangent(s_near)));
         // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
         let turn = self
@@ -313,9 +309,9 @@ impl Controller {
         ControlSample {
             u,
             u_raw,
-            saturated: saturated && !warming_up,
+            saturated: !warming_up && u_raw.abs() >= self.config.u_max,
             gamma: model::velocity_angle(&p, &current),
-            gamma_des: target_point.gamma_des,
+            gamma_des,
             theta_hat: ahead.theta,
             phi_hat: ahead.phi,
             psi_hat: wrap_angle(ahead.psi),
@@ -324,7 +320,7 @@ impl Controller {
             phi_est: current.phi,
             psi_est: wrap_angle(current.psi),
             psi_dot_est: rates.psi_dot,
-            s_vtp: self.path.wrap(target_point.s),
+            s_vtp: self.path.wrap(s_vtp.unwrap_or(s_near)),
             cross_track: distance.copysign(side),
             lms_error,
             n_d: self.n_d,

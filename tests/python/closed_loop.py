@@ -31,7 +31,8 @@ every output of each FMU that is not a String, floats written by repr (shortest 
 trip), Integers as integers and Booleans as 0/1. Standard output ends with
 `rows=N end_time=T outcome=completed|discarded:COMPONENT` and the wall-clock seconds of the stepping
 loop alone (`loop_seconds=`, from the first fmi2DoStep to the last output read, rows kept
-in memory) and of the whole run from instantiation to fmi2Terminate (`total_seconds=`).
+in memory) and of the run from fmi2Instantiate to fmi2Terminate (`total_seconds=`; the
+FMUs are extracted and their libraries loaded before, the CSV written after).
 """
 
 import argparse
@@ -211,10 +212,14 @@ def main():
     }
     connections = [parse_connection(c) for c in args.connect] or DEFAULT_CONNECTIONS
 
-    total_start = time.perf_counter()
-    slots = [Component("controller", args.controller_fmu), Component("plant", args.plant_fmu)]
-    by_name = {s.name: s for s in slots}
+    slots = []
     try:
+        slots.append(Component("controller", args.controller_fmu))
+        slots.append(Component("plant", args.plant_fmu))
+        by_name = {s.name: s for s in slots}
+        # From instantiation on, as the harness's RunReport::wall (its FMUs are loaded
+        # before).
+        total_start = time.perf_counter()
         for slot in slots:
             slot.fmu.instantiate(loggingOn=False)
             slot.fmu.setupExperiment(startTime=args.start, stopTime=args.stop)
