@@ -1,1 +1,284 @@
-//! Closed-loop tests (being written).
+//! The closed loop through the real FMUs (controller then plant, Gauss-Seidel), judged by
+//! the harness's own metrics from the true kite position.
+
+use harness::master::ParamOverride;
+use harness::metrics::{self, EvaluateOptions, Metrics};
+use harness::record::Table;
+use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_core::path::{FigureEight, Path};
+use kite_core::sphere;
+use std::path::PathBuf;
+
+/// Runs the shipped closed loop with `params` for `stop` seconds.
+fn fly(params: &[String], stop: f64, algorithm: Algorithm) -> (RunReport, Table, Option<Metrics>) {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation = Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
+    let mut options = RunOptions::new(dir.path().join("closed.csv"));
+    options.stop = Some(stop);
+    options.algorithm = algorithm;
+    options.params = params
+        .iter()
+        .map(|p| ParamOverride::parse(p).unwrap())
+        .collect();
+    let report = simulation.run(&options).unwrap();
+    let table = Table::read(&report.output).unwrap();
+    let path = metrics::path_of(&simulation, &options.params)
+        .unwrap()
+        .unwrap();
+    let metrics = metrics::evaluate(&table, &path, &EvaluateOptions::default()).ok();
+    println!(
+        "{params:?}: {:?}\n{}",
+        report.outcome,
+        metrics
+            .as_ref()
+            .map_or("no metrics".into(), |m| m.to_string())
+    );
+    (report, table, metrics)
+}
+
+fn params(list: &[&str]) -> Vec<String> {
+    list.iter().map(|s| s.to_string()).collect()
+}
+
+/// Asserts a completed flight within the bounds after 10 s of settling.
+fn assert_flies(metrics: &Option<Metrics>, report: &RunReport, rms: f64, max: f64) -> Metrics {
+    assert_eq!(report.outcome, Outcome::Completed);
+    let m = metrics.clone().expect("metrics");
+    assert!(!m.crashed);
+    assert!(
+        m.rms_deg <= rms && m.max_deg <= max,
+        "RMS {} (<= {rms}) and max {} (<= {max}) deg",
+        m.rms_deg,
+        m.max_deg
+    );
+    assert!(m.laps >= 20, "{} laps in 60 s", m.laps);
+    m
+}
+
+#[test]
+fn compensated_closed_loop_with_the_heading_estimated_from_position() {
+    let (report, _, metrics) = fly(&[], 60.0, Algorithm::GaussSeidel);
+    assert_flies(&metrics, &report, 1.5, 4.0);
+}
+
+#[test]
+fn compensated_closed_loop_with_the_measured_heading() {
+    let (report, _, metrics) = fly(
+        &params(&["controller.use_measured_heading=true"]),
+        60.0,
+        Algorithm::GaussSeidel,
+    );
+    assert_flies(&metrics, &report, 1.0, 3.0);
+}
+
+#[test]
+fn without_compensation_the_kite_crashes_or_tracks_at_least_twice_as_badly() {
+    let (report, _, compensated) = fly(&[], 60.0, Algorithm::GaussSeidel);
+    let compensated = assert_flies(&compensated, &report, 1.5, 4.0);
+    for heading in ["false", "true"] {
+        let (report, _, metrics) = fly(
+            &params(&[
+                "controller.delay_compensation=false",
+                &format!("controller.use_measured_heading={heading}"),
+            ]),
+            60.0,
+            Algorithm::GaussSeidel,
+        );
+        let crashed = matches!(report.outcome, Outcome::Discarded { .. });
+        let worse = metrics.is_some_and(|m| m.rms_deg >= 2.0 * compensated.rms_deg);
+        assert!(crashed || worse, "{:?}", report.outcome);
+    }
+}
+
+#[test]
+fn at_tau_0_18_the_compensated_loop_comes_close_to_the_delay_free_reference() {
+    let (report, _, reference) = fly(
+        &params(&["plant.tau=0", "controller.tau_hat=0"]),
+        60.0,
+        Algorithm::GaussSeidel,
+    );
+    let reference = assert_flies(&reference, &report, 1.5, 4.0);
+    let (report, _, delayed) = fly(&[], 60.0, Algorithm::GaussSeidel);
+    let delayed = assert_flies(&delayed, &report, 1.5, 4.0);
+    assert!(
+        delayed.rms_deg <= 1.25 * reference.rms_deg && delayed.max_deg <= 1.25 * reference.max_deg,
+        "delayed {delayed:?} vs delay-free {reference:?}"
+    );
+}
+
+#[test]
+fn the_shipped_system_starts_engaged_on_the_path_heading_along_it() {
+    let system = SystemDef::load(harness::default_system()).unwrap();
+    let plant = system
+        .components
+        .iter()
+        .find(|c| c.name == "plant")
+        .unwrap();
+    let value = |name: &str| -> f64 {
+        plant
+            .parameters
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap()
+            .1
+            .parse()
+            .unwrap()
+    };
+    let engaged = Path::figure_eight(&FigureEight::default())
+        .unwrap()
+        .engaged_state(0.0, 5.0);
+    assert!((value("theta0") - engaged.theta).abs() < 1e-9);
+    assert!((value("phi0") - engaged.phi).abs() < 1e-9);
+    assert!(
+        (value("psi0") - engaged.psi).abs() < 1e-9,
+        "psi0 {} vs {}",
+        value("psi0"),
+        engaged.psi
+    );
+}
+
+#[test]
+fn gauss_seidel_adds_no_sample_of_delay_and_jacobi_adds_one() {
+    // With tau = 0 the plant reports the input of the step just finished as u_delayed.
+    let list = params(&["plant.tau=0", "controller.tau_hat=0"]);
+    let (_, table, _) = fly(&list, 3.0, Algorithm::GaussSeidel);
+    let (u, applied) = (
+        table.column("controller.u").unwrap(),
+        table.column("plant.u_delayed").unwrap(),
+    );
+    assert!(u.iter().any(|x| x.abs() > 1e-3));
+    for row in 1..u.len() {
+        assert_eq!(
+            applied[row], u[row],
+            "row {row}: the plant flew u_k over [t_k, t_k+1)"
+        );
+    }
+    let (_, table, _) = fly(&list, 3.0, Algorithm::Jacobi);
+    let (u, applied) = (
+        table.column("controller.u").unwrap(),
+        table.column("plant.u_delayed").unwrap(),
+    );
+    for row in 2..u.len() {
+        assert_eq!(
+            applied[row],
+            u[row - 1],
+            "row {row}: Jacobi delivers u_k one step late"
+        );
+    }
+}
+
+/// The controller measures its cross-track error from its estimated position to the
+/// branch it flies (near the VTP); the harness from the true position to the nearest point
+/// of the whole path, which near the crossing of the eight can lie on the other branch. So
+/// the controller's is never smaller by more than the estimation error, and equal almost
+/// everywhere. The controller's row k+1 describes its sample at t_k (the measurement at
+/// the start of the step), so it is compared with the true position of row k.
+#[test]
+fn the_controllers_own_cross_track_estimate_agrees_with_the_harness() {
+    let (_, table, _) = fly(&[], 30.0, Algorithm::GaussSeidel);
+    let path = Path::figure_eight(&FigureEight::default()).unwrap();
+    let column = |name: &str| table.column(name).unwrap();
+    let (time, theta, phi, own) = (
+        column("time"),
+        column("plant.theta"),
+        column("plant.phi"),
+        column("controller.cross_track"),
+    );
+    let mut differences = Vec::new();
+    for i in 0..time.len() - 1 {
+        if time[i] >= 10.0 {
+            let (truth, _) = path.distance_to(&sphere::position(theta[i], phi[i]));
+            let difference = (own[i + 1].abs() - truth).to_degrees();
+            assert!(
+                difference > -0.05,
+                "t = {}: the controller's {} deg below the true {} deg",
+                time[i],
+                own[i + 1].abs().to_degrees(),
+                truth.to_degrees()
+            );
+            differences.push(difference);
+        }
+    }
+    differences.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    let median = differences[differences.len() / 2].abs();
+    assert!(median < 0.02, "median difference {median} deg");
+}
+
+/// Another figure-of-eight for a path file: sinusoidal geodesic curvature
+/// `κ(s) = (2π B / l) sin(2π s / l)` with `J0(B) = 0`, which closes it, laid on the sphere
+/// around (θ, φ) = (0.6, 0.15) and 2.6 rad long: rounder lobes than the built-in
+/// lemniscate, an off-centre position, another length.
+fn sinusoidal_eight(n: usize) -> Vec<(f64, f64)> {
+    const B: f64 = 2.404_825_557_695_773; // first zero of J0
+    let length = 2.6;
+    let fine = 20_000;
+    let (mut x, mut y) = (0.0, 0.0);
+    let mut plane = Vec::with_capacity(fine);
+    for i in 0..fine {
+        let s = length * i as f64 / fine as f64;
+        plane.push((x, y));
+        let alpha = -B * (std::f64::consts::TAU * (s + 0.5 * length / fine as f64) / length).cos();
+        x += alpha.cos() * length / fine as f64;
+        y += alpha.sin() * length / fine as f64;
+    }
+    let (cx, cy) = plane.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + p.0 / fine as f64, a.1 + p.1 / fine as f64)
+    });
+    let (theta_c, phi_c) = (0.6, 0.15);
+    let centre = sphere::position(theta_c, phi_c);
+    let (across, up) = (sphere::e_phi(phi_c), sphere::e_theta(theta_c, phi_c));
+    (0..n)
+        .map(|k| {
+            let (px, py) = plane[k * fine / n];
+            // The lobes lie along y in this construction; turn them to lie across the wind.
+            let v = across * (py - cy) + up * (px - cx);
+            sphere::angles(&sphere::exp_map(&centre, &v))
+        })
+        .collect()
+}
+
+fn path_file_case(extra: &[&str]) -> (RunReport, Option<Metrics>, PathBuf, tempfile::TempDir) {
+    let dir = kitefmu_tests::scratch();
+    let file = dir.path().join("eight.csv");
+    let mut text = String::from("theta,phi\n");
+    for (t, p) in sinusoidal_eight(72) {
+        text.push_str(&format!("{t},{p}\n"));
+    }
+    std::fs::write(&file, &text).unwrap();
+    let path = Path::from_csv(&text).unwrap();
+    assert!((path.length() - 2.6).abs() < 0.05, "l_d {}", path.length());
+    let start = path.engaged_state(0.0, 5.0);
+    let mut list = params(&[&format!("controller.path_file={}", file.display())]);
+    list.push(format!("plant.theta0={}", start.theta));
+    list.push(format!("plant.phi0={}", start.phi));
+    list.push(format!("plant.psi0={}", start.psi));
+    list.extend(extra.iter().map(|s| s.to_string()));
+    let (report, _, metrics) = fly(&list, 60.0, Algorithm::GaussSeidel);
+    (report, metrics, file, dir)
+}
+
+#[test]
+fn a_figure_of_eight_from_a_path_file_is_flown_within_the_same_bounds() {
+    let (report, metrics, _, _dir) = path_file_case(&[]);
+    assert_flies(&metrics, &report, 1.5, 4.0);
+    let (report, metrics, _, _dir) = path_file_case(&["controller.use_measured_heading=true"]);
+    assert_flies(&metrics, &report, 1.0, 3.0);
+}
+
+#[test]
+fn a_path_the_kite_cannot_fly_is_refused_at_initialization_with_where() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation = Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
+    let mut options = RunOptions::new(dir.path().join("x.csv"));
+    options.params = ["controller.path_width=0.3", "controller.path_height=0.1"]
+        .iter()
+        .map(|p| ParamOverride::parse(p).unwrap())
+        .collect();
+    let err = simulation.run(&options).unwrap_err().to_string();
+    assert!(
+        err.contains("controller") && err.contains("exceeds kappa_max = L g u_max = 9"),
+        "{err}"
+    );
+}

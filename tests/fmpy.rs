@@ -135,12 +135,8 @@ fn column(table: &Table, name: &str, who: &str) -> Vec<f64> {
 
 /// The largest difference per column (time included) between the two results, after
 /// checking that they have the same columns and the same number of rows.
-fn differences(runs: &Runs) -> Vec<(String, f64, f64)> {
-    table_differences(&runs.harness, &runs.fmpy)
-}
-
-/// [`differences`] of any two results: the harness's `h` and fmpy's `f`.
-fn table_differences(h: &Table, f: &Table) -> Vec<(String, f64, f64)> {
+/// `h` is the harness's, `f` fmpy's.
+fn differences(h: &Table, f: &Table) -> Vec<(String, f64, f64)> {
     let mut hc = h.columns.clone();
     let mut fc = f.columns.clone();
     hc.sort();
@@ -191,7 +187,7 @@ fn assert_agree(runs: &Runs, label: &str) -> f64 {
 
 /// [`assert_agree`] of any two results, to `tolerance`.
 fn assert_tables_agree(harness: &Table, fmpy: &Table, label: &str, tolerance: f64) -> f64 {
-    let diffs = table_differences(harness, fmpy);
+    let diffs = differences(harness, fmpy);
     let mut worst = 0.0_f64;
     for (name, max, at) in &diffs {
         println!("{label}: max |harness - fmpy| of {name} = {max:e} (at t = {at})");
@@ -647,8 +643,9 @@ fn fmpy_closed_loop_without_delay_compensation_reproduces_the_harness_trajectory
             "{label}: {who}'s theta_hat is not theta_est"
         );
     }
-    // The kite may crash (it does, at 1.67 s, with the shipped parameters): then both
-    // masters stop at the plant's last successful time, recording the crashed state.
+    // The kite may crash (it does, after about a second, with the shipped parameters):
+    // then both masters stop at the plant's last successful time, recording the crashed
+    // state.
     let end = final_value(&runs.fmpy, "time", "fmpy");
     match &runs.report.outcome {
         Outcome::Completed => {
