@@ -28,15 +28,33 @@ impl Spread {
     }
 }
 
-/// Nanoseconds per `fmi2DoStep` of `h` seconds, over `repeats` batches of `steps` steps
-/// (the kite flies with u = 0; a crash resets it and the batch is measured again).
-pub fn do_step_ns(fmu_path: &Path, h: f64, steps: usize, repeats: usize) -> Result<Spread> {
+/// Nanoseconds per `fmi2DoStep` of `h` seconds, over `repeats` batches of `steps` steps,
+/// with the Real inputs `inputs` (name, value) set once before the batch. The plant flies
+/// with u = 0; the controller samples constant measurements (every block of the controller
+/// still runs: observer, LMS, prediction, guidance, steering).
+pub fn do_step_ns(
+    fmu_path: &Path,
+    inputs: &[(&str, f64)],
+    h: f64,
+    steps: usize,
+    repeats: usize,
+) -> Result<Spread> {
     let fmu = Fmu::load(fmu_path)?;
+    let vrs: Vec<u32> = inputs
+        .iter()
+        .map(|(name, _)| {
+            fmu.model_description
+                .require(name, "bench")
+                .map(|v| v.value_reference)
+        })
+        .collect::<Result<_>>()?;
+    let values: Vec<f64> = inputs.iter().map(|(_, v)| *v).collect();
     let mut samples = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
         let mut instance = Instance::new(&fmu, "bench", false, Echo::Nothing)?;
         instance.setup_experiment(0.0, None)?;
         instance.enter_initialization_mode()?;
+        instance.set_real(&vrs, &values)?;
         instance.exit_initialization_mode()?;
         let began = Instant::now();
         for k in 0..steps {
@@ -50,6 +68,67 @@ pub fn do_step_ns(fmu_path: &Path, h: f64, steps: usize, repeats: usize) -> Resu
         samples.push(began.elapsed().as_secs_f64() * 1e9 / steps as f64);
     }
     Ok(Spread::of(samples))
+}
+
+/// The closed loop stepped by fmpy (`tests/python/closed_loop.py`, a Python master on
+/// fmpy's `FMU2Slave`) against the harness, alternately in the same run: the wall time of
+/// the stepping loops [s] of each, for `stop` simulated seconds.
+pub fn fmpy_closed_loop(
+    python: &Path,
+    script: &Path,
+    system: &Path,
+    stop: f64,
+    repeats: usize,
+) -> Result<(Spread, Spread)> {
+    let definition = SystemDef::load(system)?;
+    let simulation = Simulation::load(definition.clone())?;
+    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let mut args: Vec<String> = Vec::new();
+    for name in ["controller", "plant"] {
+        let component = definition
+            .components
+            .iter()
+            .find(|c| c.name == name)
+            .ok_or_else(|| crate::Error::Usage(format!("the system has no component {name}")))?;
+        args.push(component.source.display().to_string());
+    }
+    args.push(dir.path().join("fmpy.csv").display().to_string());
+    args.extend([
+        "--stop".into(),
+        stop.to_string(),
+        "--step".into(),
+        "0.03".into(),
+    ]);
+    for component in &definition.components {
+        for (name, value) in &component.parameters {
+            args.push(format!("--{}", component.name));
+            args.push(format!("{name}={value}"));
+        }
+    }
+    let (mut fmpy, mut ours) = (Vec::new(), Vec::new());
+    for _ in 0..repeats.max(1) {
+        let output = std::process::Command::new(python)
+            .arg(script)
+            .args(&args)
+            .output()
+            .map_err(|e| crate::Error::Usage(format!("cannot run {}: {e}", python.display())))?;
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let seconds = stdout
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("loop_seconds=")?.parse::<f64>().ok())
+            .filter(|_| output.status.success())
+            .ok_or_else(|| {
+                crate::Error::Usage(format!(
+                    "the fmpy master failed: {stdout}{}",
+                    String::from_utf8_lossy(&output.stderr)
+                ))
+            })?;
+        fmpy.push(seconds);
+        let mut options = RunOptions::new(dir.path().join("harness.csv"));
+        options.stop = Some(stop);
+        ours.push(simulation.run(&options)?.wall.as_secs_f64());
+    }
+    Ok((Spread::of(fmpy), Spread::of(ours)))
 }
 
 /// Simulated seconds per wall-clock second for `system` run to `stop`, recording every

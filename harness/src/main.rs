@@ -59,7 +59,7 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         settle: f64,
     },
-    /// Measure the plant's fmi2DoStep cost and the harness's throughput.
+    /// Measure fmi2DoStep costs, harness throughput, and the closed loop under fmpy.
     Bench {
         /// Steps per measured batch.
         #[arg(long, default_value_t = 200_000)]
@@ -70,6 +70,9 @@ enum Command {
         /// Packages the FMUs first (skip with --no-package if they are up to date).
         #[arg(long)]
         no_package: bool,
+        /// The Python with fmpy for the fmpy comparison (default: .venv/bin/python).
+        #[arg(long)]
+        python: Option<PathBuf>,
     },
 }
 
@@ -221,21 +224,64 @@ fn package(write_model_descriptions: bool, verbose: bool) -> harness::Result<()>
     Ok(())
 }
 
-fn bench(steps: usize, repeats: usize, no_package: bool) -> harness::Result<()> {
+fn bench(
+    steps: usize,
+    repeats: usize,
+    no_package: bool,
+    python: Option<PathBuf>,
+) -> harness::Result<()> {
     if !no_package {
         package(false, false)?;
     }
-    let fmu = harness::package::default_workspace().join("target/fmu/kite_plant.fmu");
-    let step = harness::bench::do_step_ns(&fmu, 0.03, steps, repeats)?;
+    let workspace = harness::package::default_workspace();
+    let fmus = workspace.join("target/fmu");
+    let plant =
+        harness::bench::do_step_ns(&fmus.join("kite_plant.fmu"), &[], 0.03, steps, repeats)?;
     println!(
         "kite_plant fmi2DoStep (h = 0.03 s, 10 RK4 sub-steps): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {steps} steps)",
-        step.median, step.min, step.max
+        plant.median, plant.min, plant.max
     );
-    let rate = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;
+    let samples = (steps / 10).max(1);
+    let controller = harness::bench::do_step_ns(
+        &fmus.join("kite_controller.fmu"),
+        &[("theta", 0.5), ("phi", 0.1)],
+        0.03,
+        samples,
+        repeats,
+    )?;
+    println!(
+        "kite_controller fmi2DoStep (one sample, Ts = 0.03 s): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {samples} samples)",
+        controller.median, controller.min, controller.max
+    );
+    let open = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;
     println!(
         "harness open_loop (600 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",
-        rate.median, rate.min, rate.max
+        open.median, open.min, open.max
     );
+    let closed = harness::bench::throughput(&harness::default_system(), 60.0, repeats)?;
+    println!(
+        "harness closed_loop (60 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",
+        closed.median, closed.min, closed.max
+    );
+    let python = python.unwrap_or_else(|| workspace.join(".venv/bin/python"));
+    if python.exists() {
+        let script = workspace.join("tests/python/closed_loop.py");
+        let (fmpy, ours) = harness::bench::fmpy_closed_loop(
+            &python,
+            &script,
+            &harness::default_system(),
+            60.0,
+            repeats,
+        )?;
+        println!(
+            "closed_loop 60 s stepped by fmpy {:.3} s vs the harness {:.3} s (medians, alternating runs): fmpy takes {:.2}x the harness's time",
+            fmpy.median,
+            ours.median,
+            fmpy.median / ours.median
+        );
+    } else {
+        println!("fmpy comparison skipped: no Python at {} (bash tests/run.sh creates .venv; or pass --python)", python.display());
+    }
     Ok(())
 }
 
@@ -305,8 +351,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             steps,
             repeats,
             no_package,
+            python,
         }) => {
-            bench(steps, repeats, no_package)?;
+            bench(steps, repeats, no_package, python)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -291,9 +291,10 @@ impl Controller {
 
         let here = sphere::position(current.theta, current.phi);
         let (s_near, distance) = match s_vtp {
+            // The kite flies about m behind the VTP: look around there on its branch.
             Some(s) => {
-                let window = self.config.guidance.m + self.config.guidance.delta;
-                self.path.closest_in(&here, s - 2.0 * window, s + window)
+                let m = self.config.guidance.m;
+                self.path.closest_in(&here, s - 4.0 * m - 0.1, s + m)
             }
             None => {
                 let (d, s) = self.path.distance_to(&here);

@@ -6,7 +6,7 @@
 //! (delayed) commands through the adaptive turn-rate law, and whose measurements are θ and
 //! φ. It needs no derivative of the measurements and weighs sensor noise against the model.
 
-use crate::model::{wrap_angle, KiteParams, KiteState};
+use crate::model::{self, wrap_angle, KiteParams, KiteState};
 use crate::predict;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 
@@ -80,14 +80,18 @@ impl HeadingObserver {
     /// (see [`predict::advance`]) and the covariance with the model's Jacobian.
     pub fn predict(&mut self, model: &KiteParams, turn: f64, ts: f64) {
         let x = to_vector(&self.state);
-        let f = |v: &Vector3<f64>| to_vector(&predict::advance(model, &to_state(v), turn, ts));
-        let fx = f(&x);
+        let fx = to_vector(&predict::advance(model, &self.state, turn, ts));
+        // The Jacobian of the sample map by forward differences of one RK4 step over the
+        // sample (ample accuracy for a covariance, a tenth of the cost of the full map).
+        let one_step =
+            |v: &Vector3<f64>| to_vector(&model::rk4_step_with_turn(model, &to_state(v), turn, ts));
+        let base = one_step(&x);
         let mut jacobian = Matrix3::zeros();
         let h = 1e-7;
         for i in 0..3 {
             let mut dx = x;
             dx[i] += h;
-            jacobian.set_column(i, &((f(&dx) - fx) / h));
+            jacobian.set_column(i, &((one_step(&dx) - base) / h));
         }
         let t = &self.tuning;
         let q = Matrix3::from_diagonal(&Vector3::new(t.q_position, t.q_position, t.q_heading)) * ts;

@@ -15,7 +15,7 @@ use crate::path::Path;
 use crate::sphere::{self, Vec3};
 
 /// Samples of the path per root-search interval inside the window.
-const STRIDE: usize = 4;
+const STRIDE: usize = 8;
 
 /// The guidance parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
