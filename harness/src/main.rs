@@ -59,6 +59,8 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         settle: f64,
     },
+    /// Estimate the delay N_d and the gain g_bar = w_bar g from a log (Eq. 17).
+    Identify(IdentifyArgs),
     /// Measure fmi2DoStep costs, harness throughput, and the closed loop under fmpy.
     Bench {
         /// Steps per measured batch.
@@ -114,6 +116,46 @@ struct SimulateArgs {
 struct Simulated {
     report: RunReport,
     metrics: Option<harness::Result<Metrics>>,
+}
+
+#[derive(Args)]
+struct IdentifyArgs {
+    /// The log: a result CSV of `simulate` (or any CSV with the named columns).
+    log: PathBuf,
+    /// The time column.
+    #[arg(long, default_value = "time")]
+    time: String,
+    /// The input column.
+    #[arg(long, default_value = "controller.u")]
+    u: String,
+    /// The input column holds the input applied from each row's time on (an input table,
+    /// `plant.u_delayed`), not, as a recorded controller output, over the step before it.
+    #[arg(long)]
+    u_applied_from_row: bool,
+    /// The theta column.
+    #[arg(long, default_value = "plant.theta")]
+    theta: String,
+    /// The phi column.
+    #[arg(long, default_value = "plant.phi")]
+    phi: String,
+    /// The psi column (used without a psi_dot column).
+    #[arg(long, default_value = "plant.psi")]
+    psi: String,
+    /// The measured psi_dot column, used when the log has it.
+    #[arg(long, default_value = "plant.psi_dot")]
+    psi_dot: String,
+    /// Ignore any psi_dot column: turn rates from finite differences of psi.
+    #[arg(long)]
+    no_psi_dot: bool,
+    /// The largest candidate delay [samples].
+    #[arg(long, default_value_t = 20)]
+    n_max: usize,
+    /// Wind speed w [m/s], with --glide-ratio: also fit the gain g = g_bar / w_bar.
+    #[arg(long, requires = "glide_ratio")]
+    wind: Option<f64>,
+    /// Glide ratio E, with --wind.
+    #[arg(long, requires = "wind")]
+    glide_ratio: Option<f64>,
 }
 
 fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Result<Simulated> {
@@ -345,6 +387,22 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 "{}",
                 metrics::evaluate(&Table::read(&result)?, &path, &options)?
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Identify(args)) => {
+            let options = harness::identify::IdentifyOptions {
+                time: args.time,
+                u: args.u,
+                u_recorded_after_step: !args.u_applied_from_row,
+                theta: args.theta,
+                phi: args.phi,
+                psi: args.psi,
+                psi_dot: (!args.no_psi_dot).then_some(args.psi_dot),
+                n_max: args.n_max,
+                wind: args.wind,
+                glide_ratio: args.glide_ratio,
+            };
+            println!("{}", harness::identify::identify_csv(&args.log, &options)?);
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench {
