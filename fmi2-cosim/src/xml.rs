@@ -277,6 +277,22 @@ fn indices(table: &[VarDecl], keep: impl Fn(&VarDecl) -> bool) -> Vec<usize> {
         .collect()
 }
 
+/// Checks a model's one declaration, for the FMU crate's own tests: the table follows the
+/// FMI rules, every unit is known, and `committed` (the copy in `modelDescription/`)
+/// equals what the code generates.
+pub fn check_declaration(info: &ModelInfo, committed: &str) -> Result<(), String> {
+    crate::variables::validate_table(info.variables)?;
+    check_units(info)?;
+    if model_description(info) != committed {
+        return Err(format!(
+            "modelDescription/{}.xml is out of date: regenerate it with \
+             `cargo run --release -p harness -- package --write-model-descriptions`",
+            info.model_identifier
+        ));
+    }
+    Ok(())
+}
+
 /// The GUID: a hash of the whole model description (with an empty GUID), so any change to
 /// a variable, a capability or the version makes a new GUID.
 pub fn guid(info: &ModelInfo) -> String {

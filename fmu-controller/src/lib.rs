@@ -445,20 +445,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_variable_table_follows_the_fmi_rules() {
-        fmi2_cosim::validate_table(VARIABLES).unwrap();
-        fmi2_cosim::xml::check_units(&KiteController::INFO).unwrap();
-    }
-
-    #[test]
-    fn generated_model_description_equals_the_committed_copy() {
-        let generated = fmi2_cosim::xml::model_description(&KiteController::INFO);
+    fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_controller.xml");
-        assert!(
-            generated == committed,
-            "modelDescription/kite_controller.xml is out of date: regenerate it with \
-             `cargo run --release -p harness -- package --write-model-descriptions`"
-        );
+        fmi2_cosim::xml::check_declaration(&KiteController::INFO, committed).unwrap();
     }
 
     #[test]

@@ -260,20 +260,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_variable_table_follows_the_fmi_rules() {
-        fmi2_cosim::validate_table(VARIABLES).unwrap();
-        fmi2_cosim::xml::check_units(&KitePlant::INFO).unwrap();
-    }
-
-    #[test]
-    fn generated_model_description_equals_the_committed_copy() {
-        let generated = fmi2_cosim::xml::model_description(&KitePlant::INFO);
+    fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_plant.xml");
-        assert!(
-            generated == committed,
-            "modelDescription/kite_plant.xml is out of date: regenerate it with \
-             `cargo run --release -p harness -- package --write-model-descriptions`"
-        );
+        fmi2_cosim::xml::check_declaration(&KitePlant::INFO, committed).unwrap();
     }
 
     #[test]
