@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{b08bf7c5-5315-e301-3ca5-3834b6453e82}"
+  guid="{3ab332f5-0d96-8ef9-c084-b46a177a29c4}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -138,7 +138,7 @@
       <Boolean start="false"/>
     </ScalarVariable>
     <!-- index 22 -->
-    <ScalarVariable name="path_file" valueReference="21" description="CSV path file (header theta,phi; radians; flight order; closed; &gt;= 20 points); empty: the built-in figure-of-eight" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="path_file" valueReference="21" description="CSV path file (header theta,phi; radians; flight order; closed; &gt;= 20 points), absolute or relative to the working directory; empty: the built-in figure-of-eight" causality="parameter" variability="fixed" initial="exact">
       <String start=""/>
     </ScalarVariable>
     <!-- index 23 -->

@@ -728,3 +728,66 @@ isolated! {
         assert_eq!(fly(&mut b, &fmu, 0.9, 20), expected);
     }
 }
+
+fn controller() -> Fmu {
+    let path = std::env::var_os(FMU_PATH).map_or_else(kitefmu_tests::plant_fmu, PathBuf::from);
+    Fmu::load(path.with_file_name("kite_controller.fmu")).expect("kite_controller.fmu loads")
+}
+
+/// Drives the controller with a moving measurement; returns the bits of `u` after each.
+fn sample_controller(inst: &mut Instance, fmu: &Fmu, k0: usize, n: usize) -> Vec<u64> {
+    let (theta, phi, u) = (vr(fmu, "theta"), vr(fmu, "phi"), vr(fmu, "u"));
+    (k0..k0 + n)
+        .map(|k| {
+            let t = k as f64 * 0.03;
+            inst.set_real(
+                &[theta, phi],
+                &[0.5 + 0.05 * (1.3 * t).sin(), 0.3 * (2.1 * t).sin()],
+            )
+            .unwrap();
+            assert_eq!(inst.do_step(t, 0.03).unwrap(), StepStatus::Ok);
+            let mut out = [0.0];
+            inst.get_real(&[u], &mut out).unwrap();
+            out[0].to_bits()
+        })
+        .collect()
+}
+
+isolated! {
+    /// The controller: a step that is not a whole number of samples is an error that says
+    /// so; two samples in one step equal two steps of one sample.
+    fn controller_steps_must_be_whole_multiples_of_ts() {
+        let fmu = controller();
+        let inst = initialized(&fmu);
+        assert_eq!(do_step(&inst, 0.0, 0.045), fmi2Error);
+        assert_logged(&inst, &["fmi2DoStep", "communicationStepSize = 0.045", "not a whole multiple of Ts = 0.03"]);
+        let mut one = initialized(&fmu);
+        let mut two = initialized(&fmu);
+        let u = vr(&fmu, "u");
+        for k in 0..10 {
+            one.do_step(k as f64 * 0.06, 0.03).unwrap();
+            one.do_step(k as f64 * 0.06 + 0.03, 0.03).unwrap();
+            two.do_step(k as f64 * 0.06, 0.06).unwrap();
+            let (mut a, mut b) = ([0.0], [0.0]);
+            one.get_real(&[u], &mut a).unwrap();
+            two.get_real(&[u], &mut b).unwrap();
+            assert_eq!(a[0].to_bits(), b[0].to_bits(), "step {k}");
+        }
+    }
+}
+
+isolated! {
+    /// The controller's serialized state (observer, LMS, history, filter, VTP) continues
+    /// bit for bit in another instance.
+    fn controller_serialized_state_continues_bit_for_bit() {
+        let fmu = controller();
+        let mut a = initialized(&fmu);
+        sample_controller(&mut a, &fmu, 0, 80);
+        let bytes = serialize(&a);
+        let expected = sample_controller(&mut a, &fmu, 80, 60);
+        assert!(expected.iter().any(|u| f64::from_bits(*u).abs() > 1e-3), "the controller steers");
+        let mut b = instance(&fmu);
+        assert_eq!(deserialize_into(&b, &bytes), fmi2OK);
+        assert_eq!(sample_controller(&mut b, &fmu, 80, 60), expected);
+    }
+}

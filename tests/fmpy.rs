@@ -21,16 +21,25 @@ const TOLERANCE: f64 = 1e-12;
 /// The state columns that must be recorded; every other output is compared as well.
 const STATES: [&str; 5] = ["theta", "phi", "psi", "psi_dot", "gamma"];
 
-#[test]
-fn fmpy_validate_fmu_finds_no_problem_in_kite_plant() {
-    let fmu = plant_fmu();
+/// `validate.py` on one packaged FMU: it exits non-zero on any problem (`run_python`
+/// panics then); the last check is that it really looked at the FMU.
+fn assert_fmpy_validates(fmu: &std::path::Path) {
     let stdout = run_python("validate.py", &[fmu.as_os_str()]);
-    // The script exits non-zero on any problem (run_python panics then); check that it
-    // really looked at the FMU.
     assert!(
         stdout.lines().any(|l| l.starts_with("0 problem(s) in ")),
-        "validate.py did not report on the FMU:\n{stdout}"
+        "validate.py did not report on {}:\n{stdout}",
+        fmu.display()
     );
+}
+
+#[test]
+fn fmpy_validate_fmu_finds_no_problem_in_kite_plant() {
+    assert_fmpy_validates(&plant_fmu());
+}
+
+#[test]
+fn fmpy_validate_fmu_finds_no_problem_in_kite_controller() {
+    assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_controller.fmu"));
 }
 
 /// One open-loop run: stop time, input `u(t)`, parameters as `name=value`.

@@ -64,7 +64,7 @@ fmi2_cosim::variables! {
     pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean(20, "use_measured_heading").parameter().start_boolean(false)
         .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
     pub PATH_FILE: StringVar = VarDecl::string(21, "path_file").parameter().start_string("")
-        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points); empty: the built-in figure-of-eight");
+        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points), absolute or relative to the working directory; empty: the built-in figure-of-eight");
     pub PATH_THETA_C: RealVar = VarDecl::real(22, "path_theta_c").parameter().start(0.5).min(0.01).max(1.56).unit("rad")
         .describe("Built-in figure-of-eight: centre theta");
     pub PATH_PHI_C: RealVar = VarDecl::real(23, "path_phi_c").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
