@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_plant"
-  guid="{73a71600-86a0-10b9-85ef-1056c4b586e6}"
+  guid="{5e29af2c-1f0e-0d7e-f5f3-2d1157340710}"
   description="Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -134,6 +134,94 @@
     <ScalarVariable name="u_delayed" valueReference="20" description="The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)" causality="output" variability="continuous" initial="calculated">
       <Real/>
     </ScalarVariable>
+    <!-- index 22 -->
+    <ScalarVariable name="seed" valueReference="21" description="Seed of every random process (turbulence, gusts, sensor noise): the same seed gives the same run" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="1" min="0" max="2147483647"/>
+    </ScalarVariable>
+    <!-- index 23 -->
+    <ScalarVariable name="turbulence_intensity" valueReference="22" description="Standard deviation of the wind speed relative to w (Ornstein-Uhlenbeck turbulence; 0.1 = 10 %)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="1"/>
+    </ScalarVariable>
+    <!-- index 24 -->
+    <ScalarVariable name="turbulence_time_constant" valueReference="23" description="Correlation time of the turbulence" causality="parameter" variability="fixed" initial="exact">
+      <Real start="2" min="0.01" max="1000" unit="s"/>
+    </ScalarVariable>
+    <!-- index 25 -->
+    <ScalarVariable name="gust_amplitude" valueReference="24" description="Amplitude of 1-cos gusts relative to w (0: no gusts)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="2"/>
+    </ScalarVariable>
+    <!-- index 26 -->
+    <ScalarVariable name="gust_interval" valueReference="25" description="Mean time between gusts (Poisson)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="10" min="0.1" max="10000" unit="s"/>
+    </ScalarVariable>
+    <!-- index 27 -->
+    <ScalarVariable name="gust_duration" valueReference="26" description="Length of a gust" causality="parameter" variability="fixed" initial="exact">
+      <Real start="2" min="0.01" max="100" unit="s"/>
+    </ScalarVariable>
+    <!-- index 28 -->
+    <ScalarVariable name="wind_direction_rate" valueReference="27" description="Rate at which the wind direction turns about e_z (the wind window rotates)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-1" max="1" unit="rad/s"/>
+    </ScalarVariable>
+    <!-- index 29 -->
+    <ScalarVariable name="noise_std" valueReference="28" description="Standard deviation of the Gaussian noise on theta_m and phi_m" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="0.5" unit="rad"/>
+    </ScalarVariable>
+    <!-- index 30 -->
+    <ScalarVariable name="noise_bias_theta" valueReference="29" description="Constant bias of theta_m" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-0.5" max="0.5" unit="rad"/>
+    </ScalarVariable>
+    <!-- index 31 -->
+    <ScalarVariable name="noise_bias_phi" valueReference="30" description="Constant bias of phi_m" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-0.5" max="0.5" unit="rad"/>
+    </ScalarVariable>
+    <!-- index 32 -->
+    <ScalarVariable name="encoder_resolution" valueReference="31" description="Quantisation step of theta_m and phi_m (0: none)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="0.1" unit="rad"/>
+    </ScalarVariable>
+    <!-- index 33 -->
+    <ScalarVariable name="measurement_latency" valueReference="32" description="Age of theta_m and phi_m: the true angles this long ago" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="1" unit="s"/>
+    </ScalarVariable>
+    <!-- index 34 -->
+    <ScalarVariable name="steering_lag" valueReference="33" description="Time constant of the first-order lag from u(t - tau) to the effective steering (membrane inertia)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="5" unit="s"/>
+    </ScalarVariable>
+    <!-- index 35 -->
+    <ScalarVariable name="steering_offset" valueReference="34" description="Offset added to the effective steering (trim error)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-1" max="1"/>
+    </ScalarVariable>
+    <!-- index 36 -->
+    <ScalarVariable name="steering_asymmetry" valueReference="35" description="Positive steering acts (1 + a) times, negative (1 - a) times" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-0.9" max="0.9"/>
+    </ScalarVariable>
+    <!-- index 37 -->
+    <ScalarVariable name="steering_saturation" valueReference="36" description="Saturation s of the turn-rate law, s tanh(x / s) (0: linear)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="10"/>
+    </ScalarVariable>
+    <!-- index 38 -->
+    <ScalarVariable name="gain_airspeed_exponent" valueReference="37" description="The turn-rate gain is g (w_bar / (w E))^n: 0 keeps g constant" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="-3" max="3"/>
+    </ScalarVariable>
+    <!-- index 39 -->
+    <ScalarVariable name="theta_m" valueReference="38" description="Measured theta: delayed by the latency, biased, noisy, quantised" causality="output" variability="continuous" initial="calculated">
+      <Real unit="rad"/>
+    </ScalarVariable>
+    <!-- index 40 -->
+    <ScalarVariable name="phi_m" valueReference="39" description="Measured phi: delayed by the latency, biased, noisy, quantised" causality="output" variability="continuous" initial="calculated">
+      <Real unit="rad"/>
+    </ScalarVariable>
+    <!-- index 41 -->
+    <ScalarVariable name="u_effective" valueReference="40" description="The effective steering after lag, asymmetry, offset and saturation" causality="output" variability="continuous" initial="calculated">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 42 -->
+    <ScalarVariable name="wind_speed" valueReference="41" description="The wind speed now (with turbulence and gusts)" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 43 -->
+    <ScalarVariable name="wind_direction" valueReference="42" description="The wind direction now, from e_x about e_z" causality="output" variability="continuous" initial="calculated">
+      <Real unit="rad"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -148,6 +236,11 @@
       <Unknown index="19" dependencies=""/>
       <Unknown index="20" dependencies=""/>
       <Unknown index="21" dependencies=""/>
+      <Unknown index="39" dependencies=""/>
+      <Unknown index="40" dependencies=""/>
+      <Unknown index="41" dependencies=""/>
+      <Unknown index="42" dependencies=""/>
+      <Unknown index="43" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="11"/>
@@ -161,6 +254,11 @@
       <Unknown index="19"/>
       <Unknown index="20"/>
       <Unknown index="21"/>
+      <Unknown index="39"/>
+      <Unknown index="40"/>
+      <Unknown index="41"/>
+      <Unknown index="42"/>
+      <Unknown index="43"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -7,7 +7,10 @@ use fmi2_cosim::{
 };
 use kite_core::delay::InputDelay;
 use kite_core::model::{domain_exit, KiteParams, KiteState};
-use kite_core::plant::{Advance, Plant};
+use kite_core::plant::{Advance, Disturbances, Plant, SteeringParams};
+use kite_core::random::Stream;
+use kite_core::sensor::{SensorParams, Sensors};
+use kite_core::wind::{Wind, WindParams};
 use std::f64::consts::PI;
 
 fmi2_cosim::variables! {
@@ -54,6 +57,50 @@ fmi2_cosim::variables! {
         .describe("True once the kite touched the ground (z <= 0) or left the model's domain");
     pub U_DELAYED: RealVar = VarDecl::real(20, "u_delayed").output()
         .describe("The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)");
+    pub SEED: IntegerVar = VarDecl::integer(21, "seed").parameter().start_integer(1).min(0.0).max(2147483647.0)
+        .describe("Seed of every random process (turbulence, gusts, sensor noise): the same seed gives the same run");
+    pub TURBULENCE_INTENSITY: RealVar = VarDecl::real(22, "turbulence_intensity").parameter().start(0.0).min(0.0).max(1.0)
+        .describe("Standard deviation of the wind speed relative to w (Ornstein-Uhlenbeck turbulence; 0.1 = 10 %)");
+    pub TURBULENCE_TIME_CONSTANT: RealVar = VarDecl::real(23, "turbulence_time_constant").parameter().start(2.0).min(0.01).max(1000.0).unit("s")
+        .describe("Correlation time of the turbulence");
+    pub GUST_AMPLITUDE: RealVar = VarDecl::real(24, "gust_amplitude").parameter().start(0.0).min(0.0).max(2.0)
+        .describe("Amplitude of 1-cos gusts relative to w (0: no gusts)");
+    pub GUST_INTERVAL: RealVar = VarDecl::real(25, "gust_interval").parameter().start(10.0).min(0.1).max(10000.0).unit("s")
+        .describe("Mean time between gusts (Poisson)");
+    pub GUST_DURATION: RealVar = VarDecl::real(26, "gust_duration").parameter().start(2.0).min(0.01).max(100.0).unit("s")
+        .describe("Length of a gust");
+    pub WIND_DIRECTION_RATE: RealVar = VarDecl::real(27, "wind_direction_rate").parameter().start(0.0).min(-1.0).max(1.0).unit("rad/s")
+        .describe("Rate at which the wind direction turns about e_z (the wind window rotates)");
+    pub NOISE_STD: RealVar = VarDecl::real(28, "noise_std").parameter().start(0.0).min(0.0).max(0.5).unit("rad")
+        .describe("Standard deviation of the Gaussian noise on theta_m and phi_m");
+    pub NOISE_BIAS_THETA: RealVar = VarDecl::real(29, "noise_bias_theta").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
+        .describe("Constant bias of theta_m");
+    pub NOISE_BIAS_PHI: RealVar = VarDecl::real(30, "noise_bias_phi").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
+        .describe("Constant bias of phi_m");
+    pub ENCODER_RESOLUTION: RealVar = VarDecl::real(31, "encoder_resolution").parameter().start(0.0).min(0.0).max(0.1).unit("rad")
+        .describe("Quantisation step of theta_m and phi_m (0: none)");
+    pub MEASUREMENT_LATENCY: RealVar = VarDecl::real(32, "measurement_latency").parameter().start(0.0).min(0.0).max(1.0).unit("s")
+        .describe("Age of theta_m and phi_m: the true angles this long ago");
+    pub STEERING_LAG: RealVar = VarDecl::real(33, "steering_lag").parameter().start(0.0).min(0.0).max(5.0).unit("s")
+        .describe("Time constant of the first-order lag from u(t - tau) to the effective steering (membrane inertia)");
+    pub STEERING_OFFSET: RealVar = VarDecl::real(34, "steering_offset").parameter().start(0.0).min(-1.0).max(1.0)
+        .describe("Offset added to the effective steering (trim error)");
+    pub STEERING_ASYMMETRY: RealVar = VarDecl::real(35, "steering_asymmetry").parameter().start(0.0).min(-0.9).max(0.9)
+        .describe("Positive steering acts (1 + a) times, negative (1 - a) times");
+    pub STEERING_SATURATION: RealVar = VarDecl::real(36, "steering_saturation").parameter().start(0.0).min(0.0).max(10.0)
+        .describe("Saturation s of the turn-rate law, s tanh(x / s) (0: linear)");
+    pub GAIN_AIRSPEED_EXPONENT: RealVar = VarDecl::real(37, "gain_airspeed_exponent").parameter().start(0.0).min(-3.0).max(3.0)
+        .describe("The turn-rate gain is g (w_bar / (w E))^n: 0 keeps g constant");
+    pub THETA_M: RealVar = VarDecl::real(38, "theta_m").output().unit("rad")
+        .describe("Measured theta: delayed by the latency, biased, noisy, quantised");
+    pub PHI_M: RealVar = VarDecl::real(39, "phi_m").output().unit("rad")
+        .describe("Measured phi: delayed by the latency, biased, noisy, quantised");
+    pub U_EFFECTIVE: RealVar = VarDecl::real(40, "u_effective").output()
+        .describe("The effective steering after lag, asymmetry, offset and saturation");
+    pub WIND_SPEED: RealVar = VarDecl::real(41, "wind_speed").output().unit("m/s")
+        .describe("The wind speed now (with turbulence and gusts)");
+    pub WIND_DIRECTION: RealVar = VarDecl::real(42, "wind_direction").output().unit("rad")
+        .describe("The wind direction now, from e_x about e_z");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -103,11 +150,17 @@ impl KitePlant {
         values.set_real(Z, o.xyz[2]);
         values.set_real(SPEED, o.speed);
         values.set_real(U_DELAYED, o.u_delayed);
+        values.set_real(THETA_M, o.theta_m);
+        values.set_real(PHI_M, o.phi_m);
+        values.set_real(U_EFFECTIVE, o.u_effective);
+        values.set_real(WIND_SPEED, o.wind_speed);
+        values.set_real(WIND_DIRECTION, o.wind_direction);
         values.set_boolean(CRASHED, self.crashed);
     }
 }
 
 impl Model for KitePlant {
+    const STATE_VERSION: u32 = 2;
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_plant",
         model_name: "kite_plant",
@@ -145,13 +198,41 @@ impl Model for KitePlant {
         }
         let substeps = u32::try_from(values.integer(SUBSTEPS))
             .map_err(|_| ModelError::new("substeps must be positive"))?;
-        let plant = Plant::new(
+        let disturbances = Disturbances {
+            seed: u64::from(values.integer(SEED).unsigned_abs()),
+            wind: WindParams {
+                w: params.w,
+                turbulence_intensity: values.real(TURBULENCE_INTENSITY),
+                turbulence_time_constant: values.real(TURBULENCE_TIME_CONSTANT),
+                gust_amplitude: values.real(GUST_AMPLITUDE),
+                gust_interval: values.real(GUST_INTERVAL),
+                gust_duration: values.real(GUST_DURATION),
+                direction_rate: values.real(WIND_DIRECTION_RATE),
+            },
+            steering: SteeringParams {
+                lag: values.real(STEERING_LAG),
+                offset: values.real(STEERING_OFFSET),
+                asymmetry: values.real(STEERING_ASYMMETRY),
+                saturation: values.real(STEERING_SATURATION),
+                airspeed_exponent: values.real(GAIN_AIRSPEED_EXPONENT),
+            },
+            sensors: SensorParams {
+                noise_std: values.real(NOISE_STD),
+                bias_theta: values.real(NOISE_BIAS_THETA),
+                bias_phi: values.real(NOISE_BIAS_PHI),
+                resolution: values.real(ENCODER_RESOLUTION),
+                latency: values.real(MEASUREMENT_LATENCY),
+            },
+        };
+        let u0 = values.real(U);
+        let plant = Plant::with_disturbances(
             params,
             values.real(TAU),
             substeps,
             state,
             start_time,
-            values.real(U),
+            u0,
+            &disturbances,
         );
         let model = KitePlant {
             plant,
@@ -206,6 +287,50 @@ impl Model for KitePlant {
         let held: Vec<f64> = p.delay.held().flat_map(|(t, u)| [t, u]).collect();
         w.put_f64_slice(&held);
         w.put_bool(self.crashed);
+        let st = &p.steering;
+        let wp = &p.wind.params;
+        let sp = &p.sensors.params;
+        w.put_f64_slice(&[
+            st.lag,
+            st.offset,
+            st.asymmetry,
+            st.saturation,
+            st.airspeed_exponent,
+            wp.turbulence_intensity,
+            wp.turbulence_time_constant,
+            wp.gust_amplitude,
+            wp.gust_interval,
+            wp.gust_duration,
+            wp.direction_rate,
+            sp.noise_std,
+            sp.bias_theta,
+            sp.bias_phi,
+            sp.resolution,
+            sp.latency,
+            p.delta,
+            p.wind.turbulence,
+            p.wind.gust_start,
+            p.direction,
+            p.measured.0,
+            p.measured.1,
+        ]);
+        for stream in [
+            p.wind.turbulence_stream,
+            p.wind.gust_stream,
+            p.sensors.streams[0],
+            p.sensors.streams[1],
+        ] {
+            let (key, counter) = stream.parts();
+            w.put_u64(key);
+            w.put_u64(counter);
+        }
+        let history: Vec<f64> = p
+            .sensors
+            .history
+            .iter()
+            .flat_map(|(t, a, b)| [*t, *a, *b])
+            .collect();
+        w.put_f64_slice(&history);
     }
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
@@ -240,6 +365,48 @@ impl Model for KitePlant {
             return Err(invalid("input history out of time order"));
         }
         let crashed = r.get_bool()?;
+        let numbers = r.get_f64_vec()?;
+        let [lag, offset, asymmetry, saturation, airspeed_exponent, turbulence_intensity, turbulence_time_constant, gust_amplitude, gust_interval, gust_duration, direction_rate, noise_std, bias_theta, bias_phi, resolution, latency, delta, turbulence, gust_start, direction, theta_m, phi_m] =
+            numbers[..]
+        else {
+            return Err(invalid("disturbance state"));
+        };
+        let mut stream =
+            || -> Result<Stream, CodecError> { Ok(Stream::from_parts(r.get_u64()?, r.get_u64()?)) };
+        let streams = [stream()?, stream()?, stream()?, stream()?];
+        let history = r.get_f64_vec()?;
+        if history.len() % 3 != 0 || history.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("sensor history"));
+        }
+        let wind = Wind {
+            params: WindParams {
+                w: params.w,
+                turbulence_intensity,
+                turbulence_time_constant,
+                gust_amplitude,
+                gust_interval,
+                gust_duration,
+                direction_rate,
+            },
+            turbulence,
+            gust_start,
+            turbulence_stream: streams[0],
+            gust_stream: streams[1],
+        };
+        let sensors = Sensors {
+            params: SensorParams {
+                noise_std,
+                bias_theta,
+                bias_phi,
+                resolution,
+                latency,
+            },
+            streams: [streams[2], streams[3]],
+            history: history
+                .chunks_exact(3)
+                .map(|c| (c[0], c[1], c[2]))
+                .collect(),
+        };
         Ok(KitePlant {
             plant: Plant {
                 params,
@@ -247,6 +414,18 @@ impl Model for KitePlant {
                 state,
                 delay: InputDelay::from_parts(tau, initial, held),
                 time,
+                steering: SteeringParams {
+                    lag,
+                    offset,
+                    asymmetry,
+                    saturation,
+                    airspeed_exponent,
+                },
+                delta,
+                wind,
+                direction,
+                sensors,
+                measured: (theta_m, phi_m),
             },
             crashed,
         })
@@ -263,6 +442,49 @@ mod tests {
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_plant.xml");
         fmi2_cosim::xml::check_declaration(&KitePlant::INFO, committed).unwrap();
+    }
+
+    #[test]
+    fn a_disturbed_state_reloads_equal_and_continues_alike() {
+        let mut values = Values::from_start(VARIABLES);
+        for (var, x) in [
+            (TURBULENCE_INTENSITY, 0.1),
+            (GUST_AMPLITUDE, 0.2),
+            (WIND_DIRECTION_RATE, 0.01),
+            (NOISE_STD, 0.003),
+            (ENCODER_RESOLUTION, 0.001),
+            (MEASUREMENT_LATENCY, 0.05),
+            (STEERING_LAG, 0.1),
+            (STEERING_ASYMMETRY, 0.1),
+            (STEERING_SATURATION, 0.5),
+            (GAIN_AIRSPEED_EXPONENT, 1.0),
+        ] {
+            values.set_real(var, x);
+        }
+        values.set_integer(SEED, 77);
+        let mut model = KitePlant::initialize(&mut values, 0.0).unwrap();
+        for k in 0..40 {
+            values.set_real(U, 0.01 * (k as f64 * 0.3).sin());
+            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+        }
+        let mut w = StateWriter::new();
+        model.save_state(&mut w);
+        let bytes = w.into_bytes();
+        let mut restored = KitePlant::load_state(&mut StateReader::new(&bytes)).unwrap();
+        assert_eq!(restored, model);
+        let mut other = values.clone();
+        for k in 40..80 {
+            values.set_real(U, 0.01 * (k as f64 * 0.3).sin());
+            other.set_real(U, 0.01 * (k as f64 * 0.3).sin());
+            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+            restored.do_step(&mut other, k as f64 * 0.03, 0.03).unwrap();
+        }
+        assert_eq!(values, other);
+        assert_ne!(
+            values.real(THETA_M),
+            values.real(THETA),
+            "the sensors are noisy"
+        );
     }
 
     #[test]

@@ -19,5 +19,8 @@ pub mod model;
 pub mod path;
 pub mod plant;
 pub mod predict;
+pub mod random;
+pub mod sensor;
 pub mod sphere;
 pub mod steering;
+pub mod wind;

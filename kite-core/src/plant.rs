@@ -1,29 +1,125 @@
-//! The kite plant: Eq. 1 with the input delay, integrated over one communication step.
+//! The kite plant: Eq. 1 with the input delay, integrated over one communication step,
+//! and the imperfections of a real kite that the realistic plant adds (all off by default).
 //!
 //! Within a step the delayed input `u(t - τ)` is piecewise constant (see [`crate::delay`]).
 //! The step is split at every switching time, and each piece is integrated with fixed-step
 //! RK4 at no more than `h / substeps`, so the integrator never steps across a discontinuity
 //! of its right-hand side and keeps its fourth order.
+//!
+//! Imperfections ([`Disturbances`]): the wind of [`crate::wind`] (turbulence, gusts, a
+//! turning direction), the sensors of [`crate::sensor`], and steering dynamics
+//! ([`SteeringParams`]): a first-order lag between the delayed input and the effective
+//! steering δ (the membrane's inertia, Sec. III-A), an offset, an asymmetry, a saturating
+//! turn-rate law, and a turn-rate gain that depends on the airspeed. The turn rate is then
+//! `ψ̇ = w̄ g (w̄ / w̄_0)^n S(A(δ) + offset) + φ̇ cos θ` instead of Eq. 1c, with
+//! `w̄_0 = w E` the airspeed at θ = 0 in the mean wind, `A` the asymmetry and `S` the
+//! saturation. With every imperfection off the plant computes exactly Eq. 1.
 
 use crate::delay::InputDelay;
-use crate::model::{self, DomainExit, KiteParams, KiteState};
+use crate::model::{self, DomainExit, KiteParams, KiteRates, KiteState};
+use crate::sensor::{SensorParams, Sensors};
+use crate::sphere::{self, Vec3};
+use crate::wind::{Wind, WindParams};
 
 /// Bisection steps that locate a crash inside an RK4 sub-step (to `dt / 2^48`).
 const CRASH_BISECTIONS: u32 = 48;
 
+/// The steering's imperfections (all zero: Eq. 1c).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SteeringParams {
+    /// Time constant of the first-order lag from `u(t - τ)` to the effective steering [s].
+    pub lag: f64,
+    /// Offset added to the effective steering [-] (a trim error of the lines).
+    pub offset: f64,
+    /// Asymmetry `a`: positive steering acts `(1 + a)` times, negative `(1 - a)` times.
+    pub asymmetry: f64,
+    /// Saturation `s` of the turn-rate law, `S(x) = s tanh(x / s)`; 0: linear.
+    pub saturation: f64,
+    /// Exponent `n` of the airspeed dependence of the gain, `g (w̄ / w̄_0)^n`; 0: constant g.
+    pub airspeed_exponent: f64,
+}
+
+impl SteeringParams {
+    fn is_ideal(&self) -> bool {
+        *self == SteeringParams::default()
+    }
+
+    /// `S(A(δ) + offset)`.
+    fn shape(&self, delta: f64) -> f64 {
+        let skewed = if delta > 0.0 {
+            delta * (1.0 + self.asymmetry)
+        } else {
+            delta * (1.0 - self.asymmetry)
+        };
+        let x = skewed + self.offset;
+        if self.saturation > 0.0 {
+            self.saturation * (x / self.saturation).tanh()
+        } else {
+            x
+        }
+    }
+
+    /// `g (w̄ / w̄_0)^n`.
+    fn gain(&self, g: f64, w_bar: f64, w_bar_0: f64) -> f64 {
+        if self.airspeed_exponent == 0.0 || w_bar_0 <= 0.0 {
+            g
+        } else {
+            g * (w_bar.max(0.0) / w_bar_0).powf(self.airspeed_exponent)
+        }
+    }
+}
+
+/// Everything the realistic plant adds to Eq. 1, reproducible from `seed`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Disturbances {
+    /// Seed of every random process.
+    pub seed: u64,
+    /// The wind (its `w` is the mean wind speed).
+    pub wind: WindParams,
+    /// The steering's imperfections.
+    pub steering: SteeringParams,
+    /// The line-angle sensors.
+    pub sensors: SensorParams,
+}
+
+impl Disturbances {
+    /// None: the ideal plant in a steady wind `w`.
+    pub fn none(w: f64) -> Self {
+        Disturbances {
+            seed: 1,
+            wind: WindParams::steady(w),
+            steering: SteeringParams::default(),
+            sensors: SensorParams::default(),
+        }
+    }
+}
+
 /// The kite plant's state over time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plant {
-    /// Model parameters.
+    /// Model parameters (`w` is the mean wind speed).
     pub params: KiteParams,
     /// RK4 sub-steps per communication step (at least 1).
     pub substeps: u32,
-    /// The state at [`Plant::time`].
+    /// The state at [`Plant::time`], in the wind frame (`e_x` along the wind).
     pub state: KiteState,
     /// Held inputs and the delay τ.
     pub delay: InputDelay,
     /// The time of [`Plant::state`] [s].
     pub time: f64,
+    /// The steering's imperfections.
+    pub steering: SteeringParams,
+    /// The effective steering δ (follows `u(t - τ)` through the lag).
+    pub delta: f64,
+    /// The wind.
+    pub wind: Wind,
+    /// How far the wind direction has turned about `e_z` since the start [rad]: the wind
+    /// frame is the ground frame turned by this angle.
+    pub direction: f64,
+    /// The sensors.
+    pub sensors: Sensors,
+    /// The last measurement `(θ_m, φ_m)`, in the ground frame.
+    pub measured: (f64, f64),
 }
 
 /// How a call to [`Plant::advance`] ended.
@@ -40,7 +136,7 @@ pub enum Advance {
     },
 }
 
-/// What the plant FMU reports at a communication point.
+/// What the plant FMU reports at a communication point (ground frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantOutputs {
     /// θ [rad].
@@ -49,7 +145,8 @@ pub struct PlantOutputs {
     pub phi: f64,
     /// ψ wrapped to (-π, π] [rad].
     pub psi: f64,
-    /// Eq. 1c with the delayed input that acts from this time on [rad/s].
+    /// The turn rate with the steering that acts from this time on [rad/s] (Eq. 1c for
+    /// the ideal plant).
     pub psi_dot: f64,
     /// The velocity angle, Eq. 3 [rad].
     pub gamma: f64,
@@ -59,10 +156,39 @@ pub struct PlantOutputs {
     pub speed: f64,
     /// The delayed input `u(t - τ)` that acts from this time on.
     pub u_delayed: f64,
+    /// The effective steering `S(A(δ) + offset)` that acts from this time on.
+    pub u_effective: f64,
+    /// The wind speed now [m/s].
+    pub wind_speed: f64,
+    /// The wind direction now, from `e_x` about `e_z` [rad].
+    pub wind_direction: f64,
+    /// Measured θ [rad].
+    pub theta_m: f64,
+    /// Measured φ [rad].
+    pub phi_m: f64,
+}
+
+/// A state turned about `e_z` by `angle`: position and nose direction turn together.
+fn turned(s: &KiteState, angle: f64) -> KiteState {
+    if angle == 0.0 {
+        return *s;
+    }
+    let (sin_a, cos_a) = angle.sin_cos();
+    let turn = |v: Vec3| Vec3::new(cos_a * v.x - sin_a * v.y, sin_a * v.x + cos_a * v.y, v.z);
+    let p = turn(sphere::position(s.theta, s.phi));
+    let nose = turn(sphere::direction(s.theta, s.phi, s.psi));
+    let (theta, phi) = sphere::angles(&p);
+    let psi = sphere::heading_towards(&p, &(p + nose * 1e-6));
+    KiteState {
+        theta,
+        phi,
+        psi: s.psi + model::wrap_angle(psi - s.psi),
+    }
 }
 
 impl Plant {
-    /// A plant at `state` at time `t0`, whose input was `u_initial` at all earlier times.
+    /// The ideal plant at `state` at time `t0`, whose input was `u_initial` at all earlier
+    /// times.
     pub fn new(
         params: KiteParams,
         tau: f64,
@@ -71,13 +197,97 @@ impl Plant {
         t0: f64,
         u_initial: f64,
     ) -> Self {
+        Self::with_disturbances(
+            params,
+            tau,
+            substeps,
+            state,
+            t0,
+            u_initial,
+            &Disturbances::none(params.w),
+        )
+    }
+
+    /// The realistic plant: as [`Plant::new`], with `disturbances` (whose wind's `w` is
+    /// replaced by `params.w`).
+    pub fn with_disturbances(
+        params: KiteParams,
+        tau: f64,
+        substeps: u32,
+        state: KiteState,
+        t0: f64,
+        u_initial: f64,
+        disturbances: &Disturbances,
+    ) -> Self {
+        let wind_params = WindParams {
+            w: params.w,
+            ..disturbances.wind
+        };
+        let mut sensors = Sensors::new(disturbances.sensors, disturbances.seed);
+        let measured = sensors.measure(t0, state.theta, state.phi);
         Plant {
             params,
             substeps: substeps.max(1),
             state,
             delay: InputDelay::new(tau, u_initial),
             time: t0,
+            steering: disturbances.steering,
+            delta: u_initial,
+            wind: Wind::new(wind_params, disturbances.seed, t0),
+            direction: 0.0,
+            sensors,
+            measured,
         }
+    }
+
+    /// The rates of θ, φ, ψ and δ with wind `p.w`, delayed input `u`, steering state `delta`.
+    fn rates(&self, p: &KiteParams, s: &KiteState, delta: f64, u: f64) -> (KiteRates, f64) {
+        let st = &self.steering;
+        let acting = if st.lag > 0.0 { delta } else { u };
+        let w_bar = model::airspeed(p, s.theta);
+        let gain = st.gain(p.g, w_bar, self.params.w * p.e);
+        let rates = model::rates_with_turn(p, s, gain * st.shape(acting));
+        let delta_dot = if st.lag > 0.0 {
+            (u - delta) / st.lag
+        } else {
+            0.0
+        };
+        (rates, delta_dot)
+    }
+
+    /// One RK4 sub-step with wind `p.w` and the delayed input `u` held.
+    fn substep(
+        &self,
+        p: &KiteParams,
+        s: &KiteState,
+        delta: f64,
+        u: f64,
+        dt: f64,
+    ) -> (KiteState, f64) {
+        if self.steering.is_ideal() {
+            return (model::rk4_step(p, s, u, dt), u);
+        }
+        let add = |s: &KiteState, k: &KiteRates, f: f64| KiteState {
+            theta: s.theta + f * k.theta_dot,
+            phi: s.phi + f * k.phi_dot,
+            psi: s.psi + f * k.psi_dot,
+        };
+        let (k1, d1) = self.rates(p, s, delta, u);
+        let (k2, d2) = self.rates(p, &add(s, &k1, dt / 2.0), delta + dt / 2.0 * d1, u);
+        let (k3, d3) = self.rates(p, &add(s, &k2, dt / 2.0), delta + dt / 2.0 * d2, u);
+        let (k4, d4) = self.rates(p, &add(s, &k3, dt), delta + dt * d3, u);
+        let mean = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
+        let state = KiteState {
+            theta: s.theta + dt * mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+            phi: s.phi + dt * mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+            psi: s.psi + dt * mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
+        };
+        let delta = if self.steering.lag > 0.0 {
+            delta + dt * mean(d1, d2, d3, d4)
+        } else {
+            u
+        };
+        (state, delta)
     }
 
     /// Holds `u` over `[t, t + h)` and integrates to `t + h`, or to the crash.
@@ -87,6 +297,7 @@ impl Plant {
         let dt_max = h / f64::from(self.substeps);
         let mut knots = self.delay.switches_in(t, end);
         knots.push(end);
+        let turn_rate = self.wind.params.direction_rate;
         let mut start = t;
         for knot in knots {
             let length = knot - start;
@@ -96,58 +307,103 @@ impl Plant {
             let dt = length / f64::from(n);
             for i in 0..n {
                 let sub_start = start + f64::from(i) * dt;
-                let next = model::rk4_step(&self.params, &self.state, u_piece, dt);
+                let p = KiteParams {
+                    w: self.wind.speed(sub_start),
+                    ..self.params
+                };
+                let (next, delta) = self.substep(&p, &self.state, self.delta, u_piece, dt);
                 if let Some(exit) = model::domain_exit(&next) {
-                    let (crash_dt, crash_state) = self.locate_crash(u_piece, dt);
+                    let (crash_dt, crash_state, crash_delta) = self.locate_crash(&p, u_piece, dt);
                     self.state = crash_state;
+                    self.delta = crash_delta;
                     self.time = sub_start + crash_dt;
+                    self.measure();
                     return Advance::Crashed {
                         time: self.time,
                         exit: model::domain_exit(&crash_state).unwrap_or(exit),
                     };
                 }
                 self.state = next;
+                self.delta = delta;
+                self.wind.advance(sub_start, dt);
+                if turn_rate != 0.0 {
+                    // The wind frame turns under the kite: its coordinates turn back.
+                    self.state = turned(&self.state, -turn_rate * dt);
+                    self.direction += turn_rate * dt;
+                }
             }
             start = knot;
         }
         self.time = end;
         self.delay.forget_before(end);
+        self.measure();
         Advance::Flying
+    }
+
+    /// Takes the sensors' measurement of the current (ground-frame) position.
+    fn measure(&mut self) {
+        let ground = turned(&self.state, self.direction);
+        self.measured = self.sensors.measure(self.time, ground.theta, ground.phi);
     }
 
     /// The first time within `(0, dt]` at which an RK4 step from the current state leaves
     /// the domain, by bisection, with the state there.
-    fn locate_crash(&self, u: f64, dt: f64) -> (f64, KiteState) {
+    fn locate_crash(&self, p: &KiteParams, u: f64, dt: f64) -> (f64, KiteState, f64) {
         let (mut inside, mut outside) = (0.0, dt);
         for _ in 0..CRASH_BISECTIONS {
             let mid = 0.5 * (inside + outside);
-            let s = model::rk4_step(&self.params, &self.state, u, mid);
+            let (s, _) = self.substep(p, &self.state, self.delta, u, mid);
             if model::domain_exit(&s).is_some() {
                 outside = mid;
             } else {
                 inside = mid;
             }
         }
-        (
-            outside,
-            model::rk4_step(&self.params, &self.state, u, outside),
-        )
+        let (s, delta) = self.substep(p, &self.state, self.delta, u, outside);
+        (outside, s, delta)
     }
 
-    /// The outputs at [`Plant::time`].
+    /// The outputs at [`Plant::time`], in the ground frame.
     pub fn outputs(&self) -> PlantOutputs {
-        let p = &self.params;
+        let p = KiteParams {
+            w: self.wind.speed(self.time),
+            ..self.params
+        };
         let s = &self.state;
         let u_delayed = self.delay.delayed_after(self.time);
+        let (rates, _) = self.rates(&p, s, self.delta, u_delayed);
+        let acting = if self.steering.lag > 0.0 {
+            self.delta
+        } else {
+            u_delayed
+        };
+        let ground = turned(s, self.direction);
+        let gamma = if self.direction == 0.0 {
+            model::velocity_angle(&p, s)
+        } else {
+            let velocity = turned(
+                &KiteState {
+                    psi: model::velocity_angle(&p, s),
+                    ..*s
+                },
+                self.direction,
+            );
+            velocity.psi
+        };
         PlantOutputs {
-            theta: s.theta,
-            phi: s.phi,
-            psi: model::wrap_angle(s.psi),
-            psi_dot: model::rates(p, s, u_delayed).psi_dot,
-            gamma: model::velocity_angle(p, s),
-            xyz: model::position(s, p.l),
-            speed: model::speed(p, s),
+            theta: ground.theta,
+            phi: ground.phi,
+            psi: model::wrap_angle(ground.psi),
+            psi_dot: rates.psi_dot,
+            gamma: model::wrap_angle(gamma),
+            xyz: model::position(&ground, p.l),
+            speed: p.l * rates.theta_dot.hypot(rates.phi_dot * s.theta.sin()),
             u_delayed,
+            u_effective: self.steering.shape(acting),
+            wind_speed: p.w,
+            wind_direction: self.direction,
+            theta_m: self.measured.0,
+            phi_m: self.measured.1,
         }
     }
 }
@@ -155,6 +411,7 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::wind::WindParams;
 
     const P: KiteParams = KiteParams {
         l: 25.0,
@@ -219,6 +476,107 @@ mod tests {
             "{} vs {}",
             a.state.psi,
             b.state.psi
+        );
+    }
+
+    #[test]
+    fn the_steering_lag_is_a_first_order_step_response() {
+        let disturbances = Disturbances {
+            steering: SteeringParams {
+                lag: 0.1,
+                ..SteeringParams::default()
+            },
+            ..Disturbances::none(P.w)
+        };
+        let mut plant = Plant::with_disturbances(P, 0.0, 10, start(), 0.0, 0.0, &disturbances);
+        for k in 0..20 {
+            plant.advance(k as f64 * 0.03, 0.03, 0.05);
+            let t = (k + 1) as f64 * 0.03;
+            let expected = 0.05 * (1.0 - (-t / 0.1).exp());
+            assert!(
+                (plant.delta - expected).abs() < 1e-9,
+                "t = {t}: {} vs {expected}",
+                plant.delta
+            );
+        }
+    }
+
+    #[test]
+    fn the_steering_shape_applies_asymmetry_offset_and_saturation() {
+        let st = SteeringParams {
+            offset: 0.01,
+            asymmetry: 0.2,
+            saturation: 0.2,
+            ..SteeringParams::default()
+        };
+        assert!((st.shape(0.1) - 0.2 * (0.13f64 / 0.2).tanh()).abs() < 1e-15);
+        assert!((st.shape(-0.1) - 0.2 * (-0.07f64 / 0.2).tanh()).abs() < 1e-15);
+        let gain = SteeringParams {
+            airspeed_exponent: 1.0,
+            ..SteeringParams::default()
+        };
+        assert!((gain.gain(1.2, 17.5, 35.0) - 0.6).abs() < 1e-15);
+    }
+
+    #[test]
+    fn turning_a_state_turns_its_position_and_nose_about_e_z() {
+        let s = KiteState {
+            theta: 0.7,
+            phi: -0.3,
+            psi: 1.1,
+        };
+        let t = turned(&s, 0.4);
+        let (p, q) = (
+            sphere::position(s.theta, s.phi),
+            sphere::position(t.theta, t.phi),
+        );
+        assert!((p.z - q.z).abs() < 1e-15, "height kept");
+        assert!(
+            (q.y.atan2(q.x) - p.y.atan2(p.x) - 0.4).abs() < 1e-12,
+            "azimuth turned"
+        );
+        let (n, m) = (
+            sphere::direction(s.theta, s.phi, s.psi),
+            sphere::direction(t.theta, t.phi, t.psi),
+        );
+        assert!(
+            (n.z - m.z).abs() < 1e-9 && (m.y.atan2(m.x) - n.y.atan2(n.x) - 0.4).abs() < 1e-9,
+            "nose turned"
+        );
+        let back = turned(&t, -0.4);
+        assert!(
+            (back.theta - s.theta).abs() < 1e-12
+                && (back.phi - s.phi).abs() < 1e-12
+                && (back.psi - s.psi).abs() < 1e-9
+        );
+    }
+
+    #[test]
+    fn with_a_turning_wind_the_outputs_are_the_wind_frame_state_turned_back() {
+        let disturbances = Disturbances {
+            wind: WindParams {
+                direction_rate: 0.02,
+                ..WindParams::steady(P.w)
+            },
+            ..Disturbances::none(P.w)
+        };
+        let mut plant = Plant::with_disturbances(P, 0.0, 10, start(), 0.0, 0.0, &disturbances);
+        for k in 0..300 {
+            assert_eq!(plant.advance(k as f64 * 0.03, 0.03, 0.0), Advance::Flying);
+        }
+        let o = plant.outputs();
+        assert!((o.wind_direction - 0.18).abs() < 1e-9);
+        let ground = turned(&plant.state, plant.direction);
+        assert_eq!((o.theta, o.phi), (ground.theta, ground.phi));
+        assert_eq!(
+            (o.theta_m, o.phi_m),
+            (ground.theta, ground.phi),
+            "exact sensors"
+        );
+        let wind_frame = model::position(&plant.state, P.l);
+        assert!(
+            (o.xyz[2] - wind_frame[2]).abs() < 1e-12,
+            "the height does not depend on the frame"
         );
     }
 
