@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{3ab332f5-0d96-8ef9-c084-b46a177a29c4}"
+  guid="{df413bfc-b076-491e-c2d9-845e7bedc590}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -240,6 +240,10 @@
     <!-- index 47 -->
     <ScalarVariable name="path_length" valueReference="46" description="Length l_d of the desired path" causality="output" variability="continuous" initial="calculated">
       <Real unit="rad"/>
+    </ScalarVariable>
+    <!-- index 48 -->
+    <ScalarVariable name="curvature_feedforward" valueReference="47" description="Add u_ff = kappa_g / (L g), the path&apos;s curvature at the point nearest the predicted position (Sec. V)" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="false"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

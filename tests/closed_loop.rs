@@ -282,3 +282,21 @@ fn a_path_the_kite_cannot_fly_is_refused_at_initialization_with_where() {
         "{err}"
     );
 }
+
+/// A master with a communication step of two controller samples: the controller holds one
+/// command over the step (the plant sees only the last output), and the loop still flies,
+/// more loosely (it is a 16.7 Hz controller with gains chosen for 33 Hz).
+#[test]
+fn a_step_of_two_samples_holds_one_command_and_still_flies() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation = Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
+    let mut options = RunOptions::new(dir.path().join("two.csv"));
+    options.step = Some(0.06);
+    let report = simulation.run(&options).unwrap();
+    assert_eq!(report.outcome, Outcome::Completed);
+    let table = Table::read(&report.output).unwrap();
+    let path = metrics::path_of(&simulation, &[]).unwrap().unwrap();
+    let m = metrics::evaluate(&table, &path, &EvaluateOptions::default()).unwrap();
+    assert!(!m.crashed && m.rms_deg < 8.0, "{m}");
+}

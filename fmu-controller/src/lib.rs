@@ -115,6 +115,8 @@ fmi2_cosim::variables! {
         .describe("Turn rate of the adaptive model at the current estimate");
     pub PATH_LENGTH: RealVar = VarDecl::real(46, "path_length").output().unit("rad")
         .describe("Length l_d of the desired path");
+    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean(47, "curvature_feedforward").parameter().start_boolean(false)
+        .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -171,6 +173,7 @@ fn config(values: &Values) -> ControllerConfig {
         l_lms: values.integer(L_LMS).max(1) as usize,
         lms_warm_start: values.boolean(LMS_WARM_START),
         delay_compensation: values.boolean(DELAY_COMPENSATION),
+        curvature_feedforward: values.boolean(CURVATURE_FEEDFORWARD),
         use_measured_heading: values.boolean(USE_MEASURED_HEADING),
         observer: ObserverTuning {
             sigma_measurement: values.real(OBSERVER_SIGMA),
@@ -218,6 +221,7 @@ fn write_outputs(values: &mut Values, c: &ControlSample) {
 }
 
 impl Model for KiteController {
+    const STATE_VERSION: u32 = 2;
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_controller",
         model_name: "kite_controller",
@@ -268,13 +272,8 @@ impl Model for KiteController {
             psi: values.real(PSI),
             psi_dot: values.real(PSI_DOT),
         };
-        let mut last = None;
-        for _ in 0..samples as u64 {
-            last = Some(self.controller.step(&measurement));
-        }
-        if let Some(sample) = last {
-            write_outputs(values, &sample);
-        }
+        let sample = self.controller.step_held(&measurement, samples as usize);
+        write_outputs(values, &sample);
         Ok(StepOutcome::Complete)
     }
 
@@ -307,6 +306,7 @@ impl Model for KiteController {
             cfg.lms_warm_start,
             cfg.delay_compensation,
             cfg.use_measured_heading,
+            cfg.curvature_feedforward,
         ] {
             w.put_bool(b);
         }
@@ -343,6 +343,8 @@ impl Model for KiteController {
             w.put_f64(x);
         }
         w.put_u64(c.k);
+        w.put_u64(c.fixes);
+        w.put_u64(c.samples_since_previous as u64);
     }
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
@@ -355,8 +357,8 @@ impl Model for KiteController {
             return Err(invalid("controller parameters"));
         };
         let l_lms = usize::try_from(r.get_u64()?).map_err(|_| invalid("l_lms"))?;
-        let (lms_warm_start, delay_compensation, use_measured_heading) =
-            (r.get_bool()?, r.get_bool()?, r.get_bool()?);
+        let (lms_warm_start, delay_compensation, use_measured_heading, curvature_feedforward) =
+            (r.get_bool()?, r.get_bool()?, r.get_bool()?, r.get_bool()?);
         let config = ControllerConfig {
             ts,
             tau_hat,
@@ -375,6 +377,7 @@ impl Model for KiteController {
             l_lms,
             lms_warm_start,
             delay_compensation,
+            curvature_feedforward,
             use_measured_heading,
             observer: ObserverTuning {
                 sigma_measurement: sigma,
@@ -434,6 +437,9 @@ impl Model for KiteController {
         };
         controller.previous = has_previous.then_some(previous);
         controller.k = r.get_u64()?;
+        controller.fixes = r.get_u64()?;
+        controller.samples_since_previous =
+            usize::try_from(r.get_u64()?).map_err(|_| invalid("samples since the previous measurement"))?;
         Ok(KiteController { controller })
     }
 }

@@ -51,6 +51,7 @@ fn main() {
         l_lms: 20,
         lms_warm_start: true,
         delay_compensation: comp,
+        curvature_feedforward: get(10, 0.0) > 0.5,
         use_measured_heading: measured,
         observer: ObserverTuning::default(),
     };

@@ -15,6 +15,10 @@ use crate::steering::{self, LowPass};
 /// (the first fix, then the first velocity from two fixes).
 pub const WARM_UP_SAMPLES: u64 = 2;
 
+/// Below this `cos θ` (θ within 3° of π/2) the airspeed is too small to normalise the LMS
+/// target by: the sample is not used for adaptation.
+const MIN_COS_THETA: f64 = 0.05;
+
 /// The controller's parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerConfig {
@@ -40,6 +44,9 @@ pub struct ControllerConfig {
     pub lms_warm_start: bool,
     /// Predict `N_d` samples ahead (Sec. III-A); off: steer on the current estimate.
     pub delay_compensation: bool,
+    /// Add the path's curvature as feed-forward, `u_ff = κ_g / (L g)` at the path point
+    /// nearest the predicted position (the paper's proposed future work, Sec. V).
+    pub curvature_feedforward: bool,
     /// Use the measured ψ and ψ̇ instead of the observer.
     pub use_measured_heading: bool,
     /// The observer's noise model.
@@ -127,6 +134,10 @@ pub struct Controller {
     pub previous: Option<Measurement>,
     /// Samples done.
     pub k: u64,
+    /// Measurements taken (the observer's fixes).
+    pub fixes: u64,
+    /// Samples between the previous measurement and this one.
+    pub samples_since_previous: usize,
 }
 
 impl Controller {
@@ -138,6 +149,22 @@ impl Controller {
         }
         if config.l_lms == 0 {
             return bad("l_lms must be at least 1".into());
+        }
+        let g = &config.guidance;
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        if !(positive(g.m) && positive(g.delta) && positive(config.model.l) && positive(config.model.e)
+            && positive(config.model.g) && positive(config.model.w))
+        {
+            return bad(format!(
+                "m = {}, delta = {}, L = {}, E = {}, g = {} and w_hat = {} must all be finite and > 0",
+                g.m, g.delta, config.model.l, config.model.e, config.model.g, config.model.w
+            ));
+        }
+        if !(g.v_min.is_finite() && g.v_max.is_finite() && 0.0 <= g.v_min && g.v_min <= g.v_max) {
+            return bad(format!("the VTP speeds must satisfy 0 <= v_min = {} <= v_max = {}", g.v_min, g.v_max));
+        }
+        if !(config.k_p.is_finite() && config.k_p >= 0.0 && config.u_max.is_finite() && config.u_max >= 0.0) {
+            return bad(format!("k_p = {} and u_max = {} must be finite and >= 0", config.k_p, config.u_max));
         }
         let Some(filter) = LowPass::new(config.f_c, config.ts, 0.0) else {
             return bad(format!(
@@ -168,6 +195,8 @@ impl Controller {
             observer: None,
             previous: None,
             k: 0,
+            fixes: 0,
+            samples_since_previous: 1,
         })
     }
 
@@ -187,7 +216,9 @@ impl Controller {
                 phi: m.phi,
                 psi: m.psi,
             };
-            // ψ̇ measured at the previous sample acts with u_{k-1-N_d} (Eq. 5).
+            // ψ̇ measured at the previous sample acts with u_{k-1-N_d} (Eq. 5); for N_d = 0
+            // the plant's ψ̇ at t_{k-1} is that of the step before it (u_{k-2}): the caller
+            // pairs it with lag max(N_d, 1).
             let target = self.previous.map(|prev| {
                 let s = KiteState {
                     theta: prev.theta,
@@ -219,7 +250,13 @@ impl Controller {
                     None,
                 )
             }
-            (Some(_), Some(prev)) if self.k == 1 => {
+            (Some(_), Some(prev))
+                if self.fixes == 1
+                    && sphere::distance(
+                        &sphere::position(prev.theta, prev.phi),
+                        &sphere::position(m.theta, m.phi),
+                    ) > 1e-9 =>
+            {
                 // The second fix: the heading of the velocity between the two (Eq. 3 inverted).
                 let a = sphere::position(prev.theta, prev.phi);
                 let b = sphere::position(m.theta, m.phi);
@@ -257,11 +294,30 @@ impl Controller {
 
     /// One sample: reads `m`, returns `u_k` and the internals.
     pub fn step(&mut self, m: &Measurement) -> ControlSample {
+        self.step_held(m, 1)
+    }
+
+    /// `samples` samples on one measurement, as one communication step of
+    /// `samples · T_s` gives them: the command is computed once from `m`, the filter runs
+    /// `samples` times on it, and its last value is what the plant holds over all of them
+    /// (the history records it so); the observer then runs its model to the last sample
+    /// before the next measurement.
+    pub fn step_held(&mut self, m: &Measurement, samples: usize) -> ControlSample {
+        let samples = samples.max(1);
         let p = self.turn_model();
         let (current, target) = self.estimate(m);
         let mut lms_error = 0.0;
-        if let Some(target) = target {
-            let regressor = self.history.regressor(self.n_d, self.lms.len());
+        // A target near θ = π/2 divides by an airspeed near 0: no information, skip it.
+        let informative = |theta: f64| theta.cos() > MIN_COS_THETA;
+        if let Some(target) = target.filter(|t| t.is_finite() && informative(current.theta)) {
+            // The measured ψ̇ is the previous measurement's: max(N_d, 1) samples of delay
+            // (see `estimate`), counted from that measurement.
+            let lag = if self.config.use_measured_heading {
+                self.n_d.max(1) + self.samples_since_previous - 1
+            } else {
+                self.n_d
+            };
+            let regressor = self.history.regressor(lag, self.lms.len());
             lms_error = self.lms.update(&regressor, target) * airspeed(&p, current.theta);
         }
         let ahead = if self.config.delay_compensation {
@@ -273,28 +329,52 @@ impl Controller {
         let gamma_hat = model::velocity_angle(&p, &ahead);
         // Until the observer has a heading the prediction means nothing: no guidance yet
         // (Eq. 9 would choose the first VTP from a wrong position), and u stays 0.
-        let warming_up = !self.config.use_measured_heading && self.k < WARM_UP_SAMPLES;
+        let warming_up = !self.config.use_measured_heading && self.fixes < WARM_UP_SAMPLES;
         let (gamma_des, s_vtp, u_raw) = if warming_up {
             (gamma_hat, None, 0.0)
         } else {
             let a = sphere::position(ahead.theta, ahead.phi);
             let target = self.guidance.step(&self.path, &self.config.guidance, &a);
             let c = &self.config;
-            let (u_raw, _) =
-                steering::proportional(c.k_p, p.l, p.g, c.u_max, target.gamma_des, gamma_hat);
+            let u_ff = if c.curvature_feedforward {
+                let m = c.guidance.m;
+                let (s_ahead, _) = self.path.closest_in(&a, target.s - 4.0 * m - 0.1, target.s + m);
+                self.path.curvature(s_ahead) / (p.l * p.g)
+            } else {
+                0.0
+            };
+            let (u_fb, _) =
+                steering::proportional(c.k_p, p.l, p.g, f64::INFINITY, target.gamma_des, gamma_hat);
+            let u_raw = (u_ff + u_fb).clamp(-c.u_max, c.u_max);
             (target.gamma_des, Some(target.s), u_raw)
         };
-        let u = self.filter.step(u_raw);
-        self.history.push(u);
+        let mut u = 0.0;
+        for _ in 0..samples {
+            u = self.filter.step(u_raw);
+        }
+        for _ in 0..samples {
+            self.history.push(u);
+        }
+        if let (Some(observer), false) = (self.observer.as_mut(), self.config.use_measured_heading) {
+            // Intervals [t_{k+j}, t_{k+j+1}), j < samples - 1, act with u_{k+j-N_d}.
+            for j in 0..samples - 1 {
+                let regressor = self.history.regressor(self.n_d + samples - 1 - j, self.lms.len());
+                observer.predict(&p, self.lms.predict(&regressor), self.config.ts);
+            }
+        }
         self.previous = Some(*m);
-        self.k += 1;
+        self.samples_since_previous = samples;
+        self.k += samples as u64;
+        self.fixes += 1;
 
         let here = sphere::position(current.theta, current.phi);
         let (s_near, distance) = match s_vtp {
             // The kite flies about m behind the VTP: look around there on its branch.
+            // Behind it also by the distance flown over the prediction horizon.
             Some(s) => {
-                let m = self.config.guidance.m;
-                self.path.closest_in(&here, s - 4.0 * m - 0.1, s + m)
+                let g = &self.config.guidance;
+                let horizon = self.n_d as f64 * self.config.ts * g.v_max;
+                self.path.closest_in(&here, s - 4.0 * g.m - 0.1 - horizon, s + g.m)
             }
             None => {
                 let (d, s) = self.path.distance_to(&here);
@@ -326,5 +406,48 @@ impl Controller {
             lms_error,
             n_d: self.n_d,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::path::FigureEight;
+
+    fn config() -> ControllerConfig {
+        ControllerConfig {
+            ts: 0.03,
+            tau_hat: 0.18,
+            model: KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 },
+            k_p: 16.0,
+            guidance: GuidanceParams { m: 0.11, delta: 0.31, v_min: 0.0, v_max: 2.1, ts: 0.03 },
+            u_max: 0.3,
+            f_c: 3.0,
+            mu: 0.05,
+            l_lms: 20,
+            lms_warm_start: true,
+            delay_compensation: true,
+            curvature_feedforward: false,
+            use_measured_heading: false,
+            observer: ObserverTuning::default(),
+        }
+    }
+
+    #[test]
+    fn inconsistent_parameters_are_refused_with_a_reason() {
+        let path = || Path::figure_eight(&FigureEight::default()).unwrap();
+        assert!(Controller::new(config(), path()).is_ok());
+        let mut c = config();
+        c.guidance.v_min = 3.0;
+        assert!(Controller::new(c, path()).unwrap_err().0.contains("v_min = 3 <= v_max = 2.1"));
+        let mut c = config();
+        c.guidance.m = 0.0;
+        assert!(Controller::new(c, path()).unwrap_err().0.contains("m = 0"));
+        let mut c = config();
+        c.f_c = 20.0;
+        assert!(Controller::new(c, path()).unwrap_err().0.contains("Nyquist"));
+        let mut c = config();
+        c.u_max = 0.1; // κ_max = 3 < the path's 7.2
+        assert!(Controller::new(c, path()).unwrap_err().0.contains("exceeds kappa_max"));
     }
 }
