@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{df413bfc-b076-491e-c2d9-845e7bedc590}"
+  guid="{ab1ee57d-8071-7cf8-7308-6db692d353b0}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -243,6 +243,10 @@
     </ScalarVariable>
     <!-- index 48 -->
     <ScalarVariable name="curvature_feedforward" valueReference="47" description="Add u_ff = kappa_g / (L g), the path&apos;s curvature at the point nearest the predicted position (Sec. V)" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="false"/>
+    </ScalarVariable>
+    <!-- index 49 -->
+    <ScalarVariable name="online_delay_identification" valueReference="48" description="Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="false"/>
     </ScalarVariable>
   </ModelVariables>

@@ -117,6 +117,8 @@ fmi2_cosim::variables! {
         .describe("Length l_d of the desired path");
     pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean(47, "curvature_feedforward").parameter().start_boolean(false)
         .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
+    pub ONLINE_DELAY: BooleanVar = VarDecl::boolean(48, "online_delay_identification").parameter().start_boolean(false)
+        .describe("Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -174,6 +176,7 @@ fn config(values: &Values) -> ControllerConfig {
         lms_warm_start: values.boolean(LMS_WARM_START),
         delay_compensation: values.boolean(DELAY_COMPENSATION),
         curvature_feedforward: values.boolean(CURVATURE_FEEDFORWARD),
+        online_delay: values.boolean(ONLINE_DELAY),
         use_measured_heading: values.boolean(USE_MEASURED_HEADING),
         observer: ObserverTuning {
             sigma_measurement: values.real(OBSERVER_SIGMA),
@@ -307,6 +310,7 @@ impl Model for KiteController {
             cfg.delay_compensation,
             cfg.use_measured_heading,
             cfg.curvature_feedforward,
+            cfg.online_delay,
         ] {
             w.put_bool(b);
         }
@@ -345,6 +349,13 @@ impl Model for KiteController {
         w.put_u64(c.k);
         w.put_u64(c.fixes);
         w.put_u64(c.samples_since_previous as u64);
+        w.put_u64(c.n_d as u64);
+        w.put_bool(c.online.is_some());
+        if let Some(o) = &c.online {
+            w.put_f64_slice(&o.targets.iter().copied().collect::<Vec<_>>());
+            w.put_f64_slice(&o.last_inputs.iter().copied().collect::<Vec<_>>());
+            w.put_u64(o.since as u64);
+        }
     }
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
@@ -357,8 +368,19 @@ impl Model for KiteController {
             return Err(invalid("controller parameters"));
         };
         let l_lms = usize::try_from(r.get_u64()?).map_err(|_| invalid("l_lms"))?;
-        let (lms_warm_start, delay_compensation, use_measured_heading, curvature_feedforward) =
-            (r.get_bool()?, r.get_bool()?, r.get_bool()?, r.get_bool()?);
+        let (
+            lms_warm_start,
+            delay_compensation,
+            use_measured_heading,
+            curvature_feedforward,
+            online_delay,
+        ) = (
+            r.get_bool()?,
+            r.get_bool()?,
+            r.get_bool()?,
+            r.get_bool()?,
+            r.get_bool()?,
+        );
         let config = ControllerConfig {
             ts,
             tau_hat,
@@ -378,6 +400,7 @@ impl Model for KiteController {
             lms_warm_start,
             delay_compensation,
             curvature_feedforward,
+            online_delay,
             use_measured_heading,
             observer: ObserverTuning {
                 sigma_measurement: sigma,
@@ -438,8 +461,31 @@ impl Model for KiteController {
         controller.previous = has_previous.then_some(previous);
         controller.k = r.get_u64()?;
         controller.fixes = r.get_u64()?;
-        controller.samples_since_previous =
-            usize::try_from(r.get_u64()?).map_err(|_| invalid("samples since the previous measurement"))?;
+        controller.samples_since_previous = usize::try_from(r.get_u64()?)
+            .map_err(|_| invalid("samples since the previous measurement"))?;
+        let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
+        if !(controller.n_d_min..=controller.n_d_min + kite_core::controller::ONLINE_EXTRA)
+            .contains(&n_d)
+        {
+            return Err(invalid("N_d outside the on-line identification's range"));
+        }
+        controller.n_d = n_d;
+        if r.get_bool()? {
+            let targets = r.get_f64_vec()?;
+            let last_inputs = r.get_f64_vec()?;
+            let since =
+                usize::try_from(r.get_u64()?).map_err(|_| invalid("on-line identification"))?;
+            let online = controller
+                .online
+                .as_mut()
+                .ok_or_else(|| invalid("on-line identification"))?;
+            if targets.len() != last_inputs.len() || targets.len() > online.window {
+                return Err(invalid("on-line identification window"));
+            }
+            online.targets = targets.into();
+            online.last_inputs = last_inputs.into();
+            online.since = since;
+        }
         Ok(KiteController { controller })
     }
 }

@@ -52,6 +52,7 @@ fn main() {
         lms_warm_start: true,
         delay_compensation: comp,
         curvature_feedforward: get(10, 0.0) > 0.5,
+        online_delay: get(11, 0.0) > 0.5,
         use_measured_heading: measured,
         observer: ObserverTuning::default(),
     };

@@ -4,6 +4,7 @@
 
 use crate::estimate::{HeadingObserver, ObserverTuning};
 use crate::guidance::{Guidance, GuidanceParams};
+use crate::identify::OnlineDelay;
 use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, airspeed, wrap_angle, KiteParams, KiteState};
 use crate::path::Path;
@@ -14,6 +15,13 @@ use crate::steering::{self, LowPass};
 /// Samples at the start during which the observer finds the heading and `u` stays 0
 /// (the first fix, then the first velocity from two fixes).
 pub const WARM_UP_SAMPLES: u64 = 2;
+
+/// Samples in the window of the on-line delay identification (9 s at 30 ms).
+pub const ONLINE_WINDOW: usize = 300;
+/// Samples between on-line identifications (1.5 s at 30 ms).
+pub const ONLINE_EVERY: usize = 50;
+/// Samples the on-line identification may add to `τ̂ / T_s`.
+pub const ONLINE_EXTRA: usize = 10;
 
 /// Below this `cos θ` (θ within 3° of π/2) the airspeed is too small to normalise the LMS
 /// target by: the sample is not used for adaptation.
@@ -47,6 +55,11 @@ pub struct ControllerConfig {
     /// Add the path's curvature as feed-forward, `u_ff = κ_g / (L g)` at the path point
     /// nearest the predicted position (the paper's proposed future work, Sec. V).
     pub curvature_feedforward: bool,
+    /// Identify the effective delay on-line (Eq. 17 over the last [`ONLINE_WINDOW`]
+    /// samples, every [`ONLINE_EVERY`]) and predict that far, between `τ̂` and `τ̂` plus
+    /// [`ONLINE_EXTRA`] samples: steering and estimator lags lengthen the delay that
+    /// matters beyond the physical `τ̂`.
+    pub online_delay: bool,
     /// Use the measured ψ and ψ̇ instead of the observer.
     pub use_measured_heading: bool,
     /// The observer's noise model.
@@ -118,8 +131,12 @@ pub struct Controller {
     pub config: ControllerConfig,
     /// The desired path.
     pub path: Path,
-    /// `N_d`.
+    /// `N_d`: `τ̂ / T_s`, or what the on-line identification found.
     pub n_d: usize,
+    /// `τ̂ / T_s`, the least `N_d`.
+    pub n_d_min: usize,
+    /// The on-line delay identification, if enabled.
+    pub online: Option<OnlineDelay>,
     /// NLGL state.
     pub guidance: Guidance,
     /// The adaptive turn-rate law.
@@ -152,8 +169,12 @@ impl Controller {
         }
         let g = &config.guidance;
         let positive = |x: f64| x.is_finite() && x > 0.0;
-        if !(positive(g.m) && positive(g.delta) && positive(config.model.l) && positive(config.model.e)
-            && positive(config.model.g) && positive(config.model.w))
+        if !(positive(g.m)
+            && positive(g.delta)
+            && positive(config.model.l)
+            && positive(config.model.e)
+            && positive(config.model.g)
+            && positive(config.model.w))
         {
             return bad(format!(
                 "m = {}, delta = {}, L = {}, E = {}, g = {} and w_hat = {} must all be finite and > 0",
@@ -161,10 +182,20 @@ impl Controller {
             ));
         }
         if !(g.v_min.is_finite() && g.v_max.is_finite() && 0.0 <= g.v_min && g.v_min <= g.v_max) {
-            return bad(format!("the VTP speeds must satisfy 0 <= v_min = {} <= v_max = {}", g.v_min, g.v_max));
+            return bad(format!(
+                "the VTP speeds must satisfy 0 <= v_min = {} <= v_max = {}",
+                g.v_min, g.v_max
+            ));
         }
-        if !(config.k_p.is_finite() && config.k_p >= 0.0 && config.u_max.is_finite() && config.u_max >= 0.0) {
-            return bad(format!("k_p = {} and u_max = {} must be finite and >= 0", config.k_p, config.u_max));
+        if !(config.k_p.is_finite()
+            && config.k_p >= 0.0
+            && config.u_max.is_finite()
+            && config.u_max >= 0.0)
+        {
+            return bad(format!(
+                "k_p = {} and u_max = {} must be finite and >= 0",
+                config.k_p, config.u_max
+            ));
         }
         let Some(filter) = LowPass::new(config.f_c, config.ts, 0.0) else {
             return bad(format!(
@@ -183,11 +214,18 @@ impl Controller {
             weights[0] = config.model.g;
         }
         let lms = TurnRateLms::new(weights, config.mu);
-        let history = InputHistory::new(n_d + config.l_lms + 1, 0.0);
+        // Room for the longest delay the on-line identification may find, and for the extra
+        // samples of a multi-sample step.
+        let history = InputHistory::new(n_d + ONLINE_EXTRA + config.l_lms + 64, 0.0);
+        let online = config
+            .online_delay
+            .then(|| OnlineDelay::new(ONLINE_WINDOW, ONLINE_EVERY, n_d, n_d + ONLINE_EXTRA));
         Ok(Controller {
             config,
             path,
             n_d,
+            n_d_min: n_d,
+            online,
             guidance: Guidance::default(),
             lms,
             history,
@@ -307,6 +345,33 @@ impl Controller {
         let p = self.turn_model();
         let (current, target) = self.estimate(m);
         let mut lms_error = 0.0;
+        if let Some(online) = self.online.as_mut() {
+            if let Some(found) = online.record(target, self.history.ago(0)) {
+                // One sample at a time: the loop settles between changes of its horizon.
+                let n = match found.cmp(&self.n_d) {
+                    std::cmp::Ordering::Greater => self.n_d + 1,
+                    std::cmp::Ordering::Less => self.n_d - 1,
+                    std::cmp::Ordering::Equal => self.n_d,
+                };
+                if n != self.n_d {
+                    // The FIR's taps start at N_d: shift the weights with it.
+                    let shift = n as isize - self.n_d as isize;
+                    let old = self.lms.weights.clone();
+                    for (i, w) in self.lms.weights.iter_mut().enumerate() {
+                        let from = i as isize + shift;
+                        *w = if (0..old.len() as isize).contains(&from) {
+                            old[from as usize]
+                        } else {
+                            0.0
+                        };
+                    }
+                    if self.lms.weights.iter().all(|w| *w == 0.0) {
+                        self.lms.weights[0] = old.iter().sum();
+                    }
+                    self.n_d = n;
+                }
+            }
+        }
         // A target near θ = π/2 divides by an airspeed near 0: no information, skip it.
         let informative = |theta: f64| theta.cos() > MIN_COS_THETA;
         if let Some(target) = target.filter(|t| t.is_finite() && informative(current.theta)) {
@@ -338,7 +403,9 @@ impl Controller {
             let c = &self.config;
             let u_ff = if c.curvature_feedforward {
                 let m = c.guidance.m;
-                let (s_ahead, _) = self.path.closest_in(&a, target.s - 4.0 * m - 0.1, target.s + m);
+                let (s_ahead, _) = self
+                    .path
+                    .closest_in(&a, target.s - 4.0 * m - 0.1, target.s + m);
                 self.path.curvature(s_ahead) / (p.l * p.g)
             } else {
                 0.0
@@ -355,10 +422,13 @@ impl Controller {
         for _ in 0..samples {
             self.history.push(u);
         }
-        if let (Some(observer), false) = (self.observer.as_mut(), self.config.use_measured_heading) {
+        if let (Some(observer), false) = (self.observer.as_mut(), self.config.use_measured_heading)
+        {
             // Intervals [t_{k+j}, t_{k+j+1}), j < samples - 1, act with u_{k+j-N_d}.
             for j in 0..samples - 1 {
-                let regressor = self.history.regressor(self.n_d + samples - 1 - j, self.lms.len());
+                let regressor = self
+                    .history
+                    .regressor(self.n_d + samples - 1 - j, self.lms.len());
                 observer.predict(&p, self.lms.predict(&regressor), self.config.ts);
             }
         }
@@ -374,7 +444,8 @@ impl Controller {
             Some(s) => {
                 let g = &self.config.guidance;
                 let horizon = self.n_d as f64 * self.config.ts * g.v_max;
-                self.path.closest_in(&here, s - 4.0 * g.m - 0.1 - horizon, s + g.m)
+                self.path
+                    .closest_in(&here, s - 4.0 * g.m - 0.1 - horizon, s + g.m)
             }
             None => {
                 let (d, s) = self.path.distance_to(&here);
@@ -418,9 +489,20 @@ mod tests {
         ControllerConfig {
             ts: 0.03,
             tau_hat: 0.18,
-            model: KiteParams { l: 25.0, e: 5.0, g: 1.2, w: 7.0 },
+            model: KiteParams {
+                l: 25.0,
+                e: 5.0,
+                g: 1.2,
+                w: 7.0,
+            },
             k_p: 16.0,
-            guidance: GuidanceParams { m: 0.11, delta: 0.31, v_min: 0.0, v_max: 2.1, ts: 0.03 },
+            guidance: GuidanceParams {
+                m: 0.11,
+                delta: 0.31,
+                v_min: 0.0,
+                v_max: 2.1,
+                ts: 0.03,
+            },
             u_max: 0.3,
             f_c: 3.0,
             mu: 0.05,
@@ -428,6 +510,7 @@ mod tests {
             lms_warm_start: true,
             delay_compensation: true,
             curvature_feedforward: false,
+            online_delay: false,
             use_measured_heading: false,
             observer: ObserverTuning::default(),
         }
@@ -439,15 +522,24 @@ mod tests {
         assert!(Controller::new(config(), path()).is_ok());
         let mut c = config();
         c.guidance.v_min = 3.0;
-        assert!(Controller::new(c, path()).unwrap_err().0.contains("v_min = 3 <= v_max = 2.1"));
+        assert!(Controller::new(c, path())
+            .unwrap_err()
+            .0
+            .contains("v_min = 3 <= v_max = 2.1"));
         let mut c = config();
         c.guidance.m = 0.0;
         assert!(Controller::new(c, path()).unwrap_err().0.contains("m = 0"));
         let mut c = config();
         c.f_c = 20.0;
-        assert!(Controller::new(c, path()).unwrap_err().0.contains("Nyquist"));
+        assert!(Controller::new(c, path())
+            .unwrap_err()
+            .0
+            .contains("Nyquist"));
         let mut c = config();
         c.u_max = 0.1; // κ_max = 3 < the path's 7.2
-        assert!(Controller::new(c, path()).unwrap_err().0.contains("exceeds kappa_max"));
+        assert!(Controller::new(c, path())
+            .unwrap_err()
+            .0
+            .contains("exceeds kappa_max"));
     }
 }

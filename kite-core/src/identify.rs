@@ -1042,3 +1042,123 @@ mod tests {
         println!("{error}");
     }
 }
+
+/// Eq. 17 on-line, inside the controller: the delay (in samples) that best explains the
+/// controller's own recent data, the normalised corrected turn rates `y_k = ψ̄̇_k / ŵ̄_k`
+/// of the intervals `[t_{k-1}, t_k]` against the commands `u_{k-1-N}` that acted over them.
+///
+/// With a steering lag or an estimator lag the effective delay is longer than the physical
+/// one: the L1 fit of Eq. 17 finds it from data, as the paper does from logs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OnlineDelay {
+    /// Samples in the sliding window.
+    pub window: usize,
+    /// Samples between identifications.
+    pub every: usize,
+    /// Candidates `n_min ..= n_max`.
+    pub n_min: usize,
+    /// See `n_min`.
+    pub n_max: usize,
+    /// `y_k` (NaN where no target was available), oldest first.
+    pub targets: std::collections::VecDeque<f64>,
+    /// `u_{k-1}` at the time of each target, oldest first.
+    pub last_inputs: std::collections::VecDeque<f64>,
+    /// Samples since the last identification.
+    pub since: usize,
+}
+
+impl OnlineDelay {
+    /// An identifier over `window` samples, re-run every `every`, of delays in `n_min ..= n_max`.
+    pub fn new(window: usize, every: usize, n_min: usize, n_max: usize) -> Self {
+        OnlineDelay {
+            window: window.max(n_max + 10),
+            every: every.max(1),
+            n_min,
+            n_max: n_max.max(n_min),
+            targets: std::collections::VecDeque::new(),
+            last_inputs: std::collections::VecDeque::new(),
+            since: 0,
+        }
+    }
+
+    /// Records sample k: its target `y_k` (if any) and the last command `u_{k-1}`; every
+    /// `every` samples, returns the L1-best delay of the window (Eq. 17), or `n_min` unless
+    /// the best fits at least 5 % better than `n_min` does.
+    pub fn record(&mut self, target: Option<f64>, last_input: f64) -> Option<usize> {
+        self.targets
+            .push_back(target.filter(|y| y.is_finite()).unwrap_or(f64::NAN));
+        self.last_inputs.push_back(last_input);
+        while self.targets.len() > self.window {
+            self.targets.pop_front();
+            self.last_inputs.pop_front();
+        }
+        self.since += 1;
+        if self.since < self.every || self.targets.len() < self.window {
+            return None;
+        }
+        self.since = 0;
+        let mut fits: Vec<(usize, f64)> = Vec::new();
+        for n in self.n_min..=self.n_max {
+            let (mut x, mut y) = (Vec::new(), Vec::new());
+            for i in self.n_max..self.targets.len() {
+                if self.targets[i].is_finite() {
+                    x.push(self.last_inputs[i - n]);
+                    y.push(self.targets[i]);
+                }
+            }
+            let g = weighted_median(&x, &y)?;
+            fits.push((n, l1_residual(&x, &y, g)));
+        }
+        let at_minimum = fits.first().map(|f| f.1)?;
+        let best = fits.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1))?;
+        Some(if best.1 < 0.95 * at_minimum {
+            best.0
+        } else {
+            self.n_min
+        })
+    }
+}
+
+#[cfg(test)]
+mod online_tests {
+    use super::*;
+
+    #[test]
+    fn the_online_fit_finds_a_longer_delay_than_the_least_it_is_given() {
+        // y_k = 1.2 u_{k-1-9} (normalised turn rate of a kite whose delay is 9 samples),
+        // identified from candidates 6 ..= 16.
+        let mut online = OnlineDelay::new(600, 100, 6, 16);
+        let mut inputs = vec![0.0; 40];
+        let mut found = Vec::new();
+        let mut seed = 99u64;
+        for _ in 0..1500 {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let last = *inputs.last().unwrap();
+            let u = match (seed >> 40) % 8 {
+                0 => 0.05,
+                1 => -0.05,
+                _ => last,
+            };
+            let target = 1.2 * inputs[inputs.len() - 10];
+            if let Some(n) = online.record(Some(target), last) {
+                found.push(n);
+            }
+            inputs.push(u);
+        }
+        assert!(
+            !found.is_empty() && found.iter().all(|n| *n == 9),
+            "{found:?}"
+        );
+        // Without a clearly better fit it stays at the least delay.
+        let mut flat = OnlineDelay::new(600, 100, 6, 16);
+        let mut last = None;
+        for k in 0..700 {
+            last = flat
+                .record(Some(0.0), if k % 2 == 0 { 0.01 } else { -0.01 })
+                .or(last);
+        }
+        assert_eq!(last, Some(6));
+    }
+}
