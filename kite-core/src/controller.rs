@@ -18,8 +18,8 @@ pub const WARM_UP_SAMPLES: u64 = 2;
 
 /// Samples in the window of the on-line delay identification (9 s at 30 ms).
 pub const ONLINE_WINDOW: usize = 300;
-/// Samples between on-line identifications (1.5 s at 30 ms).
-pub const ONLINE_EVERY: usize = 50;
+/// Samples between on-line identifications (1 s at 30 ms).
+pub const ONLINE_EVERY: usize = 33;
 /// Samples the on-line identification may add to `τ̂ / T_s`.
 pub const ONLINE_EXTRA: usize = 10;
 

@@ -1093,7 +1093,8 @@ impl OnlineDelay {
             self.last_inputs.pop_front();
         }
         self.since += 1;
-        if self.since < self.every || self.targets.len() < self.window {
+        // From a third of the window on: a young estimate beats none at all.
+        if self.since < self.every || self.targets.len() < (self.window / 3).max(self.n_max + 10) {
             return None;
         }
         self.since = 0;
