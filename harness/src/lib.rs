@@ -17,6 +17,7 @@ pub mod package;
 pub mod record;
 pub mod signal;
 pub mod ssp;
+pub mod sweep;
 
 pub use error::{Error, Result};
 pub use fmu::Fmu;

@@ -59,6 +59,8 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         settle: f64,
     },
+    /// Run a system over a parameter grid and many seeds, in parallel; one summary row per run.
+    Sweep(SweepArgs),
     /// Estimate the delay N_d and the gain g_bar = w_bar g from a log (Eq. 17).
     Identify(IdentifyArgs),
     /// Measure fmi2DoStep costs, harness throughput, and the closed loop under fmpy.
@@ -116,6 +118,36 @@ struct SimulateArgs {
 struct Simulated {
     report: RunReport,
     metrics: Option<harness::Result<Metrics>>,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// The system (default: the closed loop).
+    system: Option<PathBuf>,
+    /// Seeds, FIRST..LAST inclusive (split a large sweep into seed ranges across machines).
+    #[arg(long, default_value = "1..10")]
+    seeds: String,
+    /// The parameter each seed is given.
+    #[arg(long, default_value = "plant.seed")]
+    seed_param: String,
+    /// A swept parameter: component.variable=v1,v2,... (repeatable; runs are the product).
+    #[arg(long = "grid", value_name = "COMPONENT.VARIABLE=V1,V2,...")]
+    grid: Vec<String>,
+    /// A fixed override of every run: component.variable=value (repeatable).
+    #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
+    params: Vec<String>,
+    /// Stop time [s] (default: the system's).
+    #[arg(long)]
+    stop: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Seconds the cross-track statistics leave out.
+    #[arg(long, default_value_t = 10.0)]
+    settle: f64,
+    /// The summary CSV, one row per run.
+    #[arg(short, long, default_value = "sweep.csv")]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -305,6 +337,31 @@ fn bench(
         "harness closed_loop (60 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",
         closed.median, closed.min, closed.max
     );
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut rates = Vec::new();
+    for jobs in [1, cores] {
+        let options = harness::sweep::SweepOptions {
+            axes: Vec::new(),
+            seeds: (1..=(4 * cores as i64).max(8)).collect(),
+            seed_parameter: "plant.seed".into(),
+            params: Vec::new(),
+            stop: Some(30.0),
+            jobs: Some(jobs),
+            settle: 10.0,
+        };
+        let began = std::time::Instant::now();
+        let (runs, _) = harness::sweep::sweep(
+            &harness::systems_dir().join("closed_loop_realistic.ssd"),
+            &options,
+        )?;
+        rates.push(runs.len() as f64 / began.elapsed().as_secs_f64());
+    }
+    println!(
+        "sweep of the realistic closed loop (30 s runs): {:.1} runs/s on 1 core, {:.1} runs/s on {cores} cores: parallel efficiency {:.0}%",
+        rates[0],
+        rates[1],
+        100.0 * rates[1] / rates[0] / cores as f64
+    );
     let python = python.unwrap_or_else(|| workspace.join(".venv/bin/python"));
     if python.exists() {
         let script = workspace.join("tests/python/closed_loop.py");
@@ -386,6 +443,39 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             println!(
                 "{}",
                 metrics::evaluate(&Table::read(&result)?, &path, &options)?
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Sweep(args)) => {
+            let options = harness::sweep::SweepOptions {
+                axes: args
+                    .grid
+                    .iter()
+                    .map(|g| harness::sweep::Axis::parse(g))
+                    .collect::<Result<_, _>>()?,
+                seeds: harness::sweep::parse_seeds(&args.seeds)?,
+                seed_parameter: args.seed_param,
+                params: args
+                    .params
+                    .iter()
+                    .map(|p| ParamOverride::parse(p))
+                    .collect::<Result<_, _>>()?,
+                stop: args.stop,
+                jobs: args.jobs,
+                settle: args.settle,
+            };
+            let system = args.system.unwrap_or_else(harness::default_system);
+            let began = std::time::Instant::now();
+            let (summaries, stats) = harness::sweep::sweep(&system, &options)?;
+            let seconds = began.elapsed().as_secs_f64();
+            let csv = harness::sweep::summary_csv(&options.axes, &summaries);
+            std::fs::write(&args.output, csv).map_err(|e| harness::Error::io(&args.output, e))?;
+            print!("{}", harness::sweep::stats_table(&options.axes, &stats));
+            println!(
+                "{} runs in {seconds:.2} s ({:.1} runs/s); summary in {}",
+                summaries.len(),
+                summaries.len() as f64 / seconds,
+                args.output.display()
             );
             Ok(ExitCode::SUCCESS)
         }
