@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{ab1ee57d-8071-7cf8-7308-6db692d353b0}"
+  guid="{4fed1bd3-bf33-d9bc-d19c-16e57cc56c50}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -248,6 +248,10 @@
     <!-- index 49 -->
     <ScalarVariable name="online_delay_identification" valueReference="48" description="Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="false"/>
+    </ScalarVariable>
+    <!-- index 50 -->
+    <ScalarVariable name="prediction_extra" valueReference="49" description="Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper&apos;s prediction)" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="0" min="0" max="50"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

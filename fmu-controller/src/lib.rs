@@ -119,6 +119,8 @@ fmi2_cosim::variables! {
         .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
     pub ONLINE_DELAY: BooleanVar = VarDecl::boolean(48, "online_delay_identification").parameter().start_boolean(false)
         .describe("Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts");
+    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer(49, "prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
+        .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -177,6 +179,7 @@ fn config(values: &Values) -> ControllerConfig {
         delay_compensation: values.boolean(DELAY_COMPENSATION),
         curvature_feedforward: values.boolean(CURVATURE_FEEDFORWARD),
         online_delay: values.boolean(ONLINE_DELAY),
+        prediction_extra: values.integer(PREDICTION_EXTRA).max(0) as usize,
         use_measured_heading: values.boolean(USE_MEASURED_HEADING),
         observer: ObserverTuning {
             sigma_measurement: values.real(OBSERVER_SIGMA),
@@ -305,6 +308,7 @@ impl Model for KiteController {
             w.put_f64(x);
         }
         w.put_u64(cfg.l_lms as u64);
+        w.put_u64(cfg.prediction_extra as u64);
         for b in [
             cfg.lms_warm_start,
             cfg.delay_compensation,
@@ -368,6 +372,8 @@ impl Model for KiteController {
             return Err(invalid("controller parameters"));
         };
         let l_lms = usize::try_from(r.get_u64()?).map_err(|_| invalid("l_lms"))?;
+        let prediction_extra =
+            usize::try_from(r.get_u64()?).map_err(|_| invalid("prediction_extra"))?;
         let (
             lms_warm_start,
             delay_compensation,
@@ -401,6 +407,7 @@ impl Model for KiteController {
             delay_compensation,
             curvature_feedforward,
             online_delay,
+            prediction_extra,
             use_measured_heading,
             observer: ObserverTuning {
                 sigma_measurement: sigma,

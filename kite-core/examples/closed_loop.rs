@@ -53,6 +53,7 @@ fn main() {
         delay_compensation: comp,
         curvature_feedforward: get(10, 0.0) > 0.5,
         online_delay: get(11, 0.0) > 0.5,
+        prediction_extra: get(12, 0.0) as usize,
         use_measured_heading: measured,
         observer: ObserverTuning::default(),
     };

@@ -60,6 +60,9 @@ pub struct ControllerConfig {
     /// [`ONLINE_EXTRA`] samples: steering and estimator lags lengthen the delay that
     /// matters beyond the physical `τ̂`.
     pub online_delay: bool,
+    /// Samples the prediction looks beyond `N_d`, with the commands not yet given held at
+    /// the last one (0: the paper's prediction).
+    pub prediction_extra: usize,
     /// Use the measured ψ and ψ̇ instead of the observer.
     pub use_measured_heading: bool,
     /// The observer's noise model.
@@ -387,7 +390,8 @@ impl Controller {
         }
         let ahead = if self.config.delay_compensation {
             let (lms, history) = (&self.lms, &self.history);
-            predict::predict(&p, lms, history, self.n_d, self.config.ts, &current)
+            let extra = self.config.prediction_extra;
+            predict::predict_further(&p, lms, history, self.n_d, extra, self.config.ts, &current)
         } else {
             current
         };
@@ -511,6 +515,7 @@ mod tests {
             delay_compensation: true,
             curvature_feedforward: false,
             online_delay: false,
+            prediction_extra: 0,
             use_measured_heading: false,
             observer: ObserverTuning::default(),
         }

@@ -43,9 +43,32 @@ pub fn predict(
     ts: f64,
     state: &KiteState,
 ) -> KiteState {
+    predict_further(model, lms, history, n_d, 0, ts, state)
+}
+
+/// [`predict`] `extra` samples further, with the commands not yet given taken equal to
+/// the last one (`u_k = u_{k+1} = ... = u_{k-1}`): the state when a command has acted
+/// through a lag after the delay, not only begun to act.
+pub fn predict_further(
+    model: &KiteParams,
+    lms: &TurnRateLms,
+    history: &InputHistory,
+    n_d: usize,
+    extra: usize,
+    ts: f64,
+    state: &KiteState,
+) -> KiteState {
     let mut s = *state;
-    for j in 0..n_d {
-        let turn = lms.predict(&history.regressor(n_d - 1 - j, lms.len()));
+    for j in 0..n_d + extra {
+        let turn = if j < n_d {
+            lms.predict(&history.regressor(n_d - 1 - j, lms.len()))
+        } else {
+            // Taps i < j - n_d + 1 are commands from u_k on: held at u_{k-1}.
+            let regressor: Vec<f64> = (0..lms.len())
+                .map(|i| history.ago((n_d + i).saturating_sub(j + 1)))
+                .collect();
+            lms.predict(&regressor)
+        };
         s = advance(model, &s, turn, ts);
     }
     s
@@ -55,6 +78,48 @@ pub fn predict(
 mod tests {
     use super::*;
     use crate::plant::Plant;
+
+    #[test]
+    fn predicting_further_equals_the_plant_with_the_last_command_held() {
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
+        let (ts, n_d, extra) = (0.03, 6, 4);
+        let lms = TurnRateLms::new(vec![p.g, 0.0], 0.0);
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.1,
+            psi: 0.8,
+        };
+        let mut plant = Plant::new(p, n_d as f64 * ts, 10, start, 0.0, 0.0);
+        let mut history = InputHistory::new(64, 0.0);
+        let u = |k: usize| 0.1 * (0.4 * k as f64).sin();
+        for k in 0..20 {
+            plant.advance(k as f64 * ts, ts, u(k));
+            history.push(u(k));
+        }
+        // At sample 20, with u_20 = u_21 = ... = u_19 held.
+        let predicted = predict_further(&p, &lms, &history, n_d, extra, ts, &plant.state);
+        let mut future = plant.clone();
+        for j in 0..n_d + extra {
+            future.advance((20 + j) as f64 * ts, ts, u(19));
+        }
+        let (a, b) = (predicted, future.state);
+        assert!(
+            (a.theta - b.theta).abs() < 1e-12
+                && (a.phi - b.phi).abs() < 1e-12
+                && (a.psi - b.psi).abs() < 1e-12,
+            "{a:?} vs {b:?}"
+        );
+        let plain = predict(&p, &lms, &history, n_d, ts, &plant.state);
+        assert_eq!(
+            plain,
+            predict_further(&p, &lms, &history, n_d, 0, ts, &plant.state)
+        );
+    }
 
     #[test]
     fn n_d_is_the_intended_whole_number_of_samples() {
