@@ -80,3 +80,41 @@ fn measured_angles_carry_the_declared_noise_and_the_true_ones_none() {
     let clean = run(&[], dir.path(), "clean.csv");
     assert_eq!(clean.column("plant.theta_m"), clean.column("plant.theta"));
 }
+
+/// The paper's Fig. 5 analogue: on the realistic run, the LMS with a look-back of 20
+/// samples models the turn rate better than a single gain (l_lms = 1) after 100 iterations
+/// (the paper: mean / max |error| 0.77 / 3.51 against 1.01 / 4.17).
+#[test]
+fn a_longer_lms_lookback_models_the_lagged_turn_rate_better() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let realistic = harness::systems_dir().join("closed_loop_realistic.ssd");
+    let errors = |l: &str, heading: &str| {
+        let mut options = RunOptions::new(dir.path().join(format!("lms-{l}-{heading}.csv")));
+        options.params = [
+            format!("controller.l_lms={l}"),
+            format!("controller.use_measured_heading={heading}"),
+        ]
+        .iter()
+        .map(|p| ParamOverride::parse(p).unwrap())
+        .collect();
+        let table = kitefmu_tests::run(&realistic, &options).1;
+        let e: Vec<f64> = table.column("controller.lms_error").unwrap()[101..]
+            .iter()
+            .map(|x| x.abs())
+            .collect();
+        let mean = e.iter().sum::<f64>() / e.len() as f64;
+        let max = e.iter().copied().fold(0.0, f64::max);
+        println!(
+            "l_lms = {l}, measured heading {heading}: mean |e| {mean:.3}, max |e| {max:.3} rad/s"
+        );
+        (mean, max)
+    };
+    for heading in ["true", "false"] {
+        let (one, twenty) = (errors("1", heading), errors("20", heading));
+        assert!(
+            twenty.0 < one.0 && twenty.1 < one.1,
+            "l_lms = 20 {twenty:?} against l_lms = 1 {one:?}"
+        );
+    }
+}
