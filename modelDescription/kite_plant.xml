@@ -2,8 +2,8 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_plant"
-  guid="{5e29af2c-1f0e-0d7e-f5f3-2d1157340710}"
-  description="Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay"
+  guid="{4dbd66de-4fec-135a-20a6-2cd37f503068}"
+  description="Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay, and optional turbulence, gusts, turning wind, sensor errors and steering dynamics"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
   variableNamingConvention="flat"

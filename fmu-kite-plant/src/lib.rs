@@ -128,6 +128,26 @@ at most <code>h / substeps</code> per sub-step. When the kite touches the ground
 <code>theta = pi/2</code>, the crash time is located by bisection, the step returns
 <code>fmi2Discard</code>, <code>crashed</code> becomes true and
 <code>fmi2GetBooleanStatus(fmi2Terminated)</code> reports true.</p>
+<h2>The realistic plant</h2>
+<p>All off by default, reproducible from <code>seed</code> (a counter-based SplitMix64
+generator, one stream per process, saved with the FMU state):</p>
+<ul>
+<li><b>Wind</b>: the speed is <code>w (1 + x + gust)</code>, with <code>x</code> an
+Ornstein-Uhlenbeck process of standard deviation <code>turbulence_intensity</code> and
+correlation time <code>turbulence_time_constant</code>, and "1 - cos" gusts of
+<code>gust_amplitude</code> and <code>gust_duration</code> at Poisson times of mean
+interval <code>gust_interval</code>; the direction turns at
+<code>wind_direction_rate</code> about e_z (the state is integrated in the wind frame and
+reported in the ground frame).</li>
+<li><b>Steering</b>: <code>psi_dot = w_bar g (w_bar / (w E))^n S(A(delta) + offset) + phi_dot
+cos theta</code>, where delta follows u(t - tau) through a first-order lag
+<code>steering_lag</code>, A scales positive steering by (1 + a) and negative by (1 - a)
+(<code>steering_asymmetry</code>), S(x) = s tanh(x / s) (<code>steering_saturation</code>)
+and n = <code>gain_airspeed_exponent</code>.</li>
+<li><b>Sensors</b>: <code>theta_m</code>, <code>phi_m</code> are the true angles
+<code>measurement_latency</code> ago, plus a bias and Gaussian noise of
+<code>noise_std</code>, quantised to <code>encoder_resolution</code>.</li>
+</ul>
 "#;
 
 /// The plant FMU's model: a [`Plant`] built from the parameters.
@@ -164,7 +184,7 @@ impl Model for KitePlant {
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_plant",
         model_name: "kite_plant",
-        description: "Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay",
+        description: "Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay, and optional turbulence, gusts, turning wind, sensor errors and steering dynamics",
         version: env!("CARGO_PKG_VERSION"),
         variables: VARIABLES,
         default_experiment: DefaultExperiment {
