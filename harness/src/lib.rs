@@ -14,6 +14,7 @@ pub mod master;
 pub mod metrics;
 pub mod model_description;
 pub mod package;
+pub mod plot;
 pub mod record;
 pub mod signal;
 pub mod ssp;

@@ -59,6 +59,20 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         settle: f64,
     },
+    /// Draw a result: trajectory on the wind window, gamma, prediction, LMS error (PNG and SVG).
+    Plot {
+        /// The result CSV (from `simulate`).
+        result: PathBuf,
+        /// The system that made it, for the desired path (default: the closed loop).
+        #[arg(long)]
+        system: Option<PathBuf>,
+        /// The overrides the run used, for the path parameters: component.variable=value.
+        #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
+        params: Vec<String>,
+        /// The folder to write the pictures to.
+        #[arg(short, long, default_value = "plots")]
+        output: PathBuf,
+    },
     /// Run a system over a parameter grid and many seeds, in parallel; one summary row per run.
     Sweep(SweepArgs),
     /// Estimate the delay N_d and the gain g_bar = w_bar g from a log (Eq. 17).
@@ -444,6 +458,25 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 "{}",
                 metrics::evaluate(&Table::read(&result)?, &path, &options)?
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Plot {
+            result,
+            system,
+            params,
+            output,
+        }) => {
+            let simulation = Simulation::load(SystemDef::load(
+                system.unwrap_or_else(harness::default_system),
+            )?)?;
+            let overrides = params
+                .iter()
+                .map(|p| ParamOverride::parse(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let path = metrics::path_of(&simulation, &overrides).transpose()?;
+            for file in harness::plot::plot(&result, path.as_ref(), &output)? {
+                println!("wrote {}", file.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Sweep(args)) => {

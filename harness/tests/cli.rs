@@ -165,3 +165,50 @@ fn an_fmu_error_mid_run_names_the_fmu_and_keeps_the_rows_so_far() {
         time.last()
     );
 }
+
+#[test]
+fn plot_draws_every_picture_as_png_and_svg_with_labelled_axes() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("closed.csv");
+    let out = harness(&["simulate", "--stop", "15", "-o", csv.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let pictures = dir.path().join("plots");
+    let out = harness(&[
+        "plot",
+        csv.to_str().unwrap(),
+        "-o",
+        pictures.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    for (name, labels) in [
+        (
+            "trajectory",
+            &[
+                "azimuth from downwind [deg]",
+                "elevation [deg]",
+                "desired path",
+                "flown path",
+                "start",
+            ][..],
+        ),
+        (
+            "gamma",
+            &["time [s]", "velocity angle [deg]", "gamma_des"][..],
+        ),
+        (
+            "prediction",
+            &["theta [deg]", "phi [deg]", "gamma [deg]", "predicted"][..],
+        ),
+        ("lms_error", &["iteration", "|LMS error| [rad/s]"][..]),
+    ] {
+        let png = std::fs::read(pictures.join(format!("{name}.png"))).unwrap();
+        assert!(
+            png.starts_with(b"\x89PNG") && png.len() > 10_000,
+            "{name}.png"
+        );
+        let svg = std::fs::read_to_string(pictures.join(format!("{name}.svg"))).unwrap();
+        for label in labels {
+            assert!(svg.contains(label), "{name}.svg lacks {label:?}");
+        }
+    }
+}
