@@ -140,12 +140,15 @@ impl Picture for Trajectory {
     }
 }
 
+/// One curve: its legend, colour and points.
+type Series = (String, RGBColor, Vec<(f64, f64)>);
+
 /// Several curves over a shared x axis.
 struct Curves {
     title: String,
     x_label: String,
     y_label: String,
-    series: Vec<(String, RGBColor, Vec<(f64, f64)>)>,
+    series: Vec<Series>,
     /// A magnitude: the y axis starts at 0.
     from_zero: bool,
 }
