@@ -1,0 +1,246 @@
+//! An inertial kite: a point mass on a tether of fixed length with lift, drag and gravity,
+//! steered by rolling its lift vector (for the next issue's `kite_plant_dynamic`).
+//!
+//! Geometry from the paper's Appendix (Eq. 18): position `L p(θ, φ)`, local basis
+//! `e_θ`, `e_φ` ([`crate::sphere`]). The tether keeps the radius fixed, so only the
+//! tangential forces move the kite; with `u_θ = L θ̇`, `u_φ = L sin θ φ̇` the tangential
+//! accelerations on the sphere are (standard spherical coordinates about `e_x`)
+//!
+//! ```text
+//! L θ̈       = F_θ / m + L sin θ cos θ φ̇²
+//! L sin θ φ̈ = F_φ / m − 2 L cos θ θ̇ φ̇
+//! ```
+//!
+//! with `F` the aerodynamic and gravitational forces. The apparent wind is
+//! `v_a = w(z) e_x − v`; drag `½ ρ A C_D |v_a| v_a` acts along it, lift `½ ρ A C_L |v_a|²`
+//! perpendicular to it in the plane of `v_a` and the tether, rolled about `v_a` by the
+//! roll angle ρ (the textbook point-mass kite of e.g. Fagiano's and Diehl's papers). The
+//! roll follows the delayed input as `sin ρ = 2 m g u / (ρ_air A C_L)`: the lateral lift
+//! then bends the path with geodesic curvature `g u |v_a|² / |v|²` [1/m], which is the
+//! kinematic model's `κ = L g u` on the unit sphere (Eq. 16) when the kite flies much
+//! faster than the wind, so the same controller gains apply.
+
+use crate::model::KiteState;
+use crate::sphere::{self, Vec3};
+
+/// The inertial kite's parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynamicParams {
+    /// Tether length L [m].
+    pub l: f64,
+    /// Mass m [kg].
+    pub mass: f64,
+    /// Projected area A [m²].
+    pub area: f64,
+    /// Lift coefficient C_L [-].
+    pub c_l: f64,
+    /// Lift-to-drag ratio E = C_L / C_D [-].
+    pub e: f64,
+    /// Steering gain g [1/m]: path curvature per unit input.
+    pub g: f64,
+    /// Air density ρ [kg/m³].
+    pub rho: f64,
+    /// Gravity [m/s²] (0: none).
+    pub gravity: f64,
+    /// Wind at the reference height [m/s], along `e_x`.
+    pub w: f64,
+    /// Power-law exponent of the wind profile `w (z / z_ref)^α` (0: uniform).
+    pub shear_exponent: f64,
+    /// Reference height z_ref [m].
+    pub reference_height: f64,
+}
+
+/// The state: position angles and their rates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynamicState {
+    /// θ [rad].
+    pub theta: f64,
+    /// φ [rad].
+    pub phi: f64,
+    /// θ̇ [rad/s].
+    pub theta_dot: f64,
+    /// φ̇ [rad/s].
+    pub phi_dot: f64,
+}
+
+impl DynamicParams {
+    /// The wind speed at height `z` [m].
+    pub fn wind_at(&self, z: f64) -> f64 {
+        if self.shear_exponent == 0.0 {
+            self.w
+        } else {
+            self.w * (z.max(0.01) / self.reference_height).powf(self.shear_exponent)
+        }
+    }
+
+    /// The velocity `v` of the kite [m/s].
+    pub fn velocity(&self, s: &DynamicState) -> Vec3 {
+        sphere::e_theta(s.theta, s.phi) * (self.l * s.theta_dot)
+            + sphere::e_phi(s.phi) * (self.l * s.theta.sin() * s.phi_dot)
+    }
+
+    /// The apparent wind `v_a = w(z) e_x − v` [m/s].
+    pub fn apparent_wind(&self, s: &DynamicState) -> Vec3 {
+        let p = sphere::position(s.theta, s.phi);
+        Vec3::new(self.wind_at(self.l * p.z), 0.0, 0.0) - self.velocity(s)
+    }
+
+    /// The roll angle for input `u`.
+    pub fn roll(&self, u: f64) -> f64 {
+        (2.0 * self.mass * self.g * u / (self.rho * self.area * self.c_l))
+            .clamp(-1.0, 1.0)
+            .asin()
+    }
+
+    /// The time derivative of the state with the roll `roll`.
+    pub fn derivative(&self, s: &DynamicState, roll: f64) -> DynamicState {
+        let p = sphere::position(s.theta, s.phi);
+        let (e_theta, e_phi) = (sphere::e_theta(s.theta, s.phi), sphere::e_phi(s.phi));
+        let v_a = self.apparent_wind(s);
+        let speed = v_a.norm();
+        let mut force = Vec3::new(0.0, 0.0, -self.mass * self.gravity);
+        if speed > 1e-9 {
+            let along = v_a / speed;
+            let q = 0.5 * self.rho * self.area * speed * speed;
+            // Lift: perpendicular to the apparent wind, outwards along the tether, rolled.
+            let outward = p - along * p.dot(&along);
+            let n0 = if outward.norm() > 1e-12 {
+                outward.normalize()
+            } else {
+                e_theta
+            };
+            let lift_direction = n0 * roll.cos() + along.cross(&n0) * roll.sin();
+            force += lift_direction * (q * self.c_l) + along * (q * self.c_l / self.e);
+        }
+        let (f_theta, f_phi) = (force.dot(&e_theta), force.dot(&e_phi));
+        let (st, ct) = s.theta.sin_cos();
+        DynamicState {
+            theta: s.theta_dot,
+            phi: s.phi_dot,
+            theta_dot: (f_theta / self.mass + self.l * st * ct * s.phi_dot * s.phi_dot) / self.l,
+            phi_dot: (f_phi / self.mass - 2.0 * self.l * ct * s.theta_dot * s.phi_dot)
+                / (self.l * st),
+        }
+    }
+
+    /// One RK4 step of `dt` with the roll held.
+    pub fn rk4_step(&self, s: &DynamicState, roll: f64, dt: f64) -> DynamicState {
+        let add = |a: &DynamicState, k: &DynamicState, f: f64| DynamicState {
+            theta: a.theta + f * k.theta,
+            phi: a.phi + f * k.phi,
+            theta_dot: a.theta_dot + f * k.theta_dot,
+            phi_dot: a.phi_dot + f * k.phi_dot,
+        };
+        let k1 = self.derivative(s, roll);
+        let k2 = self.derivative(&add(s, &k1, dt / 2.0), roll);
+        let k3 = self.derivative(&add(s, &k2, dt / 2.0), roll);
+        let k4 = self.derivative(&add(s, &k3, dt), roll);
+        let mean = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
+        DynamicState {
+            theta: s.theta + dt * mean(k1.theta, k2.theta, k3.theta, k4.theta),
+            phi: s.phi + dt * mean(k1.phi, k2.phi, k3.phi, k4.phi),
+            theta_dot: s.theta_dot
+                + dt * mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+            phi_dot: s.phi_dot + dt * mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+        }
+    }
+
+    /// The kinematic view of a state: θ, φ and the heading ψ of the kite's nose, which
+    /// points into the apparent wind's tangential part (the velocity direction when the
+    /// kite flies much faster than the wind).
+    pub fn kinematic(&self, s: &DynamicState) -> KiteState {
+        let p = sphere::position(s.theta, s.phi);
+        let v_a = self.apparent_wind(s);
+        let nose = -(v_a - p * p.dot(&v_a));
+        KiteState {
+            theta: s.theta,
+            phi: s.phi,
+            psi: sphere::heading_towards(&p, &(p + nose * 1e-6)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> DynamicParams {
+        DynamicParams {
+            l: 25.0,
+            mass: 1.0,
+            area: 3.0,
+            c_l: 0.8,
+            e: 5.0,
+            g: 1.2,
+            rho: 1.225,
+            gravity: 0.0,
+            w: 7.0,
+            shear_exponent: 0.0,
+            reference_height: 10.0,
+        }
+    }
+
+    #[test]
+    fn without_gravity_steady_crosswind_flight_has_the_kinematic_speed() {
+        // Start across the wind at θ = 0.3 flying along +φ at the kinematic speed, let the
+        // point mass settle with u = 0, and compare its speed over the next 0.2 s with
+        // w E cos θ at its θ of the moment.
+        let p = params();
+        let theta: f64 = 0.3;
+        let v0 = p.w * p.e * theta.cos();
+        let mut s = DynamicState {
+            theta,
+            phi: -0.6,
+            theta_dot: 0.0,
+            phi_dot: v0 / (p.l * theta.sin()),
+        };
+        let dt = 0.001;
+        let mut worst: f64 = 0.0;
+        for k in 0..400 {
+            s = p.rk4_step(&s, 0.0, dt);
+            if k > 200 {
+                let speed = p.velocity(&s).norm();
+                let kinematic = p.w * p.e * s.theta.cos();
+                worst = worst.max((speed / kinematic - 1.0).abs());
+            }
+        }
+        assert!(
+            worst < 0.05,
+            "speed off the kinematic w E cos theta by {:.1} %",
+            100.0 * worst
+        );
+    }
+
+    #[test]
+    fn the_roll_bends_the_path_with_geodesic_curvature_g_u() {
+        // Without gravity, the rolled lift bends the flight path on the sphere with
+        // geodesic curvature κ_g = p̂ · (v × a) / |v|³ = g u |v_a|² / |v|² [1/m]: the
+        // kinematic model's L g u on the unit sphere when the kite flies much faster than
+        // the wind (|v_a| ≈ |v|).
+        let p = params();
+        let u = 0.1;
+        let theta: f64 = 0.5;
+        let v0 = p.w * p.e * theta.cos();
+        let mut s = DynamicState {
+            theta,
+            phi: -0.3,
+            theta_dot: 0.0,
+            phi_dot: v0 / (p.l * theta.sin()),
+        };
+        let roll = p.roll(u);
+        let dt = 0.0005;
+        for _ in 0..400 {
+            s = p.rk4_step(&s, roll, dt);
+        }
+        let v = p.velocity(&s);
+        let next = p.rk4_step(&s, roll, 1e-5);
+        let a = (p.velocity(&next) - v) / 1e-5;
+        let up = sphere::position(s.theta, s.phi);
+        let kappa = up.dot(&v.cross(&a)) / v.norm().powi(3);
+        let expected = p.g * u * (p.apparent_wind(&s).norm() / v.norm()).powi(2);
+        assert!(
+            (kappa - expected).abs() < 0.02 * expected,
+            "geodesic curvature {kappa} vs {expected}"
+        );
+    }
+}
