@@ -38,6 +38,11 @@ fn fmpy_validate_fmu_finds_no_problem_in_kite_plant() {
 }
 
 #[test]
+fn fmpy_validate_fmu_finds_no_problem_in_kite_plant_dynamic() {
+    assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_plant_dynamic.fmu"));
+}
+
+#[test]
 fn fmpy_validate_fmu_finds_no_problem_in_kite_controller() {
     assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_controller.fmu"));
 }

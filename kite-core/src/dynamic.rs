@@ -244,3 +244,135 @@ mod tests {
         );
     }
 }
+
+/// The inertial kite over time, with the input delay of Eq. 1c and the crash detection of
+/// [`crate::plant::Plant`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct DynamicPlant {
+    /// Parameters.
+    pub params: DynamicParams,
+    /// RK4 sub-steps per communication step.
+    pub substeps: u32,
+    /// The state at `time`.
+    pub state: DynamicState,
+    /// Held inputs and the delay τ.
+    pub delay: crate::delay::InputDelay,
+    /// The time of `state` [s].
+    pub time: f64,
+}
+
+impl DynamicPlant {
+    /// A kite at (θ, φ) flying with velocity angle ψ (Eq. 3's γ ≈ ψ) at the kinematic
+    /// speed `w E cos θ`, whose input was `u_initial` before `t0`.
+    pub fn new(
+        params: DynamicParams,
+        tau: f64,
+        substeps: u32,
+        start: &KiteState,
+        t0: f64,
+        u_initial: f64,
+    ) -> Self {
+        let speed = params.w * params.e * start.theta.cos();
+        let direction = sphere::direction(start.theta, start.phi, start.psi) * speed;
+        let theta_dot = direction.dot(&sphere::e_theta(start.theta, start.phi)) / params.l;
+        let phi_dot = direction.dot(&sphere::e_phi(start.phi)) / (params.l * start.theta.sin());
+        DynamicPlant {
+            params,
+            substeps: substeps.max(1),
+            state: DynamicState {
+                theta: start.theta,
+                phi: start.phi,
+                theta_dot,
+                phi_dot,
+            },
+            delay: crate::delay::InputDelay::new(tau, u_initial),
+            time: t0,
+        }
+    }
+
+    /// Holds `u` over `[t, t + h)` and integrates to `t + h`, or to the crash.
+    pub fn advance(&mut self, t: f64, h: f64, u: f64) -> crate::plant::Advance {
+        use crate::plant::Advance;
+        self.delay.hold(t, u);
+        let end = t + h;
+        let dt_max = h / f64::from(self.substeps);
+        let mut knots = self.delay.switches_in(t, end);
+        knots.push(end);
+        let mut start = t;
+        for knot in knots {
+            let roll = self.params.roll(self.delay.delayed_on(start, knot));
+            let n = (((knot - start) / dt_max) * (1.0 - 1e-12)).ceil().max(1.0) as u32;
+            let dt = (knot - start) / f64::from(n);
+            for i in 0..n {
+                let next = self.params.rk4_step(&self.state, roll, dt);
+                let kinematic = KiteState {
+                    theta: next.theta,
+                    phi: next.phi,
+                    psi: 0.0,
+                };
+                let finite = next.theta_dot.is_finite() && next.phi_dot.is_finite();
+                let exit = crate::model::domain_exit(&kinematic)
+                    .or((!finite).then_some(crate::model::DomainExit::NotFinite));
+                if let Some(exit) = exit {
+                    // Bisection for the crash time within the sub-step.
+                    let (mut inside, mut outside) = (0.0, dt);
+                    for _ in 0..48 {
+                        let mid = 0.5 * (inside + outside);
+                        let s = self.params.rk4_step(&self.state, roll, mid);
+                        let k = KiteState {
+                            theta: s.theta,
+                            phi: s.phi,
+                            psi: 0.0,
+                        };
+                        if crate::model::domain_exit(&k).is_some() {
+                            outside = mid;
+                        } else {
+                            inside = mid;
+                        }
+                    }
+                    self.state = self.params.rk4_step(&self.state, roll, outside);
+                    self.time = start + f64::from(i) * dt + outside;
+                    return Advance::Crashed {
+                        time: self.time,
+                        exit,
+                    };
+                }
+                self.state = next;
+            }
+            start = knot;
+        }
+        self.time = end;
+        self.delay.forget_before(end);
+        Advance::Flying
+    }
+
+    /// The outputs at `time`, as the kinematic plant reports them.
+    pub fn outputs(&self) -> crate::plant::PlantOutputs {
+        let p = &self.params;
+        let s = &self.state;
+        let u_delayed = self.delay.delayed_after(self.time);
+        let roll = p.roll(u_delayed);
+        let here = p.kinematic(s);
+        // ψ̇ by a short look ahead along the motion.
+        let dt = 1e-4;
+        let ahead = p.kinematic(&p.rk4_step(s, roll, dt));
+        let psi_dot = crate::model::wrap_angle(ahead.psi - here.psi) / dt;
+        let position = sphere::position(s.theta, s.phi);
+        let v = p.velocity(s);
+        crate::plant::PlantOutputs {
+            theta: s.theta,
+            phi: s.phi,
+            psi: crate::model::wrap_angle(here.psi),
+            psi_dot,
+            gamma: sphere::heading_towards(&position, &(position + v * 1e-6)),
+            xyz: crate::model::position(&here, p.l),
+            speed: v.norm(),
+            u_delayed,
+            u_effective: u_delayed,
+            wind_speed: p.wind_at(p.l * position.z),
+            wind_direction: 0.0,
+            theta_m: s.theta,
+            phi_m: s.phi,
+        }
+    }
+}
