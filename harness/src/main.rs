@@ -504,6 +504,11 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             let csv = harness::sweep::summary_csv(&options.axes, &summaries);
             std::fs::write(&args.output, csv).map_err(|e| harness::Error::io(&args.output, e))?;
             print!("{}", harness::sweep::stats_table(&options.axes, &stats));
+            if let [axis] = options.axes.as_slice() {
+                for file in harness::plot::plot_sweep(&axis.target, &stats, &args.output)? {
+                    println!("wrote {}", file.display());
+                }
+            }
             println!(
                 "{} runs in {seconds:.2} s ({:.1} runs/s); summary in {}",
                 summaries.len(),

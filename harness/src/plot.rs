@@ -243,6 +243,54 @@ fn near(values: &[f64], reference: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// The sweep picture: median and 95th-percentile RMS cross-track against one swept
+/// parameter with numeric values. Returns the files written, or none if the values are
+/// not numbers.
+pub fn plot_sweep(
+    parameter: &str,
+    stats: &[crate::sweep::PointStats],
+    stem: &Path,
+) -> Result<Vec<PathBuf>> {
+    let mut points: Vec<(f64, f64, f64)> = Vec::new();
+    for s in stats {
+        let Some(x) = s.point.first().and_then(|v| v.parse::<f64>().ok()) else {
+            return Ok(Vec::new());
+        };
+        points.push((x, s.median_rms, s.p95_rms));
+    }
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let finite = |v: &[(f64, f64)]| {
+        v.iter()
+            .copied()
+            .filter(|p| p.1.is_finite())
+            .collect::<Vec<_>>()
+    };
+    let curves = Curves {
+        title: format!("RMS cross-track error against {parameter}"),
+        x_label: parameter.to_string(),
+        y_label: "RMS cross-track after settling [deg]".into(),
+        series: vec![
+            (
+                "median".into(),
+                BLACK,
+                finite(&points.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>()),
+            ),
+            (
+                "95th percentile".into(),
+                RGBColor(200, 60, 40),
+                finite(&points.iter().map(|p| (p.0, p.2)).collect::<Vec<_>>()),
+            ),
+        ],
+        from_zero: false,
+    };
+    let dir = stem
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = stem.file_stem().and_then(|n| n.to_str()).unwrap_or("sweep");
+    render(&curves, dir, name, (1000, 600))
+}
+
 fn column(table: &Table, name: &str) -> Result<Vec<f64>> {
     table
         .column(name)

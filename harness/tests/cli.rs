@@ -212,3 +212,31 @@ fn plot_draws_every_picture_as_png_and_svg_with_labelled_axes() {
         }
     }
 }
+
+#[test]
+fn sweep_writes_its_summary_statistics_and_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("gain.csv");
+    let out = harness(&[
+        "sweep",
+        "--seeds",
+        "1..2",
+        "--grid",
+        "controller.k_p=12,16",
+        "--stop",
+        "12",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("| controller.k_p | runs | crashed |") && stdout.contains("4 runs in"),
+        "{stdout}"
+    );
+    let table = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(table.lines().count(), 5, "{table}");
+    let svg = std::fs::read_to_string(dir.path().join("gain.svg")).unwrap();
+    assert!(svg.contains("RMS cross-track after settling [deg]") && svg.contains("controller.k_p"));
+    assert!(dir.path().join("gain.png").exists());
+}
