@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{4fed1bd3-bf33-d9bc-d19c-16e57cc56c50}"
+  guid="{138ca1e4-d664-635e-84e3-0989b297a09c}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -253,6 +253,14 @@
     <ScalarVariable name="prediction_extra" valueReference="49" description="Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper&apos;s prediction)" causality="parameter" variability="fixed" initial="exact">
       <Integer start="0" min="0" max="50"/>
     </ScalarVariable>
+    <!-- index 51 -->
+    <ScalarVariable name="observer_q_wind" valueReference="50" description="Heading observer: process noise density of the wind scale c [1/s] (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.01" min="0" max="10"/>
+    </ScalarVariable>
+    <!-- index 52 -->
+    <ScalarVariable name="w_est" valueReference="51" description="The wind the prediction flies: c w_hat" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -274,6 +282,7 @@
       <Unknown index="45" dependencies=""/>
       <Unknown index="46" dependencies=""/>
       <Unknown index="47" dependencies=""/>
+      <Unknown index="52" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="30"/>
@@ -294,6 +303,7 @@
       <Unknown index="45"/>
       <Unknown index="46"/>
       <Unknown index="47"/>
+      <Unknown index="52"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -121,6 +121,10 @@ fmi2_cosim::variables! {
         .describe("Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts");
     pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer(49, "prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
         .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
+    pub OBSERVER_Q_WIND: RealVar = VarDecl::real(50, "observer_q_wind").parameter().start(0.01).min(0.0).max(10.0)
+        .describe("Heading observer: process noise density of the wind scale c [1/s] (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does");
+    pub W_EST: RealVar = VarDecl::real(51, "w_est").output().unit("m/s")
+        .describe("The wind the prediction flies: c w_hat");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -184,6 +188,7 @@ fn config(values: &Values) -> ControllerConfig {
         observer: ObserverTuning {
             sigma_measurement: values.real(OBSERVER_SIGMA),
             q_heading: values.real(OBSERVER_Q_HEADING),
+            q_wind: values.real(OBSERVER_Q_WIND),
             ..ObserverTuning::default()
         },
     }
@@ -224,10 +229,11 @@ fn write_outputs(values: &mut Values, c: &ControlSample) {
     values.set_real(PHI_EST, c.phi_est);
     values.set_real(PSI_EST, c.psi_est);
     values.set_real(PSI_DOT_EST, c.psi_dot_est);
+    values.set_real(W_EST, c.w_est);
 }
 
 impl Model for KiteController {
-    const STATE_VERSION: u32 = 2;
+    const STATE_VERSION: u32 = 3;
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_controller",
         model_name: "kite_controller",
@@ -252,6 +258,7 @@ impl Model for KiteController {
             theta_hat: values.real(THETA),
             phi_hat: values.real(PHI),
             n_d: controller.n_d,
+            w_est: values.real(W_HAT),
             ..ControlSample::default()
         };
         write_outputs(values, &idle);
@@ -304,6 +311,7 @@ impl Model for KiteController {
             cfg.observer.sigma_measurement,
             cfg.observer.q_position,
             cfg.observer.q_heading,
+            cfg.observer.q_wind,
         ] {
             w.put_f64(x);
         }
@@ -335,7 +343,7 @@ impl Model for KiteController {
         w.put_f64(y);
         w.put_bool(c.observer.is_some());
         if let Some(o) = &c.observer {
-            for x in [o.state.theta, o.state.phi, o.state.psi] {
+            for x in [o.state.theta, o.state.phi, o.state.psi, o.wind_scale] {
                 w.put_f64(x);
             }
             w.put_f64_slice(o.covariance.as_slice());
@@ -365,8 +373,8 @@ impl Model for KiteController {
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
         let invalid = |what: &str| CodecError::Invalid(what.to_string());
         let mut f = || r.get_finite();
-        let numbers: Vec<f64> = (0..17).map(|_| f()).collect::<Result<_, _>>()?;
-        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading] =
+        let numbers: Vec<f64> = (0..18).map(|_| f()).collect::<Result<_, _>>()?;
+        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading, q_wind] =
             numbers[..]
         else {
             return Err(invalid("controller parameters"));
@@ -413,6 +421,7 @@ impl Model for KiteController {
                 sigma_measurement: sigma,
                 q_position,
                 q_heading,
+                q_wind,
             },
         };
         let coordinates = r.get_f64_vec()?;
@@ -447,12 +456,14 @@ impl Model for KiteController {
                 phi: r.get_finite()?,
                 psi: r.get_finite()?,
             };
+            let wind_scale = r.get_finite()?;
             let covariance = r.get_f64_vec()?;
-            if covariance.len() != 9 {
+            if covariance.len() != 16 || !(0.2..=5.0).contains(&wind_scale) {
                 return Err(invalid("observer covariance"));
             }
             let mut observer = HeadingObserver::new(controller.config.observer, 0.0, 0.0, 0.0, 1.0);
             observer.state = state;
+            observer.wind_scale = wind_scale;
             observer.covariance.copy_from_slice(&covariance);
             Some(observer)
         } else {

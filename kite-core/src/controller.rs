@@ -120,6 +120,8 @@ pub struct ControlSample {
     pub lms_error: f64,
     /// `N_d`.
     pub n_d: usize,
+    /// The wind the prediction flies, `c ŵ` [m/s].
+    pub w_est: f64,
 }
 
 /// Why a configuration cannot run.
@@ -246,6 +248,19 @@ impl Controller {
         self.config.model
     }
 
+    /// The model the prediction flies: [`Controller::turn_model`] with the observer's wind
+    /// (`c ŵ`; `ŵ` itself unless the observer estimates the wind).
+    pub fn flight_model(&self) -> KiteParams {
+        let scale = match (&self.observer, self.config.use_measured_heading) {
+            (Some(observer), false) => observer.wind_scale,
+            _ => 1.0,
+        };
+        KiteParams {
+            w: self.config.model.w * scale,
+            ..self.config.model
+        }
+    }
+
     /// The current state estimate and the LMS target of the interval just finished
     /// (`ψ̄̇ / ŵ̄`), from the measurement or the observer.
     fn estimate(&mut self, m: &Measurement) -> (KiteState, Option<f64>) {
@@ -322,11 +337,16 @@ impl Controller {
                 observer.predict(&p, turn, ts);
                 observer.correct(m.theta, m.phi);
                 let after = observer.state;
-                // Mean corrected turn rate over the interval, normalised by the airspeed.
+                // Mean corrected turn rate over the interval, normalised by the airspeed of
+                // the observer's wind.
+                let flown = KiteParams {
+                    w: p.w * observer.wind_scale,
+                    ..p
+                };
                 let rate =
-                    |s: &KiteState| model::rates_with_turn(&p, s, 0.0).phi_dot * s.theta.cos();
+                    |s: &KiteState| model::rates_with_turn(&flown, s, 0.0).phi_dot * s.theta.cos();
                 let coupling = 0.5 * (rate(&before) + rate(&after));
-                let w_bar = 0.5 * (airspeed(&p, before.theta) + airspeed(&p, after.theta));
+                let w_bar = 0.5 * (airspeed(&flown, before.theta) + airspeed(&flown, after.theta));
                 let target = ((after.psi - before.psi) / ts - coupling) / w_bar;
                 (after, Some(target))
             }
@@ -345,8 +365,8 @@ impl Controller {
     /// before the next measurement.
     pub fn step_held(&mut self, m: &Measurement, samples: usize) -> ControlSample {
         let samples = samples.max(1);
-        let p = self.turn_model();
         let (current, target) = self.estimate(m);
+        let p = self.flight_model();
         let mut lms_error = 0.0;
         if let Some(online) = self.online.as_mut() {
             if let Some(found) = online.record(target, self.history.ago(0)) {
@@ -433,7 +453,12 @@ impl Controller {
                 let regressor = self
                     .history
                     .regressor(self.n_d + samples - 1 - j, self.lms.len());
-                observer.predict(&p, self.lms.predict(&regressor), self.config.ts);
+                // The observer scales the wind itself: it takes the unscaled model.
+                observer.predict(
+                    &self.config.model,
+                    self.lms.predict(&regressor),
+                    self.config.ts,
+                );
             }
         }
         self.previous = Some(*m);
@@ -480,6 +505,7 @@ impl Controller {
             cross_track: distance.copysign(side),
             lms_error,
             n_d: self.n_d,
+            w_est: p.w,
         }
     }
 }
