@@ -69,6 +69,10 @@ enum Command {
         /// The overrides the run used, for the path parameters: component.variable=value.
         #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
         params: Vec<String>,
+        /// Other results whose LMS errors are drawn beside this one's (e.g. the same flight
+        /// with l_lms = 1, like the paper's Fig. 5); labelled by file name.
+        #[arg(long)]
+        compare: Vec<PathBuf>,
         /// The folder to write the pictures to.
         #[arg(short, long, default_value = "plots")]
         output: PathBuf,
@@ -464,6 +468,7 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             result,
             system,
             params,
+            compare,
             output,
         }) => {
             let simulation = Simulation::load(SystemDef::load(
@@ -474,7 +479,17 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 .map(|p| ParamOverride::parse(p))
                 .collect::<Result<Vec<_>, _>>()?;
             let path = metrics::path_of(&simulation, &overrides).transpose()?;
-            for file in harness::plot::plot(&result, path.as_ref(), &output)? {
+            let others: Vec<(String, PathBuf)> = compare
+                .into_iter()
+                .map(|p| {
+                    (
+                        p.file_stem()
+                            .map_or("other".into(), |n| n.to_string_lossy().into_owned()),
+                        p,
+                    )
+                })
+                .collect();
+            for file in harness::plot::plot_compared(&result, &others, path.as_ref(), &output)? {
                 println!("wrote {}", file.display());
             }
             Ok(ExitCode::SUCCESS)

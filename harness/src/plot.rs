@@ -299,6 +299,17 @@ fn column(table: &Table, name: &str) -> Result<Vec<f64>> {
 
 /// Draws every picture the result allows into `dir`; returns the files written.
 pub fn plot(result: &Path, desired: Option<&DesiredPath>, dir: &Path) -> Result<Vec<PathBuf>> {
+    plot_compared(result, &[], desired, dir)
+}
+
+/// [`plot`], with the LMS errors of other results (`(label, csv)`, e.g. the same flight
+/// with `l_lms = 1`) drawn beside this one's, like the paper's Fig. 5.
+pub fn plot_compared(
+    result: &Path,
+    others: &[(String, PathBuf)],
+    desired: Option<&DesiredPath>,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let table = Table::read(result)?;
     let time = column(&table, "time")?;
@@ -415,20 +426,37 @@ pub fn plot(result: &Path, desired: Option<&DesiredPath>, dir: &Path) -> Result<
         written.extend(render(&Stack(panels), dir, "prediction", (1000, 1100))?);
     }
     if let Some(error) = table.column("controller.lms_error") {
+        let magnitudes = |e: &[f64]| {
+            e.iter()
+                .enumerate()
+                .skip(1)
+                .map(|(i, e)| (i as f64, e.abs()))
+                .collect::<Vec<_>>()
+        };
+        let label = |path: &Path| {
+            path.file_stem()
+                .map_or("result".into(), |n| n.to_string_lossy().into_owned())
+        };
+        let colours = [
+            RGBColor(60, 110, 200),
+            RGBColor(200, 60, 40),
+            RGBColor(40, 150, 60),
+            BLACK,
+        ];
+        let mut series = vec![(label(result), colours[0], magnitudes(&error))];
+        for (k, (name, other)) in others.iter().enumerate() {
+            let e = column(&Table::read(other)?, "controller.lms_error")?;
+            series.push((
+                name.clone(),
+                colours[(k + 1) % colours.len()],
+                magnitudes(&e),
+            ));
+        }
         let curves = Curves {
             title: "LMS error of the corrected turn rate".into(),
             x_label: "iteration".into(),
             y_label: "|LMS error| [rad/s]".into(),
-            series: vec![(
-                "|e|".into(),
-                RGBColor(60, 110, 200),
-                error
-                    .iter()
-                    .enumerate()
-                    .skip(1)
-                    .map(|(i, e)| (i as f64, e.abs()))
-                    .collect(),
-            )],
+            series,
             from_zero: true,
         };
         written.extend(render(&curves, dir, "lms_error", (1000, 500))?);

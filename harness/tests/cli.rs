@@ -199,7 +199,10 @@ fn plot_draws_every_picture_as_png_and_svg_with_labelled_axes() {
             "prediction",
             &["theta [deg]", "phi [deg]", "gamma [deg]", "predicted"][..],
         ),
-        ("lms_error", &["iteration", "|LMS error| [rad/s]"][..]),
+        (
+            "lms_error",
+            &["iteration", "|LMS error| [rad/s]", "closed", "other_run"][..],
+        ),
     ] {
         let png = std::fs::read(pictures.join(format!("{name}.png"))).unwrap();
         assert!(

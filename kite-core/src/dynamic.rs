@@ -14,7 +14,8 @@
 //! with `F` the aerodynamic and gravitational forces. The apparent wind is
 //! `v_a = w(z) e_x − v`; drag `½ ρ A C_D |v_a| v_a` acts along it, lift `½ ρ A C_L |v_a|²`
 //! perpendicular to it in the plane of `v_a` and the tether, rolled about `v_a` by the
-//! roll angle ρ (the textbook point-mass kite of e.g. Fagiano's and Diehl's papers). The
+//! roll angle ρ: the point-mass kite of the airborne-wind-energy literature (e.g. the
+//! models of M. Diehl's and L. Fagiano's work, and the Appendix's geometry here). The
 //! roll follows the delayed input as `sin ρ = 2 m g u / (ρ_air A C_L)`: the lateral lift
 //! then bends the path with geodesic curvature `g u |v_a|² / |v|²` [1/m], which is the
 //! kinematic model's `κ = L g u` on the unit sphere (Eq. 16) when the kite flies much
