@@ -173,9 +173,13 @@ fn plot_draws_every_picture_as_png_and_svg_with_labelled_axes() {
     let out = harness(&["simulate", "--stop", "15", "-o", csv.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let pictures = dir.path().join("plots");
+    let other = dir.path().join("other_run.csv");
+    std::fs::copy(&csv, &other).unwrap();
     let out = harness(&[
         "plot",
         csv.to_str().unwrap(),
+        "--compare",
+        other.to_str().unwrap(),
         "-o",
         pictures.to_str().unwrap(),
     ]);
