@@ -521,6 +521,14 @@ mod tests {
     }
 
     #[test]
+    fn the_fmus_start_values_are_the_libraries_defaults() {
+        assert_eq!(
+            config(&Values::from_start(VARIABLES)),
+            ControllerConfig::default()
+        );
+    }
+
+    #[test]
     fn saved_state_reloads_equal() {
         let mut values = Values::from_start(VARIABLES);
         let mut model = KiteController::initialize(&mut values, 0.0).unwrap();

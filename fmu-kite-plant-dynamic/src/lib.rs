@@ -188,16 +188,8 @@ impl Model for KitePlantDynamic {
         if let Advance::Crashed { time, exit } = outcome {
             self.crashed = true;
             self.write_outputs(values);
-            let s = self.plant.state;
-            return Ok(StepOutcome::Discard {
-                time,
-                reason: format!(
-                    "the kite {} at t = {time:.6} s: theta = {:.6}, phi = {:.6} rad",
-                    exit.describe(),
-                    s.theta,
-                    s.phi
-                ),
-            });
+            let reason = self.plant.outputs().crash_report(exit, time);
+            return Ok(StepOutcome::Discard { time, reason });
         }
         self.write_outputs(values);
         Ok(StepOutcome::Complete)
@@ -227,7 +219,7 @@ impl Model for KitePlantDynamic {
             p.delay.initial(),
         ]);
         w.put_u32(p.substeps);
-        let held: Vec<f64> = p.delay.held().flat_map(|(t, u)| [t, u]).collect();
+        let held = p.delay.held_flat();
         w.put_f64_slice(&held);
         w.put_bool(self.crashed);
     }
@@ -251,14 +243,7 @@ impl Model for KitePlantDynamic {
         if !(1..=10_000).contains(&substeps) {
             return Err(invalid("sub-steps outside [1, 10000]"));
         }
-        let held = r.get_f64_vec()?;
-        if held.len() % 2 != 0 || held.iter().any(|x| !x.is_finite()) {
-            return Err(invalid("input history"));
-        }
-        let held: Vec<(f64, f64)> = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
-        if held.windows(2).any(|w| w[1].0 <= w[0].0) {
-            return Err(invalid("input history out of time order"));
-        }
+        let delay = InputDelay::from_saved(tau, initial, &r.get_f64_vec()?).map_err(invalid)?;
         Ok(KitePlantDynamic {
             plant: DynamicPlant {
                 params: DynamicParams {
@@ -281,7 +266,7 @@ impl Model for KitePlantDynamic {
                     theta_dot,
                     phi_dot,
                 },
-                delay: InputDelay::from_parts(tau, initial, held),
+                delay,
                 time,
             },
             crashed: r.get_bool()?,

@@ -277,17 +277,8 @@ impl Model for KitePlant {
         if let Advance::Crashed { time, exit } = outcome {
             self.crashed = true;
             self.write_outputs(values);
-            let [x, y, z] = self.plant.outputs().xyz;
-            let s = self.plant.state;
-            return Ok(StepOutcome::Discard {
-                time,
-                reason: format!(
-                    "the kite {} at t = {time:.6} s: theta = {:.6}, phi = {:.6} rad, x = {x:.3}, y = {y:.3}, z = {z:.3} m",
-                    exit.describe(),
-                    s.theta,
-                    s.phi
-                ),
-            });
+            let reason = self.plant.outputs().crash_report(exit, time);
+            return Ok(StepOutcome::Discard { time, reason });
         }
         self.write_outputs(values);
         Ok(StepOutcome::Complete)
@@ -304,7 +295,7 @@ impl Model for KitePlant {
         }
         w.put_f64(p.delay.tau());
         w.put_f64(p.delay.initial());
-        let held: Vec<f64> = p.delay.held().flat_map(|(t, u)| [t, u]).collect();
+        let held = p.delay.held_flat();
         w.put_f64_slice(&held);
         w.put_bool(self.crashed);
         let st = &p.steering;
@@ -376,14 +367,7 @@ impl Model for KitePlant {
             return Err(invalid("delay outside [0, 5] s"));
         }
         let initial = r.get_finite()?;
-        let held = r.get_f64_vec()?;
-        if held.len() % 2 != 0 || held.iter().any(|x| !x.is_finite()) {
-            return Err(invalid("input history not pairs of finite numbers"));
-        }
-        let held: Vec<(f64, f64)> = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
-        if held.windows(2).any(|w| w[1].0 <= w[0].0) {
-            return Err(invalid("input history out of time order"));
-        }
+        let delay = InputDelay::from_saved(tau, initial, &r.get_f64_vec()?).map_err(invalid)?;
         let crashed = r.get_bool()?;
         let numbers = r.get_f64_vec()?;
         let [lag, offset, asymmetry, saturation, airspeed_exponent, turbulence_intensity, turbulence_time_constant, gust_amplitude, gust_interval, gust_duration, direction_rate, noise_std, bias_theta, bias_phi, resolution, latency, delta, turbulence, gust_start, direction, theta_m, phi_m] =
@@ -432,7 +416,7 @@ impl Model for KitePlant {
                 params,
                 substeps,
                 state,
-                delay: InputDelay::from_parts(tau, initial, held),
+                delay,
                 time,
                 steering: SteeringParams {
                     lag,

@@ -255,6 +255,22 @@ fn print_simulated(run: &Simulated) {
     }
 }
 
+/// The desired path that the controller of `system` (default: the closed loop) flies with
+/// the `--param` overrides `params`; `None` for a system without the controller.
+fn desired_path(
+    system: Option<PathBuf>,
+    params: &[String],
+) -> harness::Result<Option<kite_core::path::Path>> {
+    let simulation = Simulation::load(SystemDef::load(
+        system.unwrap_or_else(harness::default_system),
+    )?)?;
+    let overrides = params
+        .iter()
+        .map(|p| ParamOverride::parse(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    metrics::path_of(&simulation, &overrides).transpose()
+}
+
 fn print_report(report: &RunReport) {
     println!(
         "system {}: {} steps of {} s from {} s to {} s in {:.3} s wall ({:.0}x real time)",
@@ -442,18 +458,11 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             params,
             settle,
         }) => {
-            let simulation = Simulation::load(SystemDef::load(
-                system.unwrap_or_else(harness::default_system),
-            )?)?;
-            let overrides = params
-                .iter()
-                .map(|p| ParamOverride::parse(p))
-                .collect::<Result<Vec<_>, _>>()?;
-            let path = metrics::path_of(&simulation, &overrides).ok_or_else(|| {
+            let path = desired_path(system, &params)?.ok_or_else(|| {
                 harness::Error::Usage(
                     "the system has no kite_controller component to take the path from".into(),
                 )
-            })??;
+            })?;
             let options = EvaluateOptions {
                 settle,
                 ..EvaluateOptions::default()
@@ -471,14 +480,7 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             compare,
             output,
         }) => {
-            let simulation = Simulation::load(SystemDef::load(
-                system.unwrap_or_else(harness::default_system),
-            )?)?;
-            let overrides = params
-                .iter()
-                .map(|p| ParamOverride::parse(p))
-                .collect::<Result<Vec<_>, _>>()?;
-            let path = metrics::path_of(&simulation, &overrides).transpose()?;
+            let path = desired_path(system, &params)?;
             let others: Vec<(String, PathBuf)> = compare
                 .into_iter()
                 .map(|p| {

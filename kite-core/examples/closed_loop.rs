@@ -2,7 +2,6 @@
 //! `cargo run --release -p kite-core --example closed_loop -- k_p m tau comp measured`
 
 use kite_core::controller::{Controller, ControllerConfig, Measurement};
-use kite_core::estimate::ObserverTuning;
 use kite_core::guidance::GuidanceParams;
 use kite_core::model::KiteParams;
 use kite_core::path::{FigureEight, Path};
@@ -33,29 +32,24 @@ fn main() {
     };
     let path = Path::figure_eight(&FigureEight::default()).unwrap();
     let ts = 0.03;
+    let defaults = ControllerConfig::default();
     let config = ControllerConfig {
-        ts,
         tau_hat: tau,
         model: p,
         k_p,
         guidance: GuidanceParams {
             m,
             delta,
-            v_min: 0.0,
-            v_max: 2.1,
-            ts,
+            ..defaults.guidance
         },
-        u_max: 0.3,
         f_c,
         mu,
-        l_lms: 20,
-        lms_warm_start: true,
         delay_compensation: comp,
         curvature_feedforward: get(10, 0.0) > 0.5,
         online_delay: get(11, 0.0) > 0.5,
         prediction_extra: get(12, 0.0) as usize,
         use_measured_heading: measured,
-        observer: ObserverTuning::default(),
+        ..defaults
     };
     let mut controller = Controller::new(config, path.clone()).unwrap();
     let s0 = get(8, 0.0);

@@ -3,9 +3,7 @@
 
 use kite_core::controller::{Controller, ControllerConfig, Measurement};
 use kite_core::dynamic::{DynamicParams, DynamicPlant};
-use kite_core::estimate::ObserverTuning;
 use kite_core::guidance::GuidanceParams;
-use kite_core::model::KiteParams;
 use kite_core::path::{FigureEight, Path};
 use kite_core::plant::Advance;
 use kite_core::sphere;
@@ -32,34 +30,15 @@ fn main() {
         shear_exponent: 0.0,
         reference_height: 10.0,
     };
+    let defaults = ControllerConfig::default();
     let config = ControllerConfig {
-        ts,
-        tau_hat: 0.18,
-        model: KiteParams {
-            l: 25.0,
-            e: 5.0,
-            g: 1.2,
-            w: 7.0,
-        },
         k_p,
         guidance: GuidanceParams {
             m,
-            delta: 0.31,
-            v_min: 0.0,
-            v_max: 2.1,
-            ts,
+            ..defaults.guidance
         },
-        u_max: 0.3,
-        f_c: 3.0,
-        mu: 0.05,
-        l_lms: 20,
-        lms_warm_start: true,
-        delay_compensation: true,
-        curvature_feedforward: false,
-        online_delay: false,
-        prediction_extra: 0,
         use_measured_heading: get(4, 0.0) > 0.5,
-        observer: ObserverTuning::default(),
+        ..defaults
     };
     let mut controller = Controller::new(config, path.clone()).unwrap();
     let start = path.engaged_state(0.0, 5.0);

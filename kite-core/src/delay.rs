@@ -45,13 +45,29 @@ impl InputDelay {
         self.held.iter().copied()
     }
 
-    /// Rebuilds a buffer from its parts (for restoring a saved state).
-    pub fn from_parts(tau: f64, initial: f64, held: Vec<(f64, f64)>) -> Self {
-        InputDelay {
-            tau,
-            initial,
-            held: held.into(),
+    /// The held inputs as `[t_0, u_0, t_1, u_1, ...]`, for saving a state.
+    pub fn held_flat(&self) -> Vec<f64> {
+        self.held.iter().flat_map(|&(t, u)| [t, u]).collect()
+    }
+
+    /// Rebuilds a buffer from a saved state (`held` as [`InputDelay::held_flat`] gives
+    /// it); the error says what is inconsistent.
+    pub fn from_saved(tau: f64, initial: f64, held: &[f64]) -> Result<Self, &'static str> {
+        if !(tau.is_finite() && tau >= 0.0 && initial.is_finite()) {
+            return Err("delay or initial input not finite and >= 0");
         }
+        if !held.len().is_multiple_of(2) || held.iter().any(|x| !x.is_finite()) {
+            return Err("input history not pairs of finite numbers");
+        }
+        let held: VecDeque<(f64, f64)> = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+        if held
+            .iter()
+            .zip(held.iter().skip(1))
+            .any(|(a, b)| b.0 <= a.0)
+        {
+            return Err("input history out of time order");
+        }
+        Ok(InputDelay { tau, initial, held })
     }
 
     /// Holds `u` from `t` on. An input at the same time as the last one replaces it.
@@ -149,6 +165,18 @@ mod tests {
         d.hold(0.0, 0.3);
         assert_eq!(d.delayed_on(0.0, 0.03), 0.3);
         assert_eq!(d.delayed_after(0.03), 0.3);
+    }
+
+    #[test]
+    fn a_saved_buffer_restores_and_bad_ones_are_refused() {
+        let mut d = InputDelay::new(0.18, 0.1);
+        for k in 0..5 {
+            d.hold(k as f64 * 0.03, k as f64);
+        }
+        assert_eq!(InputDelay::from_saved(0.18, 0.1, &d.held_flat()), Ok(d));
+        assert!(InputDelay::from_saved(0.18, 0.0, &[0.0, 1.0, 0.0]).is_err());
+        assert!(InputDelay::from_saved(0.18, 0.0, &[0.1, 1.0, 0.0, 2.0]).is_err());
+        assert!(InputDelay::from_saved(-1.0, 0.0, &[]).is_err());
     }
 
     #[test]

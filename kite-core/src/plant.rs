@@ -168,6 +168,19 @@ pub struct PlantOutputs {
     pub phi_m: f64,
 }
 
+impl PlantOutputs {
+    /// The log line of a crash: when, why and where (these outputs are the crash's).
+    pub fn crash_report(&self, exit: DomainExit, time: f64) -> String {
+        let [x, y, z] = self.xyz;
+        format!(
+            "the kite {} at t = {time:.6} s: theta = {:.6}, phi = {:.6} rad, x = {x:.3}, y = {y:.3}, z = {z:.3} m",
+            exit.describe(),
+            self.theta,
+            self.phi
+        )
+    }
+}
+
 /// A state turned about `e_z` by `angle`: position and nose direction turn together.
 fn turned(s: &KiteState, angle: f64) -> KiteState {
     if angle == 0.0 {
