@@ -278,6 +278,11 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: fmi2Component) -> fmi2Status
         allowed::EXIT_INITIALIZATION_MODE,
         |inst| {
             inst.ensure_model()?;
+            if let Some(model) = inst.model.as_mut() {
+                model
+                    .exit_initialization(&mut inst.values)
+                    .map_err(|e| format!("initialization failed: {e}"))?;
+            }
             inst.core.time = inst.core.start_time;
             inst.core.state = MachineState::StepComplete;
             inst.log(Status::Ok, "fmi2ExitInitializationMode: initialized");

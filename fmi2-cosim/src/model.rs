@@ -85,6 +85,14 @@ pub trait Model: Clone + Sized + 'static {
         ))
     }
 
+    /// Called once by `fmi2ExitInitializationMode`, after the model was built from the final
+    /// values. A model that acquires a device does it here and never in
+    /// [`Model::initialize`], which may run several times during initialization mode: a tool
+    /// that only instantiates or reads the initial outputs must not grab the device.
+    fn exit_initialization(&mut self, _values: &mut Values) -> Result<(), ModelError> {
+        Ok(())
+    }
+
     /// Called by `fmi2Terminate` (hardware releases its device here).
     fn terminate(&mut self, _values: &mut Values) -> Result<(), ModelError> {
         Ok(())
