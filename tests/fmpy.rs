@@ -47,6 +47,11 @@ fn fmpy_validate_fmu_finds_no_problem_in_kite_controller() {
     assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_controller.fmu"));
 }
 
+#[test]
+fn fmpy_validate_fmu_finds_no_problem_in_kite_hardware() {
+    assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_hardware.fmu"));
+}
+
 /// One open-loop run: stop time, input `u(t)`, parameters as `name=value`.
 struct Case {
     stop: f64,

@@ -3,9 +3,11 @@
 //! It loads `.fmu` files and talks to them only through the FMI C API ([`fmu`],
 //! [`instance`]), reads systems from SSP files ([`ssp`]), steps them with a fixed-step
 //! master ([`master`]) and records CSV ([`record`]). [`package`] builds this workspace's
-//! FMUs. The `harness` binary is a thin command line over these modules.
+//! FMUs. [`device_sim`] simulates the ground station on a pseudo-terminal for the
+//! hardware adapter. The `harness` binary is a thin command line over these modules.
 
 pub mod bench;
+pub mod device_sim;
 pub mod error;
 pub mod fmu;
 pub mod identify;
@@ -15,6 +17,7 @@ pub mod metrics;
 pub mod model_description;
 pub mod package;
 pub mod plot;
+pub mod realtime;
 pub mod record;
 pub mod signal;
 pub mod ssp;
@@ -39,4 +42,9 @@ pub fn default_system() -> std::path::PathBuf {
 /// The kite plant alone, open loop.
 pub fn open_loop_system() -> std::path::PathBuf {
     systems_dir().join("open_loop.ssd")
+}
+
+/// The flight system `harness fly` runs: the controller and the hardware adapter.
+pub fn fly_system() -> std::path::PathBuf {
+    systems_dir().join("fly.ssd")
 }

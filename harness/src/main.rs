@@ -10,6 +10,8 @@ use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -45,6 +47,11 @@ enum Command {
     },
     /// Simulate an SSP system and write a CSV of every output.
     Simulate(SimulateArgs),
+    /// Fly a system at wall-clock pace (default harness/systems/fly.ssd: the controller and
+    /// the hardware adapter) and report the loop's timing; Ctrl-C ends it with neutral
+    /// steering and a complete log. Rehearse with `harness device-sim --link PATH` and
+    /// `--param hardware.port=PATH`.
+    Fly(SimulateArgs),
     /// Path-following metrics of a result CSV: cross-track error, laps, lowest elevation.
     Evaluate {
         /// The result CSV (from `simulate`).
@@ -81,6 +88,10 @@ enum Command {
     Sweep(SweepArgs),
     /// Estimate the delay N_d and the gain g_bar = w_bar g from a log (Eq. 17).
     Identify(IdentifyArgs),
+    /// Simulate the ground station (steering motor, encoders, kite) on a pseudo-terminal
+    /// linked at --link, for rehearsing the hardware adapter; serves until Ctrl-C. Fault
+    /// lines on stdin (noise=200, stall@5+1, clear, ...) apply at once.
+    DeviceSim(DeviceSimArgs),
     /// Measure fmi2DoStep costs, harness throughput, and the closed loop under fmpy.
     Bench {
         /// Steps per measured batch.
@@ -96,6 +107,65 @@ enum Command {
         #[arg(long)]
         python: Option<PathBuf>,
     },
+}
+
+#[derive(Args)]
+struct DeviceSimArgs {
+    /// The symbolic link to the pty's slave that the host opens (an existing link is
+    /// replaced, a file never).
+    #[arg(long)]
+    link: PathBuf,
+    /// State frames per second.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// Seconds without a command after which the device latches the fail-safe.
+    #[arg(long, default_value_t = 0.2)]
+    watchdog: f64,
+    /// Largest rate of change of the applied u [1/s].
+    #[arg(long, default_value_t = 10.0)]
+    slew_rate: f64,
+    /// Time constant of the steering motor [s].
+    #[arg(long, default_value_t = 0.01)]
+    motor_lag: f64,
+    /// The kite's own input delay [s].
+    #[arg(long, default_value_t = 0.16)]
+    kite_tau: f64,
+    /// Wind speed [m/s].
+    #[arg(long, default_value_t = 7.0)]
+    wind: f64,
+    /// Turbulence intensity of the wind (0.1 = 10 %).
+    #[arg(long, default_value_t = 0.0)]
+    turbulence: f64,
+    /// Standard deviation of the encoders' noise [rad].
+    #[arg(long, default_value_t = 0.0)]
+    encoder_noise: f64,
+    /// Encoder mounting: angle_1 = SIGN_1 theta + OFFSET_1 (the host's calibration
+    /// undoes it: theta = (angle_1 - offset_1) sign_1).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    encoder_sign_1: f64,
+    /// See --encoder-sign-1 [rad].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    encoder_offset_1: f64,
+    /// Encoder mounting: angle_2 = SIGN_2 phi + OFFSET_2.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    encoder_sign_2: f64,
+    /// See --encoder-sign-2 [rad].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    encoder_offset_2: f64,
+    /// The identifier the device answers a Hello with.
+    #[arg(long, default_value_t = 1)]
+    device_id: u32,
+    /// A CSV of the device's truth (u applied, motor, true kite position), one row per tick.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Seed of the faults' and the wind's random numbers.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// A fault from the start (repeatable): noise=BYTES_PER_S, drop=FRACTION,
+    /// corrupt=FRACTION, latency=S, stall, disconnect, encoder-fault, version=N, each with
+    /// an optional @START (seconds into every session) and +DURATION.
+    #[arg(long = "fault", value_name = "SPEC")]
+    faults: Vec<String>,
 }
 
 #[derive(Args)]
@@ -130,6 +200,9 @@ struct SimulateArgs {
     /// Turn on the FMUs' debug logging and print their messages.
     #[arg(long)]
     debug_logging: bool,
+    /// Pace the steps to the wall clock and report the loop's timing (always on for `fly`).
+    #[arg(long)]
+    real_time: bool,
 }
 
 /// A run's report and, for a system with the controller, its path-following metrics.
@@ -236,13 +309,36 @@ fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Res
         .collect::<Result<_, _>>()?;
     options.record = args.record;
     options.debug_logging = args.debug_logging;
-    options.progress = std::io::stderr().is_terminal();
+    options.progress = std::io::stderr().is_terminal() && !args.real_time;
+    if args.real_time {
+        options.real_time = true;
+        let interrupt = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&interrupt);
+        ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+            .map_err(|e| harness::Error::Usage(format!("cannot catch Ctrl-C: {e}")))?;
+        options.interrupt = Some(interrupt);
+    }
     let simulation = Simulation::load(system)?;
     let report = simulation.run(&options)?;
-    let metrics = metrics::path_of(&simulation, &options.params).map(|path| {
-        let table = Table::read(&report.output)?;
-        metrics::evaluate(&table, &path?, &EvaluateOptions::default())
+    // The kite's position comes from the plant, or in flight from the hardware adapter.
+    let kite = ["plant", "hardware"].into_iter().find(|name| {
+        simulation
+            .system()
+            .components
+            .iter()
+            .any(|c| c.name == *name)
     });
+    let metrics = match kite {
+        Some(kite) => metrics::path_of(&simulation, &options.params).map(|path| {
+            let table = Table::read(&report.output)?;
+            let evaluate = EvaluateOptions {
+                plant: kite.to_string(),
+                ..EvaluateOptions::default()
+            };
+            metrics::evaluate(&table, &path?, &evaluate)
+        }),
+        None => None,
+    };
     Ok(Simulated { report, metrics })
 }
 
@@ -294,6 +390,14 @@ fn print_report(report: &RunReport) {
             )
         }
         Outcome::Failed { component, error } => println!("outcome: {component} failed: {error}"),
+        Outcome::Interrupted { time } => println!("outcome: interrupted after t = {time} s"),
+    }
+    if let Some(timing) = &report.timing {
+        println!("{timing}");
+        println!(
+            "wrote {} (per-step lateness and work)",
+            harness::master::timing_path(&report.output).display()
+        );
     }
     println!(
         "wrote {} ({} columns)",
@@ -315,6 +419,8 @@ fn exit_code(report: &RunReport) -> ExitCode {
         Outcome::Completed => ExitCode::SUCCESS,
         Outcome::Discarded { .. } => ExitCode::from(2),
         Outcome::Failed { .. } => ExitCode::FAILURE,
+        // Stopping a flight by hand is its normal end.
+        Outcome::Interrupted { .. } => ExitCode::SUCCESS,
     }
 }
 
@@ -435,6 +541,7 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 jacobi: false,
                 record: None,
                 debug_logging: false,
+                real_time: false,
             };
             let run = simulate(args, None)?;
             print_simulated(&run);
@@ -448,6 +555,13 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Simulate(args)) => {
+            let run = simulate(args, None)?;
+            print_simulated(&run);
+            Ok(exit_code(&run.report))
+        }
+        Some(Command::Fly(mut args)) => {
+            args.system = args.system.or_else(|| Some(harness::fly_system()));
+            args.real_time = true;
             let run = simulate(args, None)?;
             print_simulated(&run);
             Ok(exit_code(&run.report))
@@ -548,6 +662,40 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 glide_ratio: args.glide_ratio,
             };
             println!("{}", harness::identify::identify_csv(&args.log, &options)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::DeviceSim(args)) => {
+            use harness::device_sim::{self, DeviceConfig, Encoders, FaultSpec, SimOptions};
+            let mut options = SimOptions::new(args.link);
+            options.rate = args.rate;
+            options.device = DeviceConfig {
+                watchdog: args.watchdog,
+                slew_rate: args.slew_rate,
+                device_id: args.device_id,
+            };
+            options.motor_lag = args.motor_lag;
+            options.kite.tau = args.kite_tau;
+            options.kite.params.w = args.wind;
+            options.kite.disturbances.seed = args.seed;
+            options.kite.disturbances.wind.turbulence_intensity = args.turbulence;
+            options.kite.disturbances.wind.turbulence_time_constant = 2.0;
+            options.kite.disturbances.sensors.noise_std = args.encoder_noise;
+            options.encoders = Encoders {
+                sign_1: args.encoder_sign_1,
+                offset_1: args.encoder_offset_1,
+                sign_2: args.encoder_sign_2,
+                offset_2: args.encoder_offset_2,
+            };
+            options.log = args.log;
+            options.seed = args.seed;
+            options.faults = args
+                .faults
+                .iter()
+                .map(|f| f.parse::<FaultSpec>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| harness::Error::Usage(e.to_string()))?;
+            device_sim::serve_until_interrupted(options)
+                .map_err(|e| harness::Error::Usage(format!("device-sim: {e}")))?;
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench {

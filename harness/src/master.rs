@@ -9,10 +9,13 @@ use crate::error::{Error, Result};
 use crate::fmu::Fmu;
 use crate::instance::{Echo, Instance, StepStatus};
 use crate::model_description::{ScalarVariable, VarType};
+use crate::realtime::{LoopTiming, Pacing};
 use crate::record::CsvRecorder;
 use crate::signal::Signal;
 use crate::ssp::SystemDef;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// The order in which components see each other's outputs.
@@ -101,6 +104,11 @@ pub struct RunOptions {
     pub debug_logging: bool,
     /// Shows a progress bar on a terminal when the run lasts more than a second.
     pub progress: bool,
+    /// Paces the steps to the wall clock (flying hardware) and measures the loop's timing.
+    pub real_time: bool,
+    /// Set (by a Ctrl-C handler) to end the run after the current step: every component
+    /// is terminated, so hardware goes to neutral, and the log is complete up to there.
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl RunOptions {
@@ -117,6 +125,8 @@ impl RunOptions {
             output: output.into(),
             debug_logging: false,
             progress: false,
+            real_time: false,
+            interrupt: None,
         }
     }
 }
@@ -134,6 +144,8 @@ pub enum Outcome {
     },
     /// A component returned `fmi2Error` or `fmi2Fatal`.
     Failed { component: String, error: String },
+    /// The run was interrupted (Ctrl-C) after the step that ended at `time`.
+    Interrupted { time: f64 },
 }
 
 /// What a run did.
@@ -152,6 +164,8 @@ pub struct RunReport {
     pub columns: Vec<String>,
     /// The last recorded row (without time).
     pub last_row: Vec<f64>,
+    /// The loop's timing, for a run paced to the wall clock.
+    pub timing: Option<LoopTiming>,
 }
 
 impl RunReport {
@@ -504,9 +518,21 @@ impl Simulation {
         let mut outcome = Outcome::Completed;
         let mut end_time = start;
         let mut steps = 0;
+        let mut pacing = options.real_time.then(|| Pacing::start(start));
         'run: for window in grid.windows(2) {
             let (t, t_next) = (window[0], window[1]);
             let h = t_next - t;
+            if options
+                .interrupt
+                .as_ref()
+                .is_some_and(|flag| flag.load(Ordering::Relaxed))
+            {
+                outcome = Outcome::Interrupted { time: t };
+                break 'run;
+            }
+            if let Some(pacing) = pacing.as_mut() {
+                pacing.wait_for_step(t, h);
+            }
             let order: Vec<usize> = (0..slots.len()).collect();
             if options.algorithm == Algorithm::Jacobi {
                 for &i in &order {
@@ -561,6 +587,9 @@ impl Simulation {
                     }
                 }
             }
+            if let Some(pacing) = pacing.as_mut() {
+                pacing.step_done(t_next);
+            }
             fill(&slots, &mut row);
             recorder.row(t_next, &row)?;
             end_time = t_next;
@@ -569,10 +598,19 @@ impl Simulation {
         }
         recorder.flush()?;
         progress.finish();
-        if !matches!(outcome, Outcome::Failed { .. }) {
-            for slot in slots.iter_mut() {
-                // A terminated or failed instance reports its own problem; the run's
-                // outcome is already decided.
+        let timing = match &pacing {
+            Some(pacing) => Some(write_timing(pacing, &options.output, start, step)?),
+            None => None,
+        };
+        let failed_component = match &outcome {
+            Outcome::Failed { component, .. } => Some(component.clone()),
+            _ => None,
+        };
+        for slot in slots.iter_mut() {
+            // Every other component is terminated even after a failure, so that hardware
+            // goes to neutral and releases its port at once. A terminated instance reports
+            // its own problem; the run's outcome is already decided.
+            if failed_component.as_deref() != Some(slot.name.as_str()) {
                 let _ = slot.instance.terminate();
             }
         }
@@ -588,6 +626,7 @@ impl Simulation {
             output: options.output.clone(),
             columns: columns.into_iter().map(|c| c.0).collect(),
             last_row: row,
+            timing,
         })
     }
 
@@ -697,6 +736,30 @@ impl Simulation {
         }
         Ok(slots)
     }
+}
+
+/// `run.csv` -> `run.timing.csv`: where a paced run writes its per-step timing.
+pub fn timing_path(output: &std::path::Path) -> PathBuf {
+    output.with_extension("timing.csv")
+}
+
+/// Writes every step's start lateness and work next to the result, returns the summary.
+fn write_timing(
+    pacing: &Pacing,
+    output: &std::path::Path,
+    start: f64,
+    step: f64,
+) -> Result<LoopTiming> {
+    let (lateness, busy) = pacing.samples();
+    let mut recorder = CsvRecorder::create(
+        timing_path(output),
+        &["lateness".to_string(), "busy".to_string()],
+    )?;
+    for (k, (late, work)) in lateness.iter().zip(busy).enumerate() {
+        recorder.row(start + k as f64 * step, &[*late, *work])?;
+    }
+    recorder.flush()?;
+    Ok(pacing.timing())
 }
 
 fn failed(slot: &Slot, error: Error) -> Outcome {

@@ -203,6 +203,9 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
                     Outcome::Failed { component, error } => {
                         ("failed", format!("{component}: {error}"))
                     }
+                    Outcome::Interrupted { time } => {
+                        ("failed", format!("interrupted after t = {time} s"))
+                    }
                 };
                 match metrics {
                     Ok(m) => summary(

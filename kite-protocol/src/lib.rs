@@ -8,6 +8,8 @@
 
 use crc::{Crc, CRC_16_IBM_3740};
 
+pub mod device;
+
 /// The protocol version this crate speaks.
 pub const VERSION: u8 = 1;
 
@@ -179,10 +181,36 @@ fn payload(message: &Message) -> Vec<u8> {
 
 /// The complete frame of a message, terminating zero included.
 pub fn encode(message: &Message) -> Vec<u8> {
+    encode_with_version(message, VERSION)
+}
+
+/// The frame of `message` as a peer of protocol `version` would send it: the version
+/// byte replaced, the CRC computed over the result. A host receiving it from a device
+/// of another version gets [`FrameError::Version`] (the simulator's version fault).
+pub fn encode_with_version(message: &Message, version: u8) -> Vec<u8> {
+    let mut data = payload(message);
+    data[0] = version;
+    let crc = CRC16.checksum(&data);
+    data.extend_from_slice(&crc.to_le_bytes());
+    frame(&data)
+}
+
+/// The frame of `message` with one bit flipped in its payload ‖ CRC before COBS
+/// encoding, as a line error would leave it: still a well-formed COBS frame, so the
+/// receiver's CRC check is what fails (CRC-16 catches every single-bit error). Bit
+/// `bit % 8` of byte `index % len` is flipped; for the simulator's corruption fault.
+pub fn encode_corrupted(message: &Message, index: usize, bit: u32) -> Vec<u8> {
     let mut data = payload(message);
     let crc = CRC16.checksum(&data);
     data.extend_from_slice(&crc.to_le_bytes());
-    let mut frame = cobs::encode_vec(&data);
+    let i = index % data.len();
+    data[i] ^= 1 << (bit % 8);
+    frame(&data)
+}
+
+/// COBS-encodes payload ‖ CRC and appends the terminating zero.
+fn frame(data: &[u8]) -> Vec<u8> {
+    let mut frame = cobs::encode_vec(data);
     frame.push(0);
     frame
 }
@@ -366,6 +394,28 @@ mod tests {
             decode(&cobs::encode_vec(&data)),
             Err(FrameError::Version(2))
         );
+    }
+
+    #[test]
+    fn frames_of_another_version_or_with_a_flipped_bit_are_refused_for_that_reason() {
+        let ack = Message::HelloAck {
+            seq: 3,
+            device_id: 9,
+        };
+        let frame = encode_with_version(&ack, 2);
+        let n = frame.len() - 1;
+        assert_eq!(decode(&frame[..n]), Err(FrameError::Version(2)));
+        assert_eq!(encode_with_version(&ack, VERSION), encode(&ack));
+        let state = Message::State(state());
+        let payload_and_crc = 2 + 37 + 2;
+        for index in 0..payload_and_crc {
+            for bit in 0..8 {
+                let frame = encode_corrupted(&state, index, bit);
+                assert_eq!(frame.iter().filter(|&&b| b == 0).count(), 1);
+                let n = frame.len() - 1;
+                assert_eq!(decode(&frame[..n]), Err(FrameError::Crc), "{index} {bit}");
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,415 @@
+//! The hardware-adapter FMU (`kite_hardware.fmu`) through its C API, over pseudo-terminals:
+//! initialization errors (missing, busy and silent ports, another protocol version), the
+//! FMI checks that apply to hardware, the link's warnings and errors, and faults.
+//!
+//! A silent device is a bare pty pair made here; a live one is the device simulator
+//! (`harness::device_sim`) running in a thread of this process.
+
+use harness::device_sim::{DeviceSim, DeviceSimHandle, FaultSpec, SimOptions, Snapshot};
+use harness::instance::{Echo, Instance, StepStatus};
+use harness::master::ParamOverride;
+use harness::metrics::{self, EvaluateOptions, Metrics};
+use harness::record::Table;
+use harness::{Fmu, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_protocol::{FrameReader, Message};
+use serialport::{SerialPort, TTYPort};
+use std::io::Read;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The communication step of the flight system.
+const TS: f64 = 0.03;
+
+fn hardware_fmu() -> Fmu {
+    Fmu::load(kitefmu_tests::fmu_dir().join("kite_hardware.fmu")).expect("kite_hardware.fmu loads")
+}
+
+fn vr(fmu: &Fmu, name: &str) -> u32 {
+    fmu.model_description
+        .variable(name)
+        .unwrap_or_else(|| panic!("kite_hardware has no variable {name}"))
+        .value_reference
+}
+
+/// An instance with `port`, set up for 0..100 s, in initialization mode.
+fn in_initialization(fmu: &Fmu, port: &str) -> Instance {
+    let mut inst = Instance::new(fmu, "hardware", true, Echo::Nothing).expect("instantiate");
+    inst.set_string(vr(fmu, "port"), port).expect("set port");
+    inst.set_real(&[vr(fmu, "handshake_timeout")], &[0.3])
+        .expect("set handshake_timeout");
+    inst.setup_experiment(0.0, Some(100.0)).expect("setup");
+    inst.enter_initialization_mode()
+        .expect("enter initialization");
+    inst
+}
+
+/// The newest error line the FMU logged.
+fn last_error(inst: &Instance) -> String {
+    inst.log()
+        .iter()
+        .rev()
+        .find(|r| r.status == fmi2_cosim::ffi::Status::Error)
+        .map(|r| r.message.clone())
+        .unwrap_or_else(|| panic!("no error logged: {:?}", inst.log()))
+}
+
+/// A pty whose other end nobody answers: (master, slave, slave's path).
+fn silent_pty() -> (TTYPort, TTYPort, String) {
+    // The slave we hold has neither TIOCEXCL nor a flock, so the FMU can lock it.
+    let (master, slave) = TTYPort::pair().expect("pseudo-terminal");
+    let path = slave.name().expect("pty path");
+    (master, slave, path)
+}
+
+#[test]
+fn a_missing_port_fails_at_initialization_and_says_which() {
+    let fmu = hardware_fmu();
+    let mut inst = in_initialization(&fmu, "/dev/kitefmu-test-no-such-port");
+    assert!(inst.exit_initialization_mode().is_err());
+    let message = last_error(&inst);
+    assert!(
+        message.contains("no serial port at \"/dev/kitefmu-test-no-such-port\""),
+        "{message}"
+    );
+}
+
+#[test]
+fn only_exit_initialization_opens_the_port_and_a_busy_port_is_refused() {
+    let fmu = hardware_fmu();
+    let (_master, _slave, path) = silent_pty();
+    let mut inst = in_initialization(&fmu, &path);
+    // Reading the initial outputs builds the model without touching the port: another
+    // program can still take the port exclusively.
+    let mut link_ok = [true];
+    inst.get_boolean(&[vr(&fmu, "link_ok")], &mut link_ok)
+        .expect("outputs in initialization mode");
+    assert_eq!(link_ok, [false]);
+    let holder = serialport::new(&path, 115_200)
+        .open_native()
+        .expect("the port is free while the FMU is initializing");
+    assert!(inst.exit_initialization_mode().is_err());
+    let message = last_error(&inst);
+    assert!(
+        message.contains(&format!("serial port \"{path}\" is busy")),
+        "{message}"
+    );
+    drop(holder);
+}
+
+#[test]
+fn a_device_that_does_not_answer_fails_the_handshake() {
+    let fmu = hardware_fmu();
+    let (mut master, _slave, path) = silent_pty();
+    let mut inst = in_initialization(&fmu, &path);
+    assert!(inst.exit_initialization_mode().is_err());
+    let message = last_error(&inst);
+    assert!(
+        message.contains(&format!(
+            "the device at \"{path}\" did not answer the handshake within 0.3 s"
+        )),
+        "{message}"
+    );
+    // It asked: Hello frames, repeated every 100 ms, are on the line.
+    master
+        .set_timeout(Duration::from_millis(50))
+        .expect("timeout");
+    let mut bytes = vec![0u8; 4096];
+    let n = master.read(&mut bytes).expect("the FMU's Hello frames");
+    let hellos = FrameReader::new()
+        .push(&bytes[..n])
+        .into_iter()
+        .filter(|f| matches!(f, Ok(Message::Hello { .. })))
+        .count();
+    assert!(hellos >= 2, "{hellos} Hello frames in 0.3 s");
+}
+
+#[test]
+fn hardware_cannot_save_its_state_and_checks_its_inputs() {
+    let fmu = hardware_fmu();
+    let mut inst = Instance::new(&fmu, "hardware", true, Echo::Nothing).expect("instantiate");
+    let (api, c) = inst.raw();
+    let mut state: fmi2_cosim::ffi::fmi2FMUstate = std::ptr::null_mut();
+    let status = unsafe { (api.fmi2GetFMUstate)(c, &mut state) };
+    assert_eq!(status, fmi2_cosim::ffi::fmi2Error);
+    assert!(last_error(&inst).contains("canGetAndSetFMUstate=\"false\""));
+    inst.reset().expect("reset after the error");
+    let u = vr(&fmu, "u");
+    assert!(inst.set_real(&[u], &[f64::NAN]).is_err());
+    inst.reset().expect("reset");
+    assert!(inst.set_real(&[u], &[1.5]).is_err());
+    assert!(last_error(&inst).contains("u"));
+    inst.reset().expect("reset");
+    assert!(inst.set_integer(&[vr(&fmu, "baud")], &[0]).is_err());
+    inst.reset().expect("reset");
+    // A sign of 0 is in [-1, 1] but no sign: refused when the model is built.
+    inst.set_integer(&[vr(&fmu, "theta_sign")], &[0])
+        .expect("in range");
+    inst.setup_experiment(0.0, None).expect("setup");
+    inst.enter_initialization_mode().expect("enter");
+    assert!(inst.exit_initialization_mode().is_err());
+    assert!(last_error(&inst).contains("theta_sign = 0: must be +1 or -1"));
+    // Stepping before initialization is an illegal call sequence.
+    inst.reset().expect("reset");
+    let (api, c) = inst.raw();
+    let status = unsafe { (api.fmi2DoStep)(c, 0.0, 0.03, fmi2_cosim::ffi::fmi2True) };
+    assert_eq!(status, fmi2_cosim::ffi::fmi2Error);
+}
+
+/// A device simulator serving through a link in a fresh folder.
+fn simulator(configure: impl FnOnce(&mut SimOptions)) -> (tempfile::TempDir, DeviceSimHandle) {
+    let dir = kitefmu_tests::scratch();
+    let mut options = SimOptions::new(dir.path().join("station"));
+    options.verbose = false;
+    configure(&mut options);
+    let handle = DeviceSim::start(options).expect("device simulator");
+    (dir, handle)
+}
+
+fn link(sim: &DeviceSimHandle) -> String {
+    sim.link().to_string_lossy().into_owned()
+}
+
+/// Polls the simulator until `done` holds (deadline `within`); the snapshot that did.
+fn wait_for(sim: &DeviceSimHandle, within: Duration, done: impl Fn(&Snapshot) -> bool) -> Snapshot {
+    let deadline = Instant::now() + within;
+    loop {
+        let snapshot = sim.snapshot();
+        if done(&snapshot) {
+            return snapshot;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the device did not get there within {within:?}: {snapshot:?}"
+        );
+        std::thread::yield_now();
+    }
+}
+
+/// An initialized adapter on the simulator's link.
+fn connected(fmu: &Fmu, sim: &DeviceSimHandle) -> Instance {
+    let mut inst = in_initialization(fmu, &link(sim));
+    inst.exit_initialization_mode()
+        .expect("handshake with the simulator");
+    inst
+}
+
+/// `harness/systems/fly.ssd` at wall-clock pace to `stop` on the simulator's link.
+fn fly(sim: &DeviceSimHandle, stop: f64, out: &Path) -> (Simulation, RunReport, Table) {
+    kitefmu_tests::fmu_dir();
+    let simulation = Simulation::load(SystemDef::load(harness::fly_system()).expect("fly.ssd"))
+        .expect("FMUs load");
+    let mut options = RunOptions::new(out.join("fly.csv"));
+    options.stop = Some(stop);
+    options.real_time = true;
+    options.params = vec![ParamOverride::parse(&format!("hardware.port={}", link(sim))).unwrap()];
+    let report = simulation.run(&options).expect("flight");
+    let table = Table::read(&report.output).expect("flight log");
+    (simulation, report, table)
+}
+
+/// Cross-track metrics of `table` with the kite's angles in `<kite>.theta/phi`.
+fn tracking(simulation: &Simulation, table: &Table, kite: &str, settle: f64) -> Metrics {
+    let path = metrics::path_of(simulation, &[])
+        .expect("controller")
+        .expect("path");
+    let options = EvaluateOptions {
+        plant: kite.into(),
+        settle,
+        ..EvaluateOptions::default()
+    };
+    metrics::evaluate(table, &path, &options).expect("metrics")
+}
+
+/// Every row is on the grid k Ts, every value is a number: nothing is missing.
+fn assert_complete(table: &Table, report: &RunReport) {
+    let time = table.column("time").expect("time");
+    assert_eq!(
+        time.len(),
+        report.steps + 1,
+        "one row per communication point"
+    );
+    for (k, t) in time.iter().enumerate() {
+        assert!((t - k as f64 * TS).abs() < 1e-9, "row {k} at t = {t}");
+    }
+    for column in &report.columns {
+        let values = table.column(column).expect("column");
+        assert!(values.iter().all(|v| v.is_finite()), "{column} has a gap");
+    }
+}
+
+#[test]
+fn the_controller_flies_the_simulated_kite_in_real_time_over_a_pty() {
+    let dir = kitefmu_tests::scratch();
+    let device_log = dir.path().join("device.csv");
+    let (_sim_dir, sim) = simulator(|o| o.log = Some(device_log.clone()));
+    let (simulation, report, table) = fly(&sim, 21.0, dir.path());
+    sim.stop().expect("simulator stops");
+    assert_eq!(report.outcome, Outcome::Completed);
+    assert_eq!(report.steps, 700);
+    assert_complete(&table, &report);
+    let link_ok = table.column("hardware.link_ok").unwrap();
+    assert!(link_ok.iter().all(|&ok| ok == 1.0), "the link dropped");
+    let timing = report
+        .timing
+        .clone()
+        .expect("a paced run reports its timing");
+    println!("{timing}");
+    assert!(timing.overruns <= 7, "{timing}");
+    assert!(timing.jitter_p99 < 0.005, "{timing}");
+
+    // Tracking from the host's log and, independently, from the device's true kite.
+    let host = tracking(&simulation, &table, "hardware", 10.0);
+    let device = Table::read(&device_log).expect("device log");
+    let truth = tracking(&simulation, &device, "plant", 10.0 + 1.0);
+    // The same controller on the kite_plant FMU with the chain's delay, no hardware.
+    let reference = {
+        let out = dir.path().join("reference.csv");
+        let mut options = RunOptions::new(&out);
+        options.stop = Some(21.0);
+        let reference_sim =
+            Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
+        let report = reference_sim.run(&options).unwrap();
+        assert_eq!(report.outcome, Outcome::Completed);
+        tracking(&reference_sim, &Table::read(&out).unwrap(), "plant", 10.0)
+    };
+    println!("flight over the pty, host's angles: {host}");
+    println!("flight over the pty, device's true kite: {truth}");
+    println!("pure simulation (closed_loop.ssd): {reference}");
+    for m in [&host, &truth] {
+        assert!(!m.crashed);
+        assert!(m.laps >= 3, "{m}");
+        assert!(
+            m.rms_deg < reference.rms_deg + 0.5,
+            "{m} against {reference}"
+        );
+        assert!(m.max_deg < 2.0, "{m}");
+    }
+}
+
+#[test]
+fn noise_and_corrupted_frames_are_counted_and_the_kite_keeps_flying() {
+    let (dir, sim) = simulator(|o| {
+        o.faults = vec![fault("noise=20"), fault("corrupt=0.05")];
+    });
+    let (simulation, report, table) = fly(&sim, 9.0, dir.path());
+    assert_eq!(report.outcome, Outcome::Completed, "{:?}", report.outcome);
+    assert_complete(&table, &report);
+    let bad = table.column("hardware.bad_frames").unwrap();
+    // 900 states in 9 s: 5 % corrupted is about 45, and 180 noise bytes spoil more.
+    let counted = *bad.last().unwrap();
+    assert!(counted >= 45.0, "bad_frames = {counted}");
+    assert!(
+        bad.windows(2).all(|w| w[1] >= w[0]),
+        "bad_frames only counts up"
+    );
+    let m = tracking(&simulation, &table, "hardware", 3.0);
+    println!("with noise and 5 % corrupted frames: {m}, {counted} bad frames");
+    assert!(!m.crashed && m.rms_deg < 1.5, "{m}");
+}
+
+fn fault(spec: &str) -> FaultSpec {
+    spec.parse().expect("fault spec")
+}
+
+/// Steps `inst` from `t` with `u` for `n` steps; the time reached.
+fn step(inst: &mut Instance, fmu: &Fmu, t: f64, n: usize, u: f64) -> f64 {
+    let mut t = t;
+    for _ in 0..n {
+        inst.set_real(&[vr(fmu, "u")], &[u]).unwrap();
+        inst.do_step(t, TS).expect("step");
+        t += TS;
+    }
+    t
+}
+
+#[test]
+fn when_the_host_stops_sending_the_device_is_at_neutral_within_250_ms() {
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    step(&mut inst, &fmu, 0.0, 20, 0.4);
+    let flying = sim.snapshot();
+    assert!(
+        flying.armed && (flying.u_applied - 0.4).abs() < 1e-6,
+        "{flying:?}"
+    );
+    // The host goes silent (no Terminate): the watchdog must act alone.
+    let neutral = wait_for(&sim, Duration::from_secs(2), |s| {
+        s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02
+    });
+    let reaction = neutral.time - neutral.last_command_time.unwrap();
+    println!("fail-safe and neutral {reaction:.3} s after the last command");
+    assert!(reaction <= 0.25, "{reaction} s");
+}
+
+#[test]
+fn when_the_device_stalls_the_link_warns_then_fails_at_link_timeout() {
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let mut t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    let mut theta = [0.0];
+    inst.get_real(&[vr(&fmu, "theta")], &mut theta).unwrap();
+    sim.set_fault(fault("stall")).unwrap();
+    let stalled = Instant::now();
+    let mut warnings = 0;
+    let failed_after = loop {
+        match inst.do_step(t, TS) {
+            Ok(StepStatus::Warning) => {
+                warnings += 1;
+                let mut link_ok = [true];
+                inst.get_boolean(&[vr(&fmu, "link_ok")], &mut link_ok)
+                    .unwrap();
+                assert_eq!(link_ok, [false]);
+                let mut held = [0.0];
+                inst.get_real(&[vr(&fmu, "theta")], &mut held).unwrap();
+                assert_eq!(held, theta, "theta keeps the last trusted value");
+            }
+            Ok(status) => assert!(warnings == 0, "{status:?} after a warning"),
+            Err(_) => break stalled.elapsed().as_secs_f64(),
+        }
+        t += TS;
+        assert!(stalled.elapsed() < Duration::from_secs(3), "no error");
+    };
+    let message = last_error(&inst);
+    assert!(message.contains("past link_timeout = 0.5 s"), "{message}");
+    println!("{warnings} warnings, fmi2Error {failed_after:.3} s after the stall");
+    assert!(warnings >= 10, "{warnings}");
+    assert!((0.45..=0.6).contains(&failed_after), "{failed_after} s");
+}
+
+#[test]
+fn two_instances_cannot_open_one_port_and_terminate_releases_it_at_neutral() {
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut first = connected(&fmu, &sim);
+    step(&mut first, &fmu, 0.0, 5, 0.5);
+    let mut second = in_initialization(&fmu, &link(&sim));
+    assert!(second.exit_initialization_mode().is_err());
+    let message = last_error(&second);
+    assert!(message.contains("is busy"), "{message}");
+    first.terminate().expect("terminate");
+    // Neutral and disarmed by the FMU's own commands, well before the watchdog (0.2 s).
+    let released = wait_for(&sim, Duration::from_secs(1), |s| !s.armed);
+    assert!(!released.failsafe, "{released:?}");
+    assert!(released.time - released.last_command_time.unwrap() < 0.1);
+    wait_for(&sim, Duration::from_secs(1), |s| s.u_applied == 0.0);
+    // The port is free again.
+    let mut third = in_initialization(&fmu, &link(&sim));
+    third
+        .exit_initialization_mode()
+        .expect("the port was released");
+}
+
+#[test]
+fn a_device_of_another_protocol_version_is_refused() {
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|o| o.faults = vec![fault("version=2")]);
+    let mut inst = in_initialization(&fmu, &link(&sim));
+    assert!(inst.exit_initialization_mode().is_err());
+    let message = last_error(&inst);
+    assert!(
+        message.contains("speaks protocol version 2, this FMU speaks version 1"),
+        "{message}"
+    );
+}
