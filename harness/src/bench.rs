@@ -1,10 +1,11 @@
-//! `harness bench`: the cost of a plant step through the FMI boundary, and co-simulation
-//! throughput, measured in one run on this machine.
+//! `harness bench`: the cost of a plant step through the FMI boundary, co-simulation
+//! throughput, and the flight loop's timing over a pty, measured in one run on this machine.
 
 use crate::error::Result;
 use crate::fmu::Fmu;
 use crate::instance::{Echo, Instance, StepStatus};
 use crate::master::{RunOptions, Simulation};
+use crate::realtime::LoopTiming;
 use crate::ssp::SystemDef;
 use std::path::Path;
 use std::time::Instant;
@@ -144,4 +145,74 @@ pub fn throughput(system: &Path, stop: f64, repeats: usize) -> Result<Spread> {
         samples.push(report.real_time_factor());
     }
     Ok(Spread::of(samples))
+}
+
+/// The flight loop at 33 Hz over a pty: `harness/systems/fly.ssd` against the device
+/// simulator for `seconds` of wall-clock time, and the fail-safe's reaction time measured
+/// from the last command `repeats` times (the host goes silent after 0.3 s of u = 0.4; the
+/// time until the device reports fail-safe with u_applied = 0 and the motor within 0.02 of
+/// neutral, on the device's clock).
+pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
+    use crate::device_sim::{DeviceSim, SimOptions};
+    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let sim_error = |e: crate::device_sim::DeviceSimError| crate::Error::Usage(e.to_string());
+    let mut sim_options = SimOptions::new(dir.path().join("station"));
+    sim_options.verbose = false;
+    let sim = DeviceSim::start(sim_options).map_err(sim_error)?;
+    let port = sim.link().display().to_string();
+    let simulation = Simulation::load(SystemDef::load(crate::fly_system())?)?;
+    let mut options = RunOptions::new(dir.path().join("fly.csv"));
+    // Whole controller samples only: the controller refuses a last step shorter than Ts.
+    options.stop = Some((seconds / 0.03).round().max(1.0) * 0.03);
+    options.real_time = true;
+    options.params = vec![crate::master::ParamOverride::parse(&format!(
+        "hardware.port={port}"
+    ))?];
+    let report = simulation.run(&options)?;
+    if report.outcome != crate::Outcome::Completed {
+        return Err(crate::Error::Usage(format!(
+            "the benchmark flight did not complete: {:?}",
+            report.outcome
+        )));
+    }
+    let timing = report
+        .timing
+        .ok_or_else(|| crate::Error::Usage("a paced run without timing".into()))?;
+
+    let fmu = Fmu::load(crate::package::default_workspace().join("target/fmu/kite_hardware.fmu"))?;
+    let var = |name: &str| {
+        fmu.model_description
+            .require(name, "bench")
+            .map(|v| v.value_reference)
+    };
+    let (port_vr, u_vr) = (var("port")?, var("u")?);
+    let mut reactions = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let mut instance = Instance::new(&fmu, "bench", false, Echo::Nothing)?;
+        instance.set_string(port_vr, &port)?;
+        instance.setup_experiment(0.0, None)?;
+        instance.enter_initialization_mode()?;
+        instance.exit_initialization_mode()?;
+        for k in 0..10 {
+            instance.set_real(&[u_vr], &[0.4])?;
+            instance.do_step(f64::from(k) * 0.03, 0.03)?;
+        }
+        let deadline = Instant::now() + std::time::Duration::from_secs(2);
+        let neutral = loop {
+            let s = sim.snapshot();
+            if s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02 {
+                break s;
+            }
+            if Instant::now() > deadline {
+                return Err(crate::Error::Usage(format!(
+                    "the device did not reach fail-safe neutral within 2 s: {s:?}"
+                )));
+            }
+            std::thread::yield_now();
+        };
+        let last = neutral.last_command_time.unwrap_or(neutral.time);
+        reactions.push(neutral.time - last);
+        // Dropping the instance frees it: the port is released for the next round.
+    }
+    Ok((timing, Spread::of(reactions)))
 }

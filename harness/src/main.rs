@@ -106,6 +106,9 @@ enum Command {
         /// The Python with fmpy for the fmpy comparison (default: .venv/bin/python).
         #[arg(long)]
         python: Option<PathBuf>,
+        /// Wall-clock seconds of the flight-loop benchmark over a pty (0: skip it).
+        #[arg(long, default_value_t = 30.0)]
+        flight_seconds: f64,
     },
 }
 
@@ -443,9 +446,19 @@ fn bench(
     repeats: usize,
     no_package: bool,
     python: Option<PathBuf>,
+    flight_seconds: f64,
 ) -> harness::Result<()> {
     if !no_package {
         package(false, false)?;
+    }
+    if flight_seconds > 0.0 {
+        // First, while the machine is otherwise idle: this measures wall-clock timing.
+        let (timing, reaction) = harness::bench::flight(flight_seconds, repeats)?;
+        println!("flight loop (fly.ssd over a pty to the device simulator, 33 Hz, {flight_seconds} s): {timing}");
+        println!(
+            "fail-safe at neutral after the host's last command: median {:.3} s, min {:.3}, max {:.3} ({repeats} times; watchdog 0.2 s)",
+            reaction.median, reaction.min, reaction.max
+        );
     }
     let workspace = harness::package::default_workspace();
     let fmus = workspace.join("target/fmu");
@@ -703,8 +716,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             repeats,
             no_package,
             python,
+            flight_seconds,
         }) => {
-            bench(steps, repeats, no_package, python)?;
+            bench(steps, repeats, no_package, python, flight_seconds)?;
             Ok(ExitCode::SUCCESS)
         }
     }
