@@ -161,11 +161,24 @@ pub struct KiteHardware {
     pacer: Pacer,
 }
 
+/// With `real_time`, the command is repeated this often during a step, well inside the
+/// device's watchdog (0.2 s), so that a long communication step does not trip it.
+const RESEND_INTERVAL: Duration = Duration::from_millis(50);
+
 fn as_i32(n: u64) -> i32 {
     i32::try_from(n).unwrap_or(i32::MAX)
 }
 
 impl KiteHardware {
+    /// Commands neutral, disarms and closes the port at once after a failed step: FMI
+    /// forbids fmi2Terminate in the error state, and the device should not wait for the
+    /// master's Reset or FreeInstance (or its own watchdog) to be released.
+    fn release(&mut self) {
+        if let Some(link) = self.link.take() {
+            let _ = link.close();
+        }
+    }
+
     /// Copies what the reader has seen into the outputs; returns the trusted state's age.
     fn write_outputs(&self, values: &mut Values, seen: &Shared, now: Instant) -> Option<f64> {
         if let Some(Received { state, at }) = seen.newest {
@@ -177,7 +190,10 @@ impl KiteHardware {
             values.set_integer(DEVICE_BAD_FRAMES, as_i32(u64::from(state.bad_frames)));
             values.set_real(DEVICE_TIME, state.device_time_us as f64 * 1e-6);
             let age = now.saturating_duration_since(at).as_secs_f64();
-            values.set_boolean(LINK_OK, age <= self.settings.stale_after);
+            values.set_boolean(
+                LINK_OK,
+                age <= self.settings.stale_after && seen.failure.is_none(),
+            );
         } else {
             values.set_boolean(LINK_OK, false);
         }
@@ -246,10 +262,22 @@ impl Model for KiteHardware {
             Arc::clone(self.link.as_ref().ok_or_else(|| {
                 ModelError::new("the link is not open: initialization did not end")
             })?);
-        let sent = link.send(values.real(U), values.boolean(ARM));
+        let (u, arm) = (values.real(U), values.boolean(ARM));
+        let mut sent = link.send(u, arm);
         if self.settings.real_time {
-            if let Some(due) = self.pacer.due(Instant::now(), time, step) {
-                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            // A step longer than the device's watchdog must not trip it: the command is
+            // repeated every RESEND_INTERVAL while the step waits, and a failed port ends
+            // the wait.
+            let due = self.pacer.due(Instant::now(), time, step);
+            loop {
+                let left = due.saturating_duration_since(Instant::now());
+                if left.is_zero() || link.snapshot().failure.is_some() {
+                    break;
+                }
+                std::thread::sleep(left.min(RESEND_INTERVAL));
+                if due.saturating_duration_since(Instant::now()) > Duration::ZERO {
+                    sent = sent.and(link.send(u, arm));
+                }
             }
         }
         let seen = link.snapshot();
@@ -275,7 +303,15 @@ impl Model for KiteHardware {
                 format!(" ({})", why.join("; "))
             }
         };
+        if let Some(failure) = &seen.failure {
+            // The port is gone (unplugged, hung up): no state will come; release it now.
+            self.release();
+            return Err(ModelError(format!(
+                "the serial port \"{port}\" failed: {failure}; theta and phi keep the last trusted values"
+            )));
+        }
         if age > self.settings.link_timeout {
+            self.release();
             return Err(ModelError(format!(
                 "no trusted state from the device at \"{port}\" for {age:.3} s, past link_timeout = {} s{}: theta and phi keep the last trusted values",
                 self.settings.link_timeout,
@@ -292,7 +328,13 @@ impl Model for KiteHardware {
         if let Err(e) = sent {
             return Ok(StepOutcome::Warning(e.to_string()));
         }
-        if seen.newest.is_some_and(|r| r.state.status.failsafe) {
+        // Fail-safe after the device applied one of this link's commands (command_seq 0:
+        // none yet, e.g. latched at boot and not yet cleared by the first command).
+        if arm
+            && seen
+                .newest
+                .is_some_and(|r| r.state.status.failsafe && r.state.command_seq != 0)
+        {
             return Ok(StepOutcome::Warning(
                 "the device reports fail-safe (its watchdog fired): steering neutral until a fresh armed command".into(),
             ));

@@ -8,7 +8,7 @@
 use kite_protocol::{encode, Command, FrameError, FrameReader, Message, State, VERSION};
 use serialport::{ClearBuffer, ErrorKind, SerialPort, TTYPort};
 use std::io::{self, Read, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -24,6 +24,14 @@ const HELLO_INTERVAL: Duration = Duration::from_millis(100);
 /// The neutral, disarmed command is sent this many times when the link closes, so that one
 /// corrupted frame does not leave the motor armed until its watchdog fires.
 const FAREWELL_COMMANDS: usize = 3;
+/// How long closing waits for the farewell to leave the port. Then pending output is
+/// discarded: closing a tty with output pending can block for its `closing_wait` (30 s by
+/// default) on a USB device whose firmware stopped reading.
+const DRAIN_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// Each open's Hello has its own sequence number, so an answer to an earlier session's
+/// Hello is never taken for this one's.
+static NEXT_HELLO: AtomicU32 = AtomicU32::new(1);
 
 /// What the link needs to open.
 #[derive(Clone, Debug, PartialEq)]
@@ -62,6 +70,8 @@ pub enum LinkError {
         "the device at \"{port}\" answered the handshake but sent no state within {timeout_s} s"
     )]
     NoState { port: String, timeout_s: f64 },
+    #[error("the device at \"{port}\" answered the handshake, but every state it sent within {timeout_s} s reports an encoder fault")]
+    EncoderFault { port: String, timeout_s: f64 },
     #[error("the link to \"{port}\" failed: {detail}")]
     Failed { port: String, detail: String },
 }
@@ -105,7 +115,9 @@ pub struct Link {
     writer: Mutex<Option<TTYPort>>,
     shared: SharedCell,
     stop: Arc<AtomicBool>,
-    reader: Mutex<Option<JoinHandle<()>>>,
+    /// The reader returns its duplicate of the port, kept open until the link closes:
+    /// closing one descriptor clears the port's `TIOCEXCL` for all of them.
+    reader: Mutex<Option<JoinHandle<TTYPort>>>,
     next_seq: Mutex<u32>,
     started: Instant,
 }
@@ -183,7 +195,8 @@ impl Link {
 
     fn handshake(&self, config: &LinkConfig) -> Result<(), LinkError> {
         let deadline = Instant::now() + config.handshake_timeout;
-        let hello_seq = 1;
+        let hello_seq = NEXT_HELLO.fetch_add(1, Ordering::Relaxed);
+        let mut write_error = None;
         let mut next_hello = Instant::now();
         let mut shared = lock(&self.shared);
         loop {
@@ -199,7 +212,9 @@ impl Link {
                 }
             } else if Instant::now() >= next_hello {
                 drop(shared);
-                self.write(&Message::Hello { seq: hello_seq })?;
+                // A board that resets when the port opens may not read yet: retry until
+                // the deadline, and say so if it never took a Hello.
+                write_error = self.write(&Message::Hello { seq: hello_seq }).err();
                 next_hello = Instant::now() + HELLO_INTERVAL;
                 shared = lock(&self.shared);
                 continue;
@@ -213,7 +228,15 @@ impl Link {
             let now = Instant::now();
             if now >= deadline {
                 let timeout_s = config.handshake_timeout.as_secs_f64();
-                return Err(if shared.hello_ack.is_some() {
+                if let (Some(e), None) = (write_error, shared.hello_ack) {
+                    return Err(e);
+                }
+                return Err(if shared.newest.is_some() {
+                    LinkError::EncoderFault {
+                        port: self.port_name.clone(),
+                        timeout_s,
+                    }
+                } else if shared.hello_ack.is_some() {
                     LinkError::NoState {
                         port: self.port_name.clone(),
                         timeout_s,
@@ -303,7 +326,11 @@ impl Link {
                 .unwrap_or_else(PoisonError::into_inner)
                 .as_mut()
             {
-                let _ = port.flush();
+                let deadline = Instant::now() + DRAIN_TIMEOUT;
+                while port.bytes_to_write().is_ok_and(|n| n > 0) && Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                let _ = port.clear(ClearBuffer::Output);
             }
         }
         self.stop.store(true, Ordering::Release);
@@ -313,7 +340,8 @@ impl Link {
             .unwrap_or_else(PoisonError::into_inner)
             .take();
         if let Some(reader) = reader {
-            let _ = reader.join();
+            // Its port closes here, after the last write.
+            drop(reader.join());
         }
         *self.writer.lock().unwrap_or_else(PoisonError::into_inner) = None;
         result
@@ -326,10 +354,13 @@ impl Drop for Link {
     }
 }
 
-/// Decodes everything that arrives until stopped or the port fails.
-fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBool) {
+/// Decodes everything that arrives until stopped or the port fails; returns the port.
+fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBool) -> TTYPort {
     let mut frames = FrameReader::new();
     let mut buffer = [0u8; 512];
+    // The input was cleared at open, maybe inside a frame: start at the first delimiter,
+    // so that a clean link counts no bad frame.
+    let mut synchronised = false;
     while !stop.load(Ordering::Acquire) {
         match port.read(&mut buffer) {
             Ok(0) => {
@@ -339,7 +370,17 @@ fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBo
             }
             Ok(n) => {
                 let at = Instant::now();
-                let decoded = frames.push(&buffer[..n]);
+                let mut bytes = &buffer[..n];
+                if !synchronised {
+                    match bytes.iter().position(|&b| b == 0) {
+                        Some(zero) => {
+                            synchronised = true;
+                            bytes = &bytes[zero + 1..];
+                        }
+                        None => bytes = &[],
+                    }
+                }
+                let decoded = frames.push(bytes);
                 let mut shared = lock(cell);
                 shared.bytes += n as u64;
                 for frame in decoded {
@@ -362,6 +403,7 @@ fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBo
         }
     }
     cell.1.notify_all();
+    port
 }
 
 fn take_frame(shared: &mut Shared, frame: Result<Message, FrameError>, at: Instant) {

@@ -90,7 +90,10 @@ impl Pacing {
     }
 
     fn due(&self, t: f64) -> Instant {
-        self.wall_0 + seconds(t - self.t_0)
+        // Past the clock's range (t ~ 1e300 s) the step is due now: nothing to wait for.
+        self.wall_0
+            .checked_add(seconds(t - self.t_0))
+            .unwrap_or_else(Instant::now)
     }
 
     /// Sleeps until the step from `t` by `h` is due and records its lateness.
