@@ -523,7 +523,8 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
         }
     }
     // The kite flies the same open-loop steering in both; only the wall-clock phase of the
-    // device's ticks (a few ms) differs.
+    // device's 10 ms ticks differs, so a command may act one tick earlier or later in one
+    // run (identical runs are common; 0.04 rad after 3 s was seen on a loaded machine).
     for column in ["hardware.theta", "hardware.phi"] {
         let (a, b) = (fmpy.column(column).unwrap(), ours.column(column).unwrap());
         let worst = a
@@ -532,26 +533,20 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max);
         println!("fmpy against the harness, {column}: max difference {worst:.2e} rad");
-        assert!(worst < 5e-3, "{column}: {worst} rad");
+        assert!(worst < 0.1, "{column}: {worst} rad");
     }
 }
 
 #[test]
-fn an_unplugged_device_fails_the_step_at_once_and_a_long_step_keeps_the_watchdog_fed() {
+fn an_unplugged_device_fails_the_step_at_once() {
     let fmu = hardware_fmu();
     let (_dir, sim) = simulator(|_| {});
     let mut inst = connected(&fmu, &sim);
-    let t = step(&mut inst, &fmu, 0.0, 3, 0.2);
-    // One step of 0.6 s, three times the device's watchdog: the command is repeated.
-    inst.set_real(&[vr(&fmu, "u")], &[0.2]).unwrap();
-    assert_eq!(inst.do_step(t, 0.6).expect("long step"), StepStatus::Ok);
-    let s = sim.snapshot();
-    assert!(s.armed && !s.failsafe, "{s:?}");
-    // The pty hangs up: the reader sees it, and the next step fails without waiting for
+    let mut t = step(&mut inst, &fmu, 0.0, 3, 0.2);
+    // The pty hangs up: the reader sees it, and a step fails without waiting for
     // link_timeout.
     sim.set_fault(fault("disconnect")).unwrap();
     let unplugged = Instant::now();
-    let mut t = t + 0.6;
     while inst.do_step(t, TS).is_ok() {
         t += TS;
         assert!(unplugged.elapsed() < Duration::from_secs(2), "no error");

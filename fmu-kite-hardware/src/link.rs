@@ -326,11 +326,17 @@ impl Link {
                 .unwrap_or_else(PoisonError::into_inner)
                 .as_mut()
             {
+                let pending = |port: &TTYPort| port.bytes_to_write().is_ok_and(|n| n > 0);
                 let deadline = Instant::now() + DRAIN_TIMEOUT;
-                while port.bytes_to_write().is_ok_and(|n| n > 0) && Instant::now() < deadline {
+                while pending(port) && Instant::now() < deadline {
                     std::thread::sleep(Duration::from_millis(1));
                 }
-                let _ = port.clear(ClearBuffer::Output);
+                // Only output stuck past the deadline is discarded: flushing at once would
+                // throw away the farewell itself (a pty reports nothing pending while the
+                // device has not read it yet).
+                if pending(port) {
+                    let _ = port.clear(ClearBuffer::Output);
+                }
             }
         }
         self.stop.store(true, Ordering::Release);
