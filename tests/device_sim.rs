@@ -148,10 +148,8 @@ fn seconds(s: &State) -> f64 {
 
 /// Polls the simulator's snapshot until `wanted` holds (panics after a second).
 fn wait_for(handle: &DeviceSimHandle, wanted: impl Fn(&harness::device_sim::Snapshot) -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(1);
-    while !wanted(&handle.snapshot()) {
-        assert!(Instant::now() < deadline, "{:?}", handle.snapshot());
-        std::thread::sleep(Duration::from_millis(1));
+    if let Err(last) = handle.wait_until(Duration::from_secs(1), wanted) {
+        panic!("{last:?}");
     }
 }
 

@@ -171,18 +171,8 @@ fn link(sim: &DeviceSimHandle) -> String {
 
 /// Polls the simulator until `done` holds (deadline `within`); the snapshot that did.
 fn wait_for(sim: &DeviceSimHandle, within: Duration, done: impl Fn(&Snapshot) -> bool) -> Snapshot {
-    let deadline = Instant::now() + within;
-    loop {
-        let snapshot = sim.snapshot();
-        if done(&snapshot) {
-            return snapshot;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the device did not get there within {within:?}: {snapshot:?}"
-        );
-        std::thread::yield_now();
-    }
+    sim.wait_until(within, done)
+        .unwrap_or_else(|last| panic!("the device did not get there within {within:?}: {last:?}"))
 }
 
 /// An initialized adapter on the simulator's link.

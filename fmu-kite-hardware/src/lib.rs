@@ -269,13 +269,12 @@ impl Model for KiteHardware {
             // repeated every RESEND_INTERVAL while the step waits, and a failed port ends
             // the wait.
             let due = self.pacer.due(Instant::now(), time, step);
-            loop {
-                let left = due.saturating_duration_since(Instant::now());
-                if left.is_zero() || link.snapshot().failure.is_some() {
-                    break;
-                }
-                std::thread::sleep(left.min(RESEND_INTERVAL));
-                if due.saturating_duration_since(Instant::now()) > Duration::ZERO {
+            while Instant::now() < due && !link.failed() {
+                std::thread::sleep(
+                    due.saturating_duration_since(Instant::now())
+                        .min(RESEND_INTERVAL),
+                );
+                if Instant::now() < due {
                     sent = sent.and(link.send(u, arm));
                 }
             }

@@ -300,6 +300,11 @@ impl Link {
         lock(&self.shared).clone()
     }
 
+    /// Whether the reader stopped because the port failed (cheaper than a snapshot).
+    pub fn failed(&self) -> bool {
+        lock(&self.shared).failure.is_some()
+    }
+
     /// The port's path.
     pub fn port(&self) -> &str {
         &self.port_name

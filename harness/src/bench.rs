@@ -197,19 +197,15 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
             instance.set_real(&[u_vr], &[0.4])?;
             instance.do_step(f64::from(k) * 0.03, 0.03)?;
         }
-        let deadline = Instant::now() + std::time::Duration::from_secs(2);
-        let neutral = loop {
-            let s = sim.snapshot();
-            if s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02 {
-                break s;
-            }
-            if Instant::now() > deadline {
-                return Err(crate::Error::Usage(format!(
+        let neutral = sim
+            .wait_until(std::time::Duration::from_secs(2), |s| {
+                s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02
+            })
+            .map_err(|s| {
+                crate::Error::Usage(format!(
                     "the device did not reach fail-safe neutral within 2 s: {s:?}"
-                )));
-            }
-            std::thread::yield_now();
-        };
+                ))
+            })?;
         let last = neutral.last_command_time.unwrap_or(neutral.time);
         reactions.push(neutral.time - last);
         // Dropping the instance frees it: the port is released for the next round.

@@ -259,8 +259,27 @@ impl DeviceSimHandle {
 
     /// Adds a fault (in effect from the next tick).
     pub fn set_fault(&self, spec: FaultSpec) -> Result<(), DeviceSimError> {
-        spec.validate()?;
         self.command(FaultCommand::Set(spec))
+    }
+
+    /// Polls the device until `done` holds of its snapshot, for at most `within`: the
+    /// snapshot that did, or the last one seen when time ran out.
+    pub fn wait_until(
+        &self,
+        within: std::time::Duration,
+        done: impl Fn(&Snapshot) -> bool,
+    ) -> Result<Snapshot, Box<Snapshot>> {
+        let deadline = std::time::Instant::now() + within;
+        loop {
+            let snapshot = self.snapshot();
+            if done(&snapshot) {
+                return Ok(snapshot);
+            }
+            if std::time::Instant::now() >= deadline {
+                return Err(Box::new(snapshot));
+            }
+            std::thread::yield_now();
+        }
     }
 
     /// Removes every fault.
