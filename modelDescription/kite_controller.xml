@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{138ca1e4-d664-635e-84e3-0989b297a09c}"
+  guid="{7486255e-0e2f-c973-4a05-86257a1d04bc}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -74,7 +74,7 @@
       <Real start="0.03" min="0.001" max="1" unit="s"/>
     </ScalarVariable>
     <!-- index 6 -->
-    <ScalarVariable name="tau_hat" valueReference="5" description="Estimated input delay; N_d = tau_hat / Ts samples are predicted" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="tau_hat" valueReference="5" description="Nominal input delay: the delay search&apos;s starting guess (without the search, N_d = tau_hat / Ts samples are predicted)" causality="parameter" variability="fixed" initial="exact">
       <Real start="0.18" min="0" max="5" unit="s"/>
     </ScalarVariable>
     <!-- index 7 -->
@@ -246,7 +246,7 @@
       <Boolean start="false"/>
     </ScalarVariable>
     <!-- index 49 -->
-    <ScalarVariable name="online_delay_identification" valueReference="48" description="Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="online_delay_identification" valueReference="48" description="Kept for compatibility: true turns delay_search on (the search replaced the on-line Eq. 17 fit); false leaves delay_search as it is" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="false"/>
     </ScalarVariable>
     <!-- index 50 -->
@@ -260,6 +260,30 @@
     <!-- index 52 -->
     <ScalarVariable name="w_est" valueReference="51" description="The wind the prediction flies: c w_hat" causality="output" variability="continuous" initial="calculated">
       <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 53 -->
+    <ScalarVariable name="delay_search" valueReference="52" description="Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s) and predict that far; false: N_d = tau_hat / Ts" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 54 -->
+    <ScalarVariable name="delay_min" valueReference="53" description="Least delay the search considers" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0" min="0" max="5" unit="s"/>
+    </ScalarVariable>
+    <!-- index 55 -->
+    <ScalarVariable name="delay_max" valueReference="54" description="Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.6" min="0" max="5" unit="s"/>
+    </ScalarVariable>
+    <!-- index 56 -->
+    <ScalarVariable name="delay" valueReference="55" description="The delay in use: N_d Ts" causality="output" variability="continuous" initial="calculated">
+      <Real unit="s"/>
+    </ScalarVariable>
+    <!-- index 57 -->
+    <ScalarVariable name="delay_confidence" valueReference="56" description="The search&apos;s posterior probability of the delay in use, 0 to 1 (1 without the search)" causality="output" variability="continuous" initial="calculated">
+      <Real/>
+    </ScalarVariable>
+    <!-- index 58 -->
+    <ScalarVariable name="delay_best" valueReference="57" description="The delay the search scores best now; it becomes the delay in use when it wins by a clear margin" causality="output" variability="continuous" initial="calculated">
+      <Real unit="s"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
@@ -283,6 +307,9 @@
       <Unknown index="46" dependencies=""/>
       <Unknown index="47" dependencies=""/>
       <Unknown index="52" dependencies=""/>
+      <Unknown index="56" dependencies=""/>
+      <Unknown index="57" dependencies=""/>
+      <Unknown index="58" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="30"/>
@@ -304,6 +331,9 @@
       <Unknown index="46"/>
       <Unknown index="47"/>
       <Unknown index="52"/>
+      <Unknown index="56"/>
+      <Unknown index="57"/>
+      <Unknown index="58"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

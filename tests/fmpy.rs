@@ -564,12 +564,17 @@ fn assert_flies_the_path(runs: &LoopRuns, label: &str) {
             "{label}: {who}'s kite starts at theta {theta}, psi {psi} instead of the \
              bindings {theta0}, {psi0}"
         );
-        // N_d = tau_hat / Ts = 0.18 / 0.03 from the start.
-        let n_d = column(table, "controller.n_d", who);
+        // The delay search starts cautious, at 1.5 tau_hat / Ts = 9 samples, and finds the
+        // plant's 0.18 s = 6 samples within the first two seconds.
+        let (time, n_d) = (
+            column(table, "time", who),
+            column(table, "controller.n_d", who),
+        );
+        assert_eq!(n_d[0], 9.0, "{label}: {who}'s first n_d");
         assert!(
-            n_d.iter().all(|n| *n == 6.0),
-            "{label}: {who}'s n_d is not 6: {:?}",
-            &n_d[..5]
+            time.iter().zip(&n_d).all(|(t, n)| *t < 2.0 || *n == 6.0),
+            "{label}: {who}'s n_d is not 6 after 2 s: {:?}",
+            &n_d[n_d.len() - 5..]
         );
         // The loop is closed: the controller steers both ways and holds the kite on the
         // path (0.013 rad at most over the second half with either heading source).

@@ -11,6 +11,7 @@ use fmi2_cosim::{
     StepOutcome, Values, VarDecl,
 };
 use kite_core::controller::{ControlSample, Controller, ControllerConfig, Measurement};
+use kite_core::delay_search::WindowSample;
 use kite_core::estimate::{HeadingObserver, ObserverTuning};
 use kite_core::guidance::{Guidance, GuidanceParams};
 use kite_core::lms::{InputHistory, TurnRateLms};
@@ -32,7 +33,7 @@ fmi2_cosim::variables! {
     pub TS: RealVar = VarDecl::real(4, "Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
         .describe("Sample period; a step must be a whole multiple of it");
     pub TAU_HAT: RealVar = VarDecl::real(5, "tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
-        .describe("Estimated input delay; N_d = tau_hat / Ts samples are predicted");
+        .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)");
     pub L: RealVar = VarDecl::real(6, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
         .describe("Tether length L (Eq. 1, 15)");
     pub E: RealVar = VarDecl::real(7, "E").parameter().start(5.0).min(0.5).max(50.0)
@@ -118,13 +119,25 @@ fmi2_cosim::variables! {
     pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean(47, "curvature_feedforward").parameter().start_boolean(false)
         .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
     pub ONLINE_DELAY: BooleanVar = VarDecl::boolean(48, "online_delay_identification").parameter().start_boolean(false)
-        .describe("Identify the effective delay on-line (Eq. 17 over the last 9 s, every 1.5 s, one sample at a time) and predict that far, from tau_hat to tau_hat + 10 Ts");
+        .describe("Kept for compatibility: true turns delay_search on (the search replaced the on-line Eq. 17 fit); false leaves delay_search as it is");
     pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer(49, "prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
         .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
     pub OBSERVER_Q_WIND: RealVar = VarDecl::real(50, "observer_q_wind").parameter().start(0.01).min(0.0).max(10.0)
         .describe("Heading observer: process noise density of the wind scale c [1/s] (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does");
     pub W_EST: RealVar = VarDecl::real(51, "w_est").output().unit("m/s")
         .describe("The wind the prediction flies: c w_hat");
+    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean(52, "delay_search").parameter().start_boolean(true)
+        .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s) and predict that far; false: N_d = tau_hat / Ts");
+    pub DELAY_MIN: RealVar = VarDecl::real(53, "delay_min").parameter().start(0.0).min(0.0).max(5.0).unit("s")
+        .describe("Least delay the search considers");
+    pub DELAY_MAX: RealVar = VarDecl::real(54, "delay_max").parameter().start(0.6).min(0.0).max(5.0).unit("s")
+        .describe("Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)");
+    pub DELAY: RealVar = VarDecl::real(55, "delay").output().unit("s")
+        .describe("The delay in use: N_d Ts");
+    pub DELAY_CONFIDENCE: RealVar = VarDecl::real(56, "delay_confidence").output()
+        .describe("The search's posterior probability of the delay in use, 0 to 1 (1 without the search)");
+    pub DELAY_BEST: RealVar = VarDecl::real(57, "delay_best").output().unit("s")
+        .describe("The delay the search scores best now; it becomes the delay in use when it wins by a clear margin");
 }
 
 const DOCUMENTATION: &str = r#"
@@ -155,6 +168,9 @@ local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</
 #[derive(Clone, Debug, PartialEq)]
 pub struct KiteController {
     controller: Controller,
+    /// The delay in use was at an end of the searched range after the last step (the
+    /// warning is logged once each time it gets there).
+    delay_at_edge: bool,
 }
 
 fn config(values: &Values) -> ControllerConfig {
@@ -182,7 +198,10 @@ fn config(values: &Values) -> ControllerConfig {
         lms_warm_start: values.boolean(LMS_WARM_START),
         delay_compensation: values.boolean(DELAY_COMPENSATION),
         curvature_feedforward: values.boolean(CURVATURE_FEEDFORWARD),
-        online_delay: values.boolean(ONLINE_DELAY),
+        delay_search: values.boolean(DELAY_SEARCH) || values.boolean(ONLINE_DELAY),
+        delay_min: values.real(DELAY_MIN),
+        delay_max: values.real(DELAY_MAX),
+        delay_tuning: Default::default(),
         prediction_extra: values.integer(PREDICTION_EXTRA).max(0) as usize,
         use_measured_heading: values.boolean(USE_MEASURED_HEADING),
         observer: ObserverTuning {
@@ -230,10 +249,13 @@ fn write_outputs(values: &mut Values, c: &ControlSample) {
     values.set_real(PSI_EST, c.psi_est);
     values.set_real(PSI_DOT_EST, c.psi_dot_est);
     values.set_real(W_EST, c.w_est);
+    values.set_real(DELAY, c.delay);
+    values.set_real(DELAY_CONFIDENCE, c.delay_confidence);
+    values.set_real(DELAY_BEST, c.delay_best);
 }
 
 impl Model for KiteController {
-    const STATE_VERSION: u32 = 3;
+    const STATE_VERSION: u32 = 4;
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_controller",
         model_name: "kite_controller",
@@ -263,7 +285,10 @@ impl Model for KiteController {
         };
         write_outputs(values, &idle);
         values.set_real(PATH_LENGTH, controller.path.length());
-        Ok(KiteController { controller })
+        Ok(KiteController {
+            controller,
+            delay_at_edge: false,
+        })
     }
 
     fn do_step(
@@ -287,6 +312,16 @@ impl Model for KiteController {
         };
         let sample = self.controller.step_held(&measurement, samples as usize);
         write_outputs(values, &sample);
+        let reached_edge = sample.delay_at_edge && !self.delay_at_edge;
+        self.delay_at_edge = sample.delay_at_edge;
+        if reached_edge {
+            let c = &self.controller.config;
+            return Ok(StepOutcome::Warning(format!(
+                "the delay search settled on {:.3} s, an end of the range it searches \
+                 (delay_min = {} s to delay_max = {} s): the loop's delay may lie outside it",
+                sample.delay, c.delay_min, c.delay_max
+            )));
+        }
         Ok(StepOutcome::Complete)
     }
 
@@ -312,6 +347,8 @@ impl Model for KiteController {
             cfg.observer.q_position,
             cfg.observer.q_heading,
             cfg.observer.q_wind,
+            cfg.delay_min,
+            cfg.delay_max,
         ] {
             w.put_f64(x);
         }
@@ -322,7 +359,7 @@ impl Model for KiteController {
             cfg.delay_compensation,
             cfg.use_measured_heading,
             cfg.curvature_feedforward,
-            cfg.online_delay,
+            cfg.delay_search,
         ] {
             w.put_bool(b);
         }
@@ -362,19 +399,34 @@ impl Model for KiteController {
         w.put_u64(c.fixes);
         w.put_u64(c.samples_since_previous as u64);
         w.put_u64(c.n_d as u64);
-        w.put_bool(c.online.is_some());
-        if let Some(o) = &c.online {
-            w.put_f64_slice(&o.targets.iter().copied().collect::<Vec<_>>());
-            w.put_f64_slice(&o.last_inputs.iter().copied().collect::<Vec<_>>());
-            w.put_u64(o.since as u64);
+        w.put_bool(self.delay_at_edge);
+        w.put_bool(c.search.is_some());
+        if let Some(s) = &c.search {
+            w.put_f64_slice(&s.scores);
+            w.put_f64_slice(&s.gains);
+            w.put_f64(s.noise_variance);
+            w.put_u64(s.in_use as u64);
+            w.put_u64(s.since as u64);
+            w.put_u64(s.evaluations);
+            w.put_u64(s.switches);
+            w.put_u64(s.samples.len() as u64);
+            for sample in &s.samples {
+                w.put_f64_slice(sample.state.as_slice());
+                w.put_f64_slice(sample.covariance.as_slice());
+                w.put_bool(sample.measured.is_some());
+                let (theta, phi) = sample.measured.unwrap_or_default();
+                w.put_f64(theta);
+                w.put_f64(phi);
+                w.put_f64(sample.turn);
+            }
         }
     }
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
         let invalid = |what: &str| CodecError::Invalid(what.to_string());
         let mut f = || r.get_finite();
-        let numbers: Vec<f64> = (0..18).map(|_| f()).collect::<Result<_, _>>()?;
-        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading, q_wind] =
+        let numbers: Vec<f64> = (0..20).map(|_| f()).collect::<Result<_, _>>()?;
+        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading, q_wind, delay_min, delay_max] =
             numbers[..]
         else {
             return Err(invalid("controller parameters"));
@@ -387,7 +439,7 @@ impl Model for KiteController {
             delay_compensation,
             use_measured_heading,
             curvature_feedforward,
-            online_delay,
+            delay_search,
         ) = (
             r.get_bool()?,
             r.get_bool()?,
@@ -414,7 +466,10 @@ impl Model for KiteController {
             lms_warm_start,
             delay_compensation,
             curvature_feedforward,
-            online_delay,
+            delay_search,
+            delay_min,
+            delay_max,
+            delay_tuning: Default::default(),
             prediction_extra,
             use_measured_heading,
             observer: ObserverTuning {
@@ -482,29 +537,68 @@ impl Model for KiteController {
         controller.samples_since_previous = usize::try_from(r.get_u64()?)
             .map_err(|_| invalid("samples since the previous measurement"))?;
         let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
-        if !(controller.n_d_min..=controller.n_d_min + kite_core::controller::ONLINE_EXTRA)
-            .contains(&n_d)
-        {
-            return Err(invalid("N_d outside the on-line identification's range"));
+        let delay_at_edge = r.get_bool()?;
+        let has_search = r.get_bool()?;
+        if has_search != controller.search.is_some() {
+            return Err(invalid("delay search"));
+        }
+        if let Some(search) = controller.search.as_mut() {
+            let scores = r.get_f64_vec()?;
+            if scores.len() != search.scores.len() || scores.iter().any(|s| !s.is_finite()) {
+                return Err(invalid("delay search scores"));
+            }
+            search.scores = scores;
+            let gains = r.get_f64_vec()?;
+            if gains.len() != search.gains.len() || gains.iter().any(|g| !g.is_finite()) {
+                return Err(invalid("delay search gains"));
+            }
+            search.gains = gains;
+            search.noise_variance = r.get_finite()?;
+            let probe = search.clone();
+            let candidate = |n: u64| {
+                usize::try_from(n)
+                    .ok()
+                    .filter(|n| probe.is_candidate(*n))
+                    .ok_or_else(|| invalid("delay search candidate"))
+            };
+            search.in_use = candidate(r.get_u64()?)?;
+            search.since = usize::try_from(r.get_u64()?)
+                .ok()
+                .filter(|s| *s <= search.window)
+                .ok_or_else(|| invalid("delay search counter"))?;
+            search.evaluations = r.get_u64()?;
+            search.switches = r.get_u64()?;
+            let count = r.get_u64()?;
+            if count > (search.window + 1) as u64 || search.noise_variance <= 0.0 {
+                return Err(invalid("delay search window"));
+            }
+            search.samples.clear();
+            for _ in 0..count {
+                let state = r.get_f64_vec()?;
+                let covariance = r.get_f64_vec()?;
+                let measured = r.get_bool()?;
+                let (theta, phi) = (r.get_finite()?, r.get_finite()?);
+                let turn = r.get_finite()?;
+                let sample = WindowSample::from_slices(
+                    &state,
+                    &covariance,
+                    measured.then_some((theta, phi)),
+                    turn,
+                )
+                .ok_or_else(|| invalid("delay search sample"))?;
+                search.samples.push_back(sample);
+            }
+            if search.in_use != n_d {
+                return Err(invalid("N_d is not the delay search's delay in use"));
+            }
+        } else if n_d != kite_core::predict::delay_samples(tau_hat, ts) {
+            return Err(invalid("N_d is not tau_hat / Ts"));
         }
         controller.n_d = n_d;
-        if r.get_bool()? {
-            let targets = r.get_f64_vec()?;
-            let last_inputs = r.get_f64_vec()?;
-            let since =
-                usize::try_from(r.get_u64()?).map_err(|_| invalid("on-line identification"))?;
-            let online = controller
-                .online
-                .as_mut()
-                .ok_or_else(|| invalid("on-line identification"))?;
-            if targets.len() != last_inputs.len() || targets.len() > online.window {
-                return Err(invalid("on-line identification window"));
-            }
-            online.targets = targets.into();
-            online.last_inputs = last_inputs.into();
-            online.since = since;
-        }
-        Ok(KiteController { controller })
+        Ok(KiteController {
+            controller,
+            delay_at_edge,
+        })
     }
 }
 

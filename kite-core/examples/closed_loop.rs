@@ -46,7 +46,7 @@ fn main() {
         mu,
         delay_compensation: comp,
         curvature_feedforward: get(10, 0.0) > 0.5,
-        online_delay: get(11, 0.0) > 0.5,
+        delay_search: get(11, 1.0) > 0.5,
         prediction_extra: get(12, 0.0) as usize,
         use_measured_heading: measured,
         ..defaults

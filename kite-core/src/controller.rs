@@ -2,26 +2,27 @@
 //! heading estimate → adaptive turn-rate law → prediction `N_d` samples ahead → NLGL
 //! guidance → proportional steering, saturated and low-pass filtered.
 
+use crate::delay_search::{DelaySearch, DelaySearchTuning, WindowSample};
 use crate::estimate::{HeadingObserver, ObserverTuning};
 use crate::guidance::{Guidance, GuidanceParams};
-use crate::identify::OnlineDelay;
 use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, airspeed, wrap_angle, KiteParams, KiteState};
 use crate::path::Path;
 use crate::predict;
 use crate::sphere;
 use crate::steering::{self, LowPass};
+use nalgebra::{Matrix4, Vector4};
 
 /// Samples at the start during which the observer finds the heading and `u` stays 0
 /// (the first fix, then the first velocity from two fixes).
 pub const WARM_UP_SAMPLES: u64 = 2;
 
-/// Samples in the window of the on-line delay identification (9 s at 30 ms).
-pub const ONLINE_WINDOW: usize = 300;
-/// Samples between on-line identifications (1 s at 30 ms).
-pub const ONLINE_EVERY: usize = 33;
-/// Samples the on-line identification may add to `τ̂ / T_s`.
-pub const ONLINE_EXTRA: usize = 10;
+/// The delay search starts this many times `τ̂` (rounded to samples): until the data
+/// show the delay, predicting too far is the safer error. A kite predicted 0.18 s too
+/// far drifts off for several seconds before it crashes; one predicted 0.18 s too short
+/// oscillates out of the wind window within about one second, before its first turns have
+/// told the search anything.
+pub const CAUTIOUS_START: f64 = 1.5;
 
 /// Below this `cos θ` (θ within 3° of π/2) the airspeed is too small to normalise the LMS
 /// target by: the sample is not used for adaptation.
@@ -32,7 +33,8 @@ const MIN_COS_THETA: f64 = 0.05;
 pub struct ControllerConfig {
     /// Sample period `T_s` [s].
     pub ts: f64,
-    /// Estimated delay `τ̂` [s]; `N_d = τ̂ / T_s` samples (see [`predict::delay_samples`]).
+    /// Estimated delay `τ̂` [s]; `N_d = τ̂ / T_s` samples (see [`predict::delay_samples`]),
+    /// the delay search's starting guess.
     pub tau_hat: f64,
     /// L, E, g and the fixed wind estimate `ŵ` (as `w`).
     pub model: KiteParams,
@@ -55,11 +57,16 @@ pub struct ControllerConfig {
     /// Add the path's curvature as feed-forward, `u_ff = κ_g / (L g)` at the path point
     /// nearest the predicted position (the paper's proposed future work, Sec. V).
     pub curvature_feedforward: bool,
-    /// Identify the effective delay on-line (Eq. 17 over the last [`ONLINE_WINDOW`]
-    /// samples, every [`ONLINE_EVERY`]) and predict that far, between `τ̂` and `τ̂` plus
-    /// [`ONLINE_EXTRA`] samples: steering and estimator lags lengthen the delay that
-    /// matters beyond the physical `τ̂`.
-    pub online_delay: bool,
+    /// Find the effective delay on-line ([`crate::delay_search`]) and predict that far,
+    /// starting from `τ̂`: steering and estimator lags and the master's scheduling lengthen
+    /// the delay that matters beyond the physical one.
+    pub delay_search: bool,
+    /// The least delay searched [s].
+    pub delay_min: f64,
+    /// The greatest delay searched [s].
+    pub delay_max: f64,
+    /// The delay search's tuning.
+    pub delay_tuning: DelaySearchTuning,
     /// Samples the prediction looks beyond `N_d`, with the commands not yet given held at
     /// the last one (0: the paper's prediction).
     pub prediction_extra: usize,
@@ -97,7 +104,10 @@ impl Default for ControllerConfig {
             lms_warm_start: true,
             delay_compensation: true,
             curvature_feedforward: false,
-            online_delay: false,
+            delay_search: true,
+            delay_min: 0.0,
+            delay_max: 0.6,
+            delay_tuning: DelaySearchTuning::default(),
             prediction_extra: 0,
             use_measured_heading: false,
             observer: ObserverTuning::default(),
@@ -158,6 +168,15 @@ pub struct ControlSample {
     pub n_d: usize,
     /// The wind the prediction flies, `c ŵ` [m/s].
     pub w_est: f64,
+    /// The delay in use, `N_d T_s` [s].
+    pub delay: f64,
+    /// The delay search's posterior probability of the delay in use (1 without search).
+    pub delay_confidence: f64,
+    /// The delay the search scores best now [s] (the delay in use without search).
+    pub delay_best: f64,
+    /// The delay in use is the least or the greatest searched (and not 0): the true delay
+    /// may lie outside the range.
+    pub delay_at_edge: bool,
 }
 
 /// Why a configuration cannot run.
@@ -172,12 +191,10 @@ pub struct Controller {
     pub config: ControllerConfig,
     /// The desired path.
     pub path: Path,
-    /// `N_d`: `τ̂ / T_s`, or what the on-line identification found.
+    /// `N_d`: `τ̂ / T_s`, or what the delay search found.
     pub n_d: usize,
-    /// `τ̂ / T_s`, the least `N_d`.
-    pub n_d_min: usize,
-    /// The on-line delay identification, if enabled.
-    pub online: Option<OnlineDelay>,
+    /// The delay search, if enabled.
+    pub search: Option<DelaySearch>,
     /// NLGL state.
     pub guidance: Guidance,
     /// The adaptive turn-rate law.
@@ -249,24 +266,52 @@ impl Controller {
         path.check(kappa_max)
             .map_err(|e| ConfigError(e.to_string()))?;
         config.guidance.ts = config.ts;
-        let n_d = predict::delay_samples(config.tau_hat, config.ts);
+        if !(config.delay_min.is_finite()
+            && config.delay_max.is_finite()
+            && 0.0 <= config.delay_min
+            && config.delay_min <= config.delay_max)
+        {
+            return bad(format!(
+                "the delays searched must satisfy 0 <= delay_min = {} <= delay_max = {} s",
+                config.delay_min, config.delay_max
+            ));
+        }
+        if !(config.tau_hat.is_finite() && config.tau_hat >= 0.0) {
+            return bad(format!(
+                "tau_hat = {} s must be finite and >= 0",
+                config.tau_hat
+            ));
+        }
+        let n_min = predict::delay_samples(config.delay_min, config.ts);
+        let n_max = predict::delay_samples(config.delay_max, config.ts).max(n_min);
+        let n_tau_hat = predict::delay_samples(config.tau_hat, config.ts);
+        let search = config.delay_search.then(|| {
+            DelaySearch::new(
+                config.model,
+                config.ts,
+                n_min,
+                n_max,
+                predict::delay_samples(CAUTIOUS_START * config.tau_hat, config.ts),
+                config.observer.sigma_measurement,
+                config.delay_tuning,
+            )
+        });
+        let n_d = search.as_ref().map_or(n_tau_hat, |s| s.in_use);
         let mut weights = vec![0.0; config.l_lms];
         if config.lms_warm_start {
             weights[0] = config.model.g;
         }
         let lms = TurnRateLms::new(weights, config.mu);
-        // Room for the longest delay the on-line identification may find, and for the extra
-        // samples of a multi-sample step.
-        let history = InputHistory::new(n_d + ONLINE_EXTRA + config.l_lms + 64, 0.0);
-        let online = config
-            .online_delay
-            .then(|| OnlineDelay::new(ONLINE_WINDOW, ONLINE_EVERY, n_d, n_d + ONLINE_EXTRA));
+        // Room for the longest delay the search may find with the LMS taps behind it and
+        // the prediction's extra samples, and for the search's window.
+        let longest = n_d.max(n_max) + config.prediction_extra + config.l_lms + 1;
+        let window = search.as_ref().map_or(0, DelaySearch::history_needed);
+        let history = InputHistory::new(longest.max(window), 0.0);
         Ok(Controller {
             config,
             path,
             n_d,
-            n_d_min: n_d,
-            online,
+            search,
             guidance: Guidance::default(),
             lms,
             history,
@@ -297,8 +342,8 @@ impl Controller {
         }
     }
 
-    /// The current state estimate and the LMS target of the interval just finished
-    /// (`ψ̄̇ / ŵ̄`), from the measurement or the observer.
+    /// Stage 1: the current state estimate and the LMS target of the interval just
+    /// finished (`ψ̄̇ / ŵ̄`), from the measurement or the observer.
     fn estimate(&mut self, m: &Measurement) -> (KiteState, Option<f64>) {
         let p = self.turn_model();
         let ts = self.config.ts;
@@ -399,109 +444,242 @@ impl Controller {
     /// `samples` times on it, and its last value is what the plant holds over all of them
     /// (the history records it so); the observer then runs its model to the last sample
     /// before the next measurement.
+    ///
+    /// The stages, in order: [`estimate`](Self::estimate) the state,
+    /// [`identify_delay`](Self::identify_delay), [`adapt`](Self::adapt) the turn-rate law,
+    /// [`predict`](Self::predict) `N_d` samples ahead, [`guide`](Self::guide) towards the
+    /// VTP, [`steer`](Self::steer), then [`hold`](Self::hold) the command over the step.
     pub fn step_held(&mut self, m: &Measurement, samples: usize) -> ControlSample {
         let samples = samples.max(1);
         let (current, target) = self.estimate(m);
+        self.identify_delay(m, &current);
+        let lms_error = self.adapt(&current, target);
+        let ahead = self.predict(&current);
         let p = self.flight_model();
-        let mut lms_error = 0.0;
-        if let Some(online) = self.online.as_mut() {
-            if let Some(found) = online.record(target, self.history.ago(0)) {
-                // One sample at a time: the loop settles between changes of its horizon.
-                let n = match found.cmp(&self.n_d) {
-                    std::cmp::Ordering::Greater => self.n_d + 1,
-                    std::cmp::Ordering::Less => self.n_d - 1,
-                    std::cmp::Ordering::Equal => self.n_d,
-                };
-                if n != self.n_d {
-                    // The FIR's taps start at N_d: shift the weights with it.
-                    let shift = n as isize - self.n_d as isize;
-                    let old = self.lms.weights.clone();
-                    for (i, w) in self.lms.weights.iter_mut().enumerate() {
-                        let from = i as isize + shift;
-                        *w = if (0..old.len() as isize).contains(&from) {
-                            old[from as usize]
-                        } else {
-                            0.0
-                        };
-                    }
-                    if self.lms.weights.iter().all(|w| *w == 0.0) {
-                        self.lms.weights[0] = old.iter().sum();
-                    }
-                    self.n_d = n;
-                }
-            }
-        }
-        // A target near θ = π/2 divides by an airspeed near 0: no information, skip it.
-        let informative = |theta: f64| theta.cos() > MIN_COS_THETA;
-        if let Some(target) = target.filter(|t| t.is_finite() && informative(current.theta)) {
-            // The measured ψ̇ is the previous measurement's: max(N_d, 1) samples of delay
-            // (see `estimate`), counted from that measurement.
-            let lag = if self.config.use_measured_heading {
-                self.n_d.max(1) + self.samples_since_previous - 1
-            } else {
-                self.n_d
-            };
-            let regressor = self.history.regressor(lag, self.lms.len());
-            lms_error = self.lms.update(&regressor, target) * airspeed(&p, current.theta);
-        }
-        let ahead = if self.config.delay_compensation {
-            let (lms, history) = (&self.lms, &self.history);
-            let extra = self.config.prediction_extra;
-            predict::predict_further(&p, lms, history, self.n_d, extra, self.config.ts, &current)
-        } else {
-            current
-        };
         let gamma_hat = model::velocity_angle(&p, &ahead);
-        // Until the observer has a heading the prediction means nothing: no guidance yet
-        // (Eq. 9 would choose the first VTP from a wrong position), and u stays 0.
-        let warming_up = !self.config.use_measured_heading && self.fixes < WARM_UP_SAMPLES;
-        let (gamma_des, s_vtp, u_raw) = if warming_up {
-            (gamma_hat, None, 0.0)
-        } else {
-            let a = sphere::position(ahead.theta, ahead.phi);
-            let target = self.guidance.step(&self.path, &self.config.guidance, &a);
-            let c = &self.config;
-            let u_ff = if c.curvature_feedforward {
-                let m = c.guidance.m;
-                let (s_ahead, _) = self
-                    .path
-                    .closest_in(&a, target.s - 4.0 * m - 0.1, target.s + m);
-                self.path.curvature(s_ahead) / (p.l * p.g)
-            } else {
-                0.0
-            };
-            let (u_fb, _) =
-                steering::proportional(c.k_p, p.l, p.g, f64::INFINITY, target.gamma_des, gamma_hat);
-            let u_raw = (u_ff + u_fb).clamp(-c.u_max, c.u_max);
-            (target.gamma_des, Some(target.s), u_raw)
+        let steering = self.guide(&ahead, gamma_hat).map(|(gamma_des, s)| {
+            let (u_raw, saturated) = self.steer(&ahead, gamma_des, gamma_hat, s);
+            (gamma_des, s, u_raw, saturated)
+        });
+        let (gamma_des, s_vtp, u_raw, saturated) = match steering {
+            Some((gamma_des, s, u_raw, saturated)) => (gamma_des, Some(s), u_raw, saturated),
+            // Until the observer has a heading, u stays 0 and there is no VTP.
+            None => (gamma_hat, None, 0.0, false),
         };
-        let mut u = 0.0;
-        for _ in 0..samples {
-            u = self.filter.step(u_raw);
-        }
-        for _ in 0..samples {
-            self.history.push(u);
-        }
-        if let (Some(observer), false) = (self.observer.as_mut(), self.config.use_measured_heading)
-        {
-            // Intervals [t_{k+j}, t_{k+j+1}), j < samples - 1, act with u_{k+j-N_d}.
-            for j in 0..samples - 1 {
-                let regressor = self
-                    .history
-                    .regressor(self.n_d + samples - 1 - j, self.lms.len());
-                // The observer scales the wind itself: it takes the unscaled model.
-                observer.predict(
-                    &self.config.model,
-                    self.lms.predict(&regressor),
-                    self.config.ts,
-                );
-            }
-        }
+        let u = self.hold(u_raw, samples);
         self.previous = Some(*m);
         self.samples_since_previous = samples;
         self.k += samples as u64;
         self.fixes += 1;
 
+        let (s_near, cross_track) = self.cross_track(&current, s_vtp);
+        // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
+        let turn = self
+            .lms
+            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let rates = model::rates_with_turn(&p, &current, turn);
+        ControlSample {
+            u,
+            u_raw,
+            saturated,
+            gamma: model::velocity_angle(&p, &current),
+            gamma_des,
+            theta_hat: ahead.theta,
+            phi_hat: ahead.phi,
+            psi_hat: wrap_angle(ahead.psi),
+            gamma_hat,
+            theta_est: current.theta,
+            phi_est: current.phi,
+            psi_est: wrap_angle(current.psi),
+            psi_dot_est: rates.psi_dot,
+            s_vtp: self.path.wrap(s_vtp.unwrap_or(s_near)),
+            cross_track,
+            lms_error,
+            n_d: self.n_d,
+            w_est: p.w,
+            delay: self.n_d as f64 * self.config.ts,
+            delay_confidence: self.search.as_ref().map_or(1.0, DelaySearch::confidence),
+            delay_best: self.search.as_ref().map_or(self.n_d, DelaySearch::best) as f64
+                * self.config.ts,
+            delay_at_edge: self
+                .search
+                .as_ref()
+                .is_some_and(DelaySearch::in_use_at_edge),
+        }
+    }
+
+    /// The state estimate as the delay search sees it: the observer's `(θ, φ, ψ, c)` and
+    /// covariance, or the measured heading with a nominal uncertainty.
+    fn window_sample(
+        &self,
+        measured: Option<(f64, f64)>,
+        state: &KiteState,
+        turn: f64,
+    ) -> WindowSample {
+        match (&self.observer, self.config.use_measured_heading) {
+            (Some(o), false) => WindowSample {
+                state: Vector4::new(o.state.theta, o.state.phi, o.state.psi, o.wind_scale),
+                covariance: o.covariance,
+                measured,
+                turn,
+            },
+            _ => {
+                let r = self.config.observer.sigma_measurement.powi(2);
+                WindowSample {
+                    state: Vector4::new(state.theta, state.phi, state.psi, 1.0),
+                    covariance: Matrix4::from_diagonal(&Vector4::new(r, r, 1e-4, 1e-2)),
+                    measured,
+                    turn,
+                }
+            }
+        }
+    }
+
+    /// Whether the delay search records this step's samples: from the first sample with
+    /// a heading on.
+    fn search_ready(&self) -> bool {
+        self.search.is_some() && (self.config.use_measured_heading || self.fixes >= WARM_UP_SAMPLES)
+    }
+
+    /// Stage 2: records the sample for the delay search and, when it finds another delay,
+    /// moves `N_d` there.
+    fn identify_delay(&mut self, m: &Measurement, current: &KiteState) {
+        if !self.search_ready() {
+            return;
+        }
+        // The turn the model flew over the interval just finished: u_{k-1-N_d} through the
+        // LMS (the observer's, before this sample's command).
+        let turn = self
+            .lms
+            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let sample = self.window_sample(Some((m.theta, m.phi)), current, turn);
+        let Some(search) = self.search.as_mut() else {
+            return;
+        };
+        search.record(sample);
+        if let Some(n) = search.evaluate(&self.history) {
+            let gain = search.gain();
+            self.set_delay(n, gain);
+        }
+    }
+
+    /// Moves `N_d` to `n` and restarts the LMS from the search's model there, the gain
+    /// `gain` at the first tap (Eq. 5): the weights learnt with another delay describe the
+    /// response relative to it.
+    pub fn set_delay(&mut self, n: usize, gain: f64) {
+        self.lms.weights.fill(0.0);
+        self.lms.weights[0] = gain;
+        self.n_d = n;
+    }
+
+    /// Stage 3: the LMS update of Eq. 7-8 with the target of the interval just finished;
+    /// returns the error `ē` [rad/s].
+    fn adapt(&mut self, current: &KiteState, target: Option<f64>) -> f64 {
+        // A target near θ = π/2 divides by an airspeed near 0: no information, skip it.
+        let informative = current.theta.cos() > MIN_COS_THETA;
+        let Some(target) = target.filter(|t| t.is_finite() && informative) else {
+            return 0.0;
+        };
+        // The measured ψ̇ is the previous measurement's: max(N_d, 1) samples of delay
+        // (see `estimate`), counted from that measurement.
+        let lag = if self.config.use_measured_heading {
+            self.n_d.max(1) + self.samples_since_previous - 1
+        } else {
+            self.n_d
+        };
+        let regressor = self.history.regressor(lag, self.lms.len());
+        let p = self.flight_model();
+        self.lms.update(&regressor, target) * airspeed(&p, current.theta)
+    }
+
+    /// Stage 4: the state `N_d` samples ahead (Sec. III-A-2), or the current one without
+    /// compensation.
+    fn predict(&self, current: &KiteState) -> KiteState {
+        if !self.config.delay_compensation {
+            return *current;
+        }
+        let p = self.flight_model();
+        let extra = self.config.prediction_extra;
+        predict::predict_further(
+            &p,
+            &self.lms,
+            &self.history,
+            self.n_d,
+            extra,
+            self.config.ts,
+            current,
+        )
+    }
+
+    /// Stage 5: NLGL guidance (Eq. 9-13) from the predicted position: `(γ_des, s_VTP)`, or
+    /// `None` while the observer is still finding the heading (Eq. 9 would choose the
+    /// first VTP from a wrong position).
+    fn guide(&mut self, ahead: &KiteState, _gamma_hat: f64) -> Option<(f64, f64)> {
+        let warming_up = !self.config.use_measured_heading && self.fixes < WARM_UP_SAMPLES;
+        if warming_up {
+            return None;
+        }
+        let a = sphere::position(ahead.theta, ahead.phi);
+        let target = self.guidance.step(&self.path, &self.config.guidance, &a);
+        Some((target.gamma_des, target.s))
+    }
+
+    /// Stage 6: Eq. 14-16, with the optional curvature feed-forward, saturated:
+    /// `(u_raw, saturated)`.
+    fn steer(&self, ahead: &KiteState, gamma_des: f64, gamma_hat: f64, s_vtp: f64) -> (f64, bool) {
+        let c = &self.config;
+        let p = self.flight_model();
+        let u_ff = if c.curvature_feedforward {
+            let m = c.guidance.m;
+            let a = sphere::position(ahead.theta, ahead.phi);
+            let (s_ahead, _) = self.path.closest_in(&a, s_vtp - 4.0 * m - 0.1, s_vtp + m);
+            self.path.curvature(s_ahead) / (p.l * p.g)
+        } else {
+            0.0
+        };
+        let (u_fb, _) =
+            steering::proportional(c.k_p, p.l, p.g, f64::INFINITY, gamma_des, gamma_hat);
+        let u_raw = (u_ff + u_fb).clamp(-c.u_max, c.u_max);
+        (u_raw, u_raw.abs() >= c.u_max)
+    }
+
+    /// Stage 7: filters `u_raw` over the `samples` of the step, records the held command
+    /// and runs the observer (and the delay search's record) to the last sample before the
+    /// next measurement. Returns the command.
+    fn hold(&mut self, u_raw: f64, samples: usize) -> f64 {
+        let mut u = 0.0;
+        for _ in 0..samples {
+            u = self.filter.step(u_raw);
+        }
+        for j in 0..samples {
+            self.history.push(u);
+            if j + 1 == samples || self.config.use_measured_heading {
+                continue;
+            }
+            // Interval [t_{k+j}, t_{k+j+1}) acts with u_{k+j-N_d}: lag N_d once u_{k+j} is
+            // recorded.
+            let turn = self
+                .lms
+                .predict(&self.history.regressor(self.n_d, self.lms.len()));
+            let Some(observer) = self.observer.as_mut() else {
+                continue;
+            };
+            // The observer scales the wind itself: it takes the unscaled model.
+            observer.predict(&self.config.model, turn, self.config.ts);
+            let state = observer.state;
+            if self.search_ready() {
+                let sample = self.window_sample(None, &state, turn);
+                if let Some(search) = self.search.as_mut() {
+                    search.record(sample);
+                }
+            }
+        }
+        u
+    }
+
+    /// The signed cross-track distance of the current estimate and the path point it is
+    /// nearest: `(s, distance)`.
+    fn cross_track(&self, current: &KiteState, s_vtp: Option<f64>) -> (f64, f64) {
         let here = sphere::position(current.theta, current.phi);
         let (s_near, distance) = match s_vtp {
             // The kite flies about m behind the VTP: look around there on its branch.
@@ -518,31 +696,7 @@ impl Controller {
             }
         };
         let side = here.dot(&self.path.point(s_near).cross(&self.path.tangent(s_near)));
-        // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
-        let turn = self
-            .lms
-            .predict(&self.history.regressor(self.n_d, self.lms.len()));
-        let rates = model::rates_with_turn(&p, &current, turn);
-        ControlSample {
-            u,
-            u_raw,
-            saturated: !warming_up && u_raw.abs() >= self.config.u_max,
-            gamma: model::velocity_angle(&p, &current),
-            gamma_des,
-            theta_hat: ahead.theta,
-            phi_hat: ahead.phi,
-            psi_hat: wrap_angle(ahead.psi),
-            gamma_hat,
-            theta_est: current.theta,
-            phi_est: current.phi,
-            psi_est: wrap_angle(current.psi),
-            psi_dot_est: rates.psi_dot,
-            s_vtp: self.path.wrap(s_vtp.unwrap_or(s_near)),
-            cross_track: distance.copysign(side),
-            lms_error,
-            n_d: self.n_d,
-            w_est: p.w,
-        }
+        (s_near, distance.copysign(side))
     }
 }
 

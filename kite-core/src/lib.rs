@@ -11,6 +11,7 @@
 
 pub mod controller;
 pub mod delay;
+pub mod delay_search;
 pub mod dynamic;
 pub mod estimate;
 pub mod guidance;

@@ -1,0 +1,560 @@
+//! The effective loop delay, found on-line: the number of samples `N_d` after which a
+//! command starts to turn the kite (Eq. 5), chosen among candidates by how well each
+//! explains the measured positions over a sliding window (multiple-model selection).
+//!
+//! The paper identifies `N_d` offline (Eq. 17) from differentiated headings. Here the
+//! evidence is the measured θ, φ themselves, which position noise does not swamp the way it
+//! swamps a twice-differentiated heading: over a window of `W` samples a wrong delay shifts
+//! the turns in time and moves the kite by degrees, against sensor noise of a fraction of
+//! one.
+//!
+//! **One evaluation** (every `every` samples, on the last `W` samples):
+//! 1. A nominal trajectory of Eq. 1 from the observer's estimate at the window's start, with
+//!    the turn law `ψ̄̇ = c ŵ̄ α u_{k-N}` of the best candidate `(N, α)` so far, and its
+//!    linearisation (the sample maps' Jacobians `Φ_i`, `B_i`).
+//! 2. For every candidate delay `n`, the positions it predicts are the nominal plus the
+//!    linear response to `α u_{k-n} - α_nom u_{k-N}`. Its free parameters, the start state
+//!    `(θ, φ, ψ, c)` and the turn gain `α`, are fitted to the measured positions by least
+//!    squares with weak priors (the observer's covariance, inflated, and `g`). The fitted
+//!    start state makes the score independent of the observer's own errors, which were
+//!    made with the delay in use and would otherwise confirm it.
+//! 3. The residual sum of squares, divided by the residual variance of the best candidate
+//!    (estimated, so that a wrong `observer_sigma` does not matter), is the candidate's
+//!    negative log-likelihood for the window; the scores add up with a forgetting time.
+//!
+//! **Selection.** The delay in use changes only when another candidate's accumulated
+//! log-likelihood beats it by [`DelaySearchTuning::switch_threshold`] (hysteresis: no
+//! chatter between two delays that fit alike). The confidence is the posterior probability
+//! of the delay in use under a flat prior. A window in which the input does not change
+//! gives every candidate the same score and changes nothing.
+//!
+//! What the search finds is the delay that matters to the prediction: the physical delay
+//! plus what acts like one (a steering lag, a master that adds a sample).
+
+use crate::lms::InputHistory;
+use crate::model::{self, KiteParams, KiteState};
+use nalgebra::{Matrix4, SMatrix, SVector, Vector4};
+use std::collections::VecDeque;
+
+/// The search's tuning, in seconds where it is a time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DelaySearchTuning {
+    /// Length of the sliding window [s].
+    pub window: f64,
+    /// Time between evaluations [s].
+    pub every: f64,
+    /// Time constant of the scores' forgetting [s].
+    pub memory: f64,
+    /// Log-likelihood by which a candidate must beat the delay in use to replace it.
+    pub switch_threshold: f64,
+    /// Prior standard deviation of the turn gain `α`, relative to `g`.
+    pub sigma_gain: f64,
+    /// Least prior standard deviation of the start heading [rad].
+    pub sigma_heading: f64,
+    /// Least prior standard deviation of the start wind scale.
+    pub sigma_wind_scale: f64,
+}
+
+impl Default for DelaySearchTuning {
+    fn default() -> Self {
+        DelaySearchTuning {
+            window: 0.45,
+            every: 0.09,
+            memory: 3.0,
+            switch_threshold: 4.0,
+            sigma_gain: 0.5,
+            sigma_heading: 0.1,
+            sigma_wind_scale: 0.1,
+        }
+    }
+}
+
+/// What the search keeps of one sample: the observer's estimate after its correction
+/// and the measurement, if the sample had one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowSample {
+    /// `(θ, φ, ψ, c)`.
+    pub state: Vector4<f64>,
+    /// Its covariance.
+    pub covariance: Matrix4<f64>,
+    /// The measured `(θ, φ)`.
+    pub measured: Option<(f64, f64)>,
+    /// The turn `h^T u` (Eq. 6) the observer's model flew over the interval that ends at
+    /// this sample.
+    pub turn: f64,
+}
+
+impl WindowSample {
+    /// A sample from `(θ, φ, ψ, c)` and its covariance (column-major, 16 values); `None`
+    /// unless they have those lengths and are finite.
+    pub fn from_slices(
+        state: &[f64],
+        covariance: &[f64],
+        measured: Option<(f64, f64)>,
+        turn: f64,
+    ) -> Option<Self> {
+        let finite = state.iter().chain(covariance).all(|x| x.is_finite())
+            && measured.is_none_or(|(a, b)| a.is_finite() && b.is_finite())
+            && turn.is_finite();
+        (state.len() == 4 && covariance.len() == 16 && finite).then(|| WindowSample {
+            state: Vector4::from_column_slice(state),
+            covariance: Matrix4::from_column_slice(covariance),
+            measured,
+            turn,
+        })
+    }
+}
+
+/// The on-line delay search (see the module documentation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DelaySearch {
+    /// The model: L, E and `ŵ` (its `g` is the gain prior).
+    pub model: KiteParams,
+    /// Sample period [s].
+    pub ts: f64,
+    /// The least and the greatest candidate [samples].
+    pub n_min: usize,
+    /// See `n_min`.
+    pub n_max: usize,
+    /// Samples between candidates (1 unless the range holds more than [`MAX_CANDIDATES`]).
+    pub stride: usize,
+    /// Window length [samples].
+    pub window: usize,
+    /// Samples between evaluations.
+    pub every: usize,
+    /// The tuning it was made with.
+    pub tuning: DelaySearchTuning,
+    /// The last `window + 1` samples, oldest first.
+    pub samples: VecDeque<WindowSample>,
+    /// Accumulated negative log-likelihood of each candidate.
+    pub scores: Vec<f64>,
+    /// Each candidate's turn gain `α` fitted over the recent windows (averaged with the
+    /// scores' forgetting).
+    pub gains: Vec<f64>,
+    /// Residual variance per coordinate of the best candidate [rad²].
+    pub noise_variance: f64,
+    /// The delay in use [samples].
+    pub in_use: usize,
+    /// Samples recorded since the last evaluation.
+    pub since: usize,
+    /// Evaluations done.
+    pub evaluations: u64,
+    /// Times the delay in use changed.
+    pub switches: u64,
+}
+
+/// Sensor noise below this is taken as this [rad]: keeps the likelihoods finite on
+/// noise-free data.
+const MIN_SIGMA: f64 = 1e-5;
+
+/// The most candidates scored: a wider range (in samples) is searched with a stride.
+pub const MAX_CANDIDATES: usize = 41;
+
+/// The fewest samples in a window, whatever the sample period.
+const MIN_WINDOW: usize = 8;
+
+impl DelaySearch {
+    /// A search over `n_min ..= n_max` samples (with a stride if that is more than
+    /// [`MAX_CANDIDATES`]) starting at the candidate nearest `n_start`;
+    /// `sigma_measurement` [rad] is the first guess of the residual's standard deviation.
+    pub fn new(
+        model: KiteParams,
+        ts: f64,
+        n_min: usize,
+        n_max: usize,
+        n_start: usize,
+        sigma_measurement: f64,
+        tuning: DelaySearchTuning,
+    ) -> Self {
+        let span = n_max.saturating_sub(n_min);
+        let stride = span.div_ceil(MAX_CANDIDATES - 1).max(1);
+        let n_max = n_min + stride * (span / stride);
+        let window = ((tuning.window / ts).round() as usize).max(MIN_WINDOW);
+        let every = ((tuning.every / ts).round() as usize).clamp(1, window);
+        let n_start =
+            n_min + stride * ((n_start.clamp(n_min, n_max) - n_min + stride / 2) / stride);
+        DelaySearch {
+            model,
+            ts,
+            n_min,
+            n_max,
+            stride,
+            window,
+            every,
+            tuning,
+            samples: VecDeque::with_capacity(window + 1),
+            scores: vec![0.0; (n_max - n_min) / stride + 1],
+            gains: vec![model.g; (n_max - n_min) / stride + 1],
+            noise_variance: sigma_measurement.max(MIN_SIGMA).powi(2),
+            in_use: n_start,
+            since: 0,
+            evaluations: 0,
+            switches: 0,
+        }
+    }
+
+    /// Whether `n` is one of the candidates.
+    pub fn is_candidate(&self, n: usize) -> bool {
+        (self.n_min..=self.n_max).contains(&n) && self.n_min + self.stride * self.index(n) == n
+    }
+
+    /// The candidates, least first.
+    pub fn candidates(&self) -> impl Iterator<Item = usize> {
+        (self.n_min..=self.n_max).step_by(self.stride)
+    }
+
+    fn index(&self, n: usize) -> usize {
+        (n - self.n_min) / self.stride
+    }
+
+    /// Inputs the history must hold for an evaluation.
+    pub fn history_needed(&self) -> usize {
+        self.window + self.n_max + 1
+    }
+
+    /// Records one sample (in order, every sample, with or without a measurement).
+    pub fn record(&mut self, sample: WindowSample) {
+        if self.samples.len() > self.window {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(sample);
+        self.since += 1;
+    }
+
+    /// The posterior probability of the delay in use (flat prior over the candidates).
+    pub fn confidence(&self) -> f64 {
+        if self.evaluations == 0 {
+            return 0.0;
+        }
+        let best = self.scores.iter().copied().fold(f64::INFINITY, f64::min);
+        let total: f64 = self.scores.iter().map(|s| (best - s).exp()).sum();
+        (best - self.scores[self.index(self.in_use)]).exp() / total
+    }
+
+    /// The candidate with the best accumulated score.
+    pub fn best(&self) -> usize {
+        self.n_min
+            + self.stride
+                * self
+                    .scores
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.total_cmp(b.1))
+                    .map_or(0, |(i, _)| i)
+    }
+
+    /// Whether the delay in use, chosen on evidence, is the least (other than 0) or the
+    /// greatest candidate: the true delay may lie outside the range searched.
+    pub fn in_use_at_edge(&self) -> bool {
+        self.switches > 0
+            && ((self.in_use == self.n_min && self.n_min > 0) || self.in_use == self.n_max)
+    }
+
+    /// The turn gain `α` fitted for the delay in use.
+    pub fn gain(&self) -> f64 {
+        self.gains[self.index(self.in_use)]
+    }
+
+    /// Evaluates the window when one is due; `history.ago(0)` must be the command of the
+    /// sample before the newest recorded one. Returns the new delay in use when it changed.
+    pub fn evaluate(&mut self, history: &InputHistory) -> Option<usize> {
+        if self.since < self.every || self.samples.len() <= self.window {
+            return None;
+        }
+        self.since = 0;
+        let fits = self.fit_window(history)?;
+        let best = fits
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0))
+            .map(|(i, f)| (i, *f))?;
+        let (_, (best_sse, _, dof)) = best;
+        // Residual variance of the best fit, averaged over evaluations.
+        let variance = (best_sse / dof).max(MIN_SIGMA * MIN_SIGMA);
+        let weight = if self.evaluations == 0 { 1.0 } else { 0.1 };
+        self.noise_variance += weight * (variance - self.noise_variance);
+        // Overlapping windows see each sample window/every times.
+        let overlap = self.window as f64 / self.every as f64;
+        let forget = (-(self.every as f64) * self.ts / self.tuning.memory).exp();
+        for ((score, gain), (sse, fitted, _)) in
+            self.scores.iter_mut().zip(&mut self.gains).zip(&fits)
+        {
+            *score = forget * *score + 0.5 * sse / self.noise_variance / overlap;
+            *gain = forget * *gain + (1.0 - forget) * fitted;
+        }
+        let low = self.scores.iter().copied().fold(f64::INFINITY, f64::min);
+        for score in &mut self.scores {
+            *score -= low;
+        }
+        self.evaluations += 1;
+        let best = self.best();
+        let margin = self.scores[self.index(self.in_use)] - self.scores[self.index(best)];
+        (best != self.in_use && margin > self.tuning.switch_threshold).then(|| {
+            self.in_use = best;
+            self.switches += 1;
+            best
+        })
+    }
+
+    /// Every candidate's `(residual sum of squares, fitted gain, degrees of freedom)` on
+    /// the window, or `None` when the window holds too few measurements.
+    ///
+    /// Each candidate's trajectory is linearised about the observer's estimates
+    /// `x̂_i` (near the truth whatever the delay in use, since they follow the
+    /// measurements): with the sample maps `Φ_i`, `B_i` there, the model's own turns `τ_i`
+    /// and the observer's corrections `c_i = x̂_{i+1} - F(x̂_i, τ_i)`, a candidate `n` with
+    /// gain `α` and start `x̂_0 + δ` is at `x̂_i + S_i δ + α b_i(n) - q_i`, where
+    /// `S_{i+1} = Φ_i S_i`, `b_{i+1} = Φ_i b_i + B_i u_{i-n}` and
+    /// `q_{i+1} = Φ_i q_i + B_i τ_i + c_{i+1}`.
+    fn fit_window(&self, history: &InputHistory) -> Option<Vec<(f64, f64, f64)>> {
+        let w = self.window;
+        let h = self.ts;
+        let start = self.samples.front()?;
+        // The input commanded at window sample i (0 = the window's start) delayed by n.
+        let input = |i: usize, n: usize| history.ago(w - 1 - i + n);
+        let mut phis: Vec<Matrix4<f64>> = Vec::with_capacity(w);
+        let mut bs: Vec<Vector4<f64>> = Vec::with_capacity(w);
+        let mut y: Vec<f64> = Vec::with_capacity(2 * w);
+        let mut measured_at: Vec<usize> = Vec::with_capacity(w);
+        let mut q = Vector4::<f64>::zeros();
+        for i in 0..w {
+            let (from, to) = (&self.samples[i], &self.samples[i + 1]);
+            let turn = to.turn;
+            let prior = step(&self.model, &from.state, turn, h);
+            let (phi, b) = linearise(&self.model, &(0.5 * (from.state + prior)), turn, h);
+            q = phi * q + b * turn + (to.state - prior);
+            phis.push(phi);
+            bs.push(b);
+            if !q.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            if let Some((theta, phi_m)) = to.measured {
+                measured_at.push(i + 1);
+                y.push(theta - to.state[0] + q[0]);
+                y.push(model::wrap_angle(phi_m - to.state[1]) + q[1]);
+            }
+        }
+        let rows = y.len();
+        const PARAMETERS: usize = 5;
+        if rows < 2 * PARAMETERS {
+            return None;
+        }
+        // Sensitivity of the measured positions to the start state.
+        let mut sensitivity = Matrix4::<f64>::identity();
+        let mut g_rows: Vec<Vector4<f64>> = Vec::with_capacity(rows);
+        let mut next = 0;
+        for (i, phi) in phis.iter().enumerate() {
+            sensitivity = phi * sensitivity;
+            if measured_at.get(next) == Some(&(i + 1)) {
+                for r in 0..2 {
+                    g_rows.push(sensitivity.row(r).transpose());
+                }
+                next += 1;
+            }
+        }
+        // The response of the measured positions to a unit-gain turn `u_{k-n}`.
+        let response = |n: usize| -> Vec<f64> {
+            let mut z = Vector4::zeros();
+            let mut out = Vec::with_capacity(rows);
+            let mut next = 0;
+            for i in 0..w {
+                z = phis[i] * z + bs[i] * input(i, n);
+                if measured_at.get(next) == Some(&(i + 1)) {
+                    out.push(z[0]);
+                    out.push(z[1]);
+                    next += 1;
+                }
+            }
+            out
+        };
+        let sigma2 = self.noise_variance;
+        // Priors: the observer's covariance with floors on the heading and the wind scale
+        // (it was estimated with the delay in use); the gain around g.
+        let mut prior = start.covariance;
+        prior[(2, 2)] = prior[(2, 2)].max(self.tuning.sigma_heading.powi(2));
+        prior[(3, 3)] = prior[(3, 3)].max(self.tuning.sigma_wind_scale.powi(2));
+        for i in 0..2 {
+            prior[(i, i)] = prior[(i, i)].max(sigma2);
+        }
+        let state_precision = prior.try_inverse()?;
+        let sigma_gain = self.tuning.sigma_gain * self.model.g;
+        let mut gtg = Matrix4::<f64>::zeros();
+        let mut gty = Vector4::<f64>::zeros();
+        for (v, yr) in g_rows.iter().zip(&y) {
+            gtg += v * v.transpose();
+            gty += v * *yr;
+        }
+        let yty: f64 = y.iter().map(|v| v * v).sum();
+        let dof = (rows - PARAMETERS) as f64;
+        let fits = self
+            .candidates()
+            .map(|n| {
+                let b = response(n);
+                let mut gtb = Vector4::<f64>::zeros();
+                for (v, br) in g_rows.iter().zip(&b) {
+                    gtb += v * *br;
+                }
+                let btb: f64 = b.iter().map(|v| v * v).sum();
+                let bty: f64 = b.iter().zip(&y).map(|(a, c)| a * c).sum();
+                let mut normal = SMatrix::<f64, 5, 5>::zeros();
+                let mut rhs = SVector::<f64, 5>::zeros();
+                normal
+                    .fixed_view_mut::<4, 4>(0, 0)
+                    .copy_from(&(gtg / sigma2 + state_precision));
+                normal
+                    .fixed_view_mut::<4, 1>(0, 4)
+                    .copy_from(&(gtb / sigma2));
+                normal
+                    .fixed_view_mut::<1, 4>(4, 0)
+                    .copy_from(&(gtb.transpose() / sigma2));
+                normal[(4, 4)] = btb / sigma2 + 1.0 / (sigma_gain * sigma_gain);
+                rhs.fixed_view_mut::<4, 1>(0, 0).copy_from(&(gty / sigma2));
+                rhs[4] = bty / sigma2 + self.model.g / (sigma_gain * sigma_gain);
+                let Some(p) = normal.cholesky().map(|c| c.solve(&rhs)) else {
+                    return (f64::INFINITY, self.model.g, dof);
+                };
+                let ps = p.fixed_rows::<4>(0).into_owned();
+                let gain = p[4];
+                // |y - G δ - α b|² expanded with the sums above.
+                let sse = yty - 2.0 * (ps.dot(&gty) + gain * bty)
+                    + (ps.transpose() * gtg * ps)[0]
+                    + 2.0 * gain * ps.dot(&gtb)
+                    + gain * gain * btb;
+                (sse.max(0.0), gain, dof)
+            })
+            .collect();
+        Some(fits)
+    }
+}
+
+/// One RK4 step of Eq. 1 for `(θ, φ, ψ, c)` with the wind `c ŵ` and the turn `α u`.
+fn step(model: &KiteParams, x: &Vector4<f64>, turn: f64, h: f64) -> Vector4<f64> {
+    let p = KiteParams {
+        w: model.w * x[3],
+        ..*model
+    };
+    let s = model::rk4_step_with_turn(
+        &p,
+        &KiteState {
+            theta: x[0],
+            phi: x[1],
+            psi: x[2],
+        },
+        turn,
+        h,
+    );
+    Vector4::new(s.theta, s.phi, s.psi, x[3])
+}
+
+/// The sample map's Jacobians at the midpoint `x` of a step: `Φ = I + A h + (A h)² / 2`
+/// with `A = ∂f/∂(θ, φ, ψ, c)` of Eq. 1, and `B = (I + A h / 2) ∂f/∂turn h`.
+fn linearise(
+    model: &KiteParams,
+    x: &Vector4<f64>,
+    turn: f64,
+    h: f64,
+) -> (Matrix4<f64>, Vector4<f64>) {
+    let (st, ct) = x[0].sin_cos();
+    let (sp, cp) = x[2].sin_cos();
+    let c = x[3];
+    let (w, e, l) = (model.w, model.e, model.l);
+    let k = c * w / l;
+    let theta_dot = k * (e * ct * cp - st);
+    let phi_dot = -k * e * ct / st * sp;
+    let psi_dot = c * w * e * ct * turn + phi_dot * ct;
+    let dphi_dtheta = k * e * sp / (st * st);
+    let dphi_dpsi = -k * e * ct / st * cp;
+    let mut a = Matrix4::zeros();
+    a[(0, 0)] = k * (-e * st * cp - ct);
+    a[(0, 2)] = -k * e * ct * sp;
+    a[(0, 3)] = theta_dot / c;
+    a[(1, 0)] = dphi_dtheta;
+    a[(1, 2)] = dphi_dpsi;
+    a[(1, 3)] = phi_dot / c;
+    a[(2, 0)] = -c * w * e * st * turn + dphi_dtheta * ct - phi_dot * st;
+    a[(2, 2)] = dphi_dpsi * ct;
+    a[(2, 3)] = psi_dot / c;
+    let ah = a * h;
+    let phi = Matrix4::identity() + ah + 0.5 * ah * ah;
+    let b = Vector4::new(0.0, 0.0, c * w * e * ct * h, 0.0);
+    (phi, b + 0.5 * ah * b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::{Controller, ControllerConfig, Measurement};
+    use crate::path::{FigureEight, Path};
+    use crate::plant::{Advance, Plant};
+
+    fn params() -> KiteParams {
+        KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        }
+    }
+
+    /// The kite flown on the built-in eight by the controller told the true delay `tau`;
+    /// the search is fed the true states. Returns it after `seconds`.
+    fn fly(tau: f64, seconds: f64, start_guess: usize) -> DelaySearch {
+        let p = params();
+        let ts = 0.03;
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let config = ControllerConfig {
+            tau_hat: tau,
+            delay_search: false,
+            use_measured_heading: true,
+            ..ControllerConfig::default()
+        };
+        let mut controller = Controller::new(config, path.clone()).unwrap();
+        let mut plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
+        let mut search = DelaySearch::new(
+            p,
+            ts,
+            0,
+            20,
+            start_guess,
+            1e-3,
+            DelaySearchTuning::default(),
+        );
+        let mut history = InputHistory::new(100, 0.0);
+        for k in 0..(seconds / ts) as usize {
+            let s = plant.state;
+            search.record(WindowSample {
+                state: Vector4::new(s.theta, s.phi, s.psi, 1.0),
+                covariance: Matrix4::from_diagonal(&Vector4::new(1e-6, 1e-6, 1e-4, 1e-4)),
+                measured: Some((s.theta, s.phi)),
+                turn: p.g * history.ago((tau / ts).round() as usize),
+            });
+            search.evaluate(&history);
+            let o = plant.outputs();
+            let u = controller
+                .step(&Measurement {
+                    theta: o.theta,
+                    phi: o.phi,
+                    psi: o.psi,
+                    psi_dot: o.psi_dot,
+                })
+                .u;
+            assert_eq!(plant.advance(k as f64 * ts, ts, u), Advance::Flying);
+            history.push(u);
+        }
+        search
+    }
+
+    #[test]
+    fn with_exact_states_the_true_delay_is_found() {
+        for n in [0, 3, 6, 12, 14] {
+            let search = fly(n as f64 * 0.03, 3.0, 6);
+            println!(
+                "{n}: best {} scores {:?} sigma {}",
+                search.best(),
+                search.scores,
+                search.noise_variance.sqrt()
+            );
+            assert_eq!(search.in_use, n);
+        }
+    }
+}
