@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{7486255e-0e2f-c973-4a05-86257a1d04bc}"
+  guid="{f92f4d1d-6ecc-a81f-472b-70e12b41028c}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -119,7 +119,7 @@
     </ScalarVariable>
     <!-- index 17 -->
     <ScalarVariable name="f_c" valueReference="16" description="Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))" causality="parameter" variability="fixed" initial="exact">
-      <Real start="3" min="0.01" max="1000" unit="Hz"/>
+      <Real start="7" min="0.01" max="1000" unit="Hz"/>
     </ScalarVariable>
     <!-- index 18 -->
     <ScalarVariable name="mu" valueReference="17" description="Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample" causality="parameter" variability="fixed" initial="exact">

@@ -7,53 +7,11 @@ use harness::record::Table;
 use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
 use kite_core::path::{FigureEight, Path};
 use kite_core::sphere;
-use std::path::PathBuf;
+use kitefmu_tests::flight::{self, assert_flies, params};
 
 /// Runs the shipped closed loop with `params` for `stop` seconds.
 fn fly(params: &[String], stop: f64, algorithm: Algorithm) -> (RunReport, Table, Option<Metrics>) {
-    kitefmu_tests::fmu_dir();
-    let dir = kitefmu_tests::scratch();
-    let simulation = Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
-    let mut options = RunOptions::new(dir.path().join("closed.csv"));
-    options.stop = Some(stop);
-    options.algorithm = algorithm;
-    options.params = params
-        .iter()
-        .map(|p| ParamOverride::parse(p).unwrap())
-        .collect();
-    let report = simulation.run(&options).unwrap();
-    let table = Table::read(&report.output).unwrap();
-    let path = metrics::path_of(&simulation, &options.params)
-        .unwrap()
-        .unwrap();
-    let metrics = metrics::evaluate(&table, &path, &EvaluateOptions::default()).ok();
-    println!(
-        "{params:?}: {:?}\n{}",
-        report.outcome,
-        metrics
-            .as_ref()
-            .map_or("no metrics".into(), |m| m.to_string())
-    );
-    (report, table, metrics)
-}
-
-fn params(list: &[&str]) -> Vec<String> {
-    list.iter().map(|s| s.to_string()).collect()
-}
-
-/// Asserts a completed flight within the bounds after 10 s of settling.
-fn assert_flies(metrics: &Option<Metrics>, report: &RunReport, rms: f64, max: f64) -> Metrics {
-    assert_eq!(report.outcome, Outcome::Completed);
-    let m = metrics.clone().expect("metrics");
-    assert!(!m.crashed);
-    assert!(
-        m.rms_deg <= rms && m.max_deg <= max,
-        "RMS {} (<= {rms}) and max {} (<= {max}) deg",
-        m.rms_deg,
-        m.max_deg
-    );
-    assert!(m.laps >= 20, "{} laps in 60 s", m.laps);
-    m
+    flight::fly(&harness::default_system(), params, stop, algorithm)
 }
 
 #[test]
@@ -205,64 +163,24 @@ fn the_controllers_own_cross_track_estimate_agrees_with_the_harness() {
     assert!(median < 0.02, "median difference {median} deg");
 }
 
-/// Another figure-of-eight for a path file: sinusoidal geodesic curvature
-/// `κ(s) = (2π B / l) sin(2π s / l)` with `J0(B) = 0`, which closes it, laid on the sphere
-/// around (θ, φ) = (0.6, 0.15) and 2.6 rad long: rounder lobes than the built-in
-/// lemniscate, an off-centre position, another length.
-fn sinusoidal_eight(n: usize) -> Vec<(f64, f64)> {
-    const B: f64 = 2.404_825_557_695_773; // first zero of J0
-    let length = 2.6;
-    let fine = 20_000;
-    let (mut x, mut y) = (0.0, 0.0);
-    let mut plane = Vec::with_capacity(fine);
-    for i in 0..fine {
-        let s = length * i as f64 / fine as f64;
-        plane.push((x, y));
-        let alpha = -B * (std::f64::consts::TAU * (s + 0.5 * length / fine as f64) / length).cos();
-        x += alpha.cos() * length / fine as f64;
-        y += alpha.sin() * length / fine as f64;
-    }
-    let (cx, cy) = plane.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + p.0 / fine as f64, a.1 + p.1 / fine as f64)
-    });
-    let (theta_c, phi_c) = (0.6, 0.15);
-    let centre = sphere::position(theta_c, phi_c);
-    let (across, up) = (sphere::e_phi(phi_c), sphere::e_theta(theta_c, phi_c));
-    (0..n)
-        .map(|k| {
-            let (px, py) = plane[k * fine / n];
-            // The lobes lie along y in this construction; turn them to lie across the wind.
-            let v = across * (py - cy) + up * (px - cx);
-            sphere::angles(&sphere::exp_map(&centre, &v))
-        })
-        .collect()
-}
-
-fn path_file_case(extra: &[&str]) -> (RunReport, Option<Metrics>, PathBuf, tempfile::TempDir) {
-    let dir = kitefmu_tests::scratch();
-    let file = dir.path().join("eight.csv");
-    let mut text = String::from("theta,phi\n");
-    for (t, p) in sinusoidal_eight(72) {
-        text.push_str(&format!("{t},{p}\n"));
-    }
-    std::fs::write(&file, &text).unwrap();
-    let path = Path::from_csv(&text).unwrap();
-    assert!((path.length() - 2.6).abs() < 0.05, "l_d {}", path.length());
-    let start = path.engaged_state(0.0, 5.0);
-    let mut list = params(&[&format!("controller.path_file={}", file.display())]);
-    list.push(format!("plant.theta0={}", start.theta));
-    list.push(format!("plant.phi0={}", start.phi));
-    list.push(format!("plant.psi0={}", start.psi));
+fn path_file_case(extra: &[&str]) -> (RunReport, Option<Metrics>) {
+    let eight = flight::path_file(&flight::sinusoidal_eight(72), 0.0);
+    assert!(
+        (eight.path.length() - 2.6).abs() < 0.05,
+        "l_d {}",
+        eight.path.length()
+    );
+    let mut list = eight.params.clone();
     list.extend(extra.iter().map(|s| s.to_string()));
     let (report, _, metrics) = fly(&list, 60.0, Algorithm::GaussSeidel);
-    (report, metrics, file, dir)
+    (report, metrics)
 }
 
 #[test]
 fn a_figure_of_eight_from_a_path_file_is_flown_within_the_same_bounds() {
-    let (report, metrics, _, _dir) = path_file_case(&[]);
+    let (report, metrics) = path_file_case(&[]);
     assert_flies(&metrics, &report, 1.5, 4.0);
-    let (report, metrics, _, _dir) = path_file_case(&["controller.use_measured_heading=true"]);
+    let (report, metrics) = path_file_case(&["controller.use_measured_heading=true"]);
     assert_flies(&metrics, &report, 1.0, 3.0);
 }
 

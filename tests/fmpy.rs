@@ -8,8 +8,10 @@
 //! the same time in the same state.
 
 use harness::master::{InputOverride, ParamOverride};
+use harness::metrics::{self, EvaluateOptions};
 use harness::record::Table;
-use harness::{Outcome, RunOptions, RunReport, SystemDef};
+use harness::{Algorithm, Outcome, RunOptions, RunReport, SystemDef};
+use kitefmu_tests::flight::{gerono_eight, path_file};
 use kitefmu_tests::{fmu_dir, open_loop_system, plant_fmu, run, run_python, scratch};
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -415,6 +417,12 @@ fn reported(stdout: &str, key: &str) -> f64 {
 /// Runs the closed loop to [`CLOSED_LOOP_STOP`] through the harness and through
 /// closed_loop.py, with the system's bindings and `overrides` (`component.name=value`).
 fn run_closed_loop(overrides: &[&str]) -> LoopRuns {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    run_closed_loop_as(&overrides, CLOSED_LOOP_STOP, Algorithm::GaussSeidel)
+}
+
+/// [`run_closed_loop`] to `stop` with either master algorithm.
+fn run_closed_loop_as(overrides: &[String], stop: f64, algorithm: Algorithm) -> LoopRuns {
     let path = closed_loop_system();
     let system = SystemDef::load(&path).expect("closed-loop system");
     let names: Vec<&str> = system.components.iter().map(|c| c.name.as_str()).collect();
@@ -427,8 +435,9 @@ fn run_closed_loop(overrides: &[&str]) -> LoopRuns {
 
     let dir = scratch();
     let mut options = RunOptions::new(dir.path().join("harness.csv"));
-    options.stop = Some(CLOSED_LOOP_STOP);
+    options.stop = Some(stop);
     options.step = Some(STEP);
+    options.algorithm = algorithm;
     options.params = overrides
         .iter()
         .map(|p| ParamOverride::parse(p).expect("param override"))
@@ -444,10 +453,13 @@ fn run_closed_loop(overrides: &[&str]) -> LoopRuns {
     args.push(fmpy_csv.display().to_string());
     args.extend([
         "--stop".into(),
-        CLOSED_LOOP_STOP.to_string(),
+        stop.to_string(),
         "--step".into(),
         STEP.to_string(),
     ]);
+    if algorithm == Algorithm::Jacobi {
+        args.push("--jacobi".into());
+    }
     // The bindings, then the overrides: the order in which the harness applies them.
     for c in &system.components {
         for (name, value) in &c.parameters {
@@ -706,5 +718,33 @@ fn fmpy_closed_loop_without_delay_compensation_reproduces_the_harness_trajectory
     println!(
         "{label}: {:?}, both end at {end} s; largest difference {worst:e}",
         runs.report.outcome
+    );
+}
+
+/// An independent Jacobi master (closed_loop.py --jacobi: both FMUs stepped from the same
+/// communication point, as libcosim, OMSimulator and fmpy's SSP runner do) flies a plant
+/// whose delay is 0.27 s, on a path file, with the controller told 0.18 s: the controller
+/// finds 0.30 s (the master's sample counted) and tracks within 1 deg over 60 s, and the
+/// harness's Jacobi master records the same trajectory.
+#[test]
+fn an_fmpy_jacobi_master_flies_an_unknown_delay_on_a_path_file() {
+    let label = "Jacobi, plant tau 0.27 s";
+    let eight = path_file(&gerono_eight(90), 0.0);
+    let mut overrides = eight.params.clone();
+    overrides.push("plant.tau=0.27".into());
+    let runs = run_closed_loop_as(&overrides, 60.0, Algorithm::Jacobi);
+    let worst = assert_closed_loops_agree(&runs, label);
+    println!("{label}: largest difference {worst:e}");
+    assert_eq!(runs.report.outcome, Outcome::Completed, "{label}");
+    let m = metrics::evaluate(&runs.fmpy, &eight.path, &EvaluateOptions::default()).unwrap();
+    println!("{label}, fmpy's result:\n{m}");
+    assert!(
+        !m.crashed && m.rms_deg <= 1.0 && m.max_deg <= 3.0,
+        "{label}: {m}"
+    );
+    let delay = final_value(&runs.fmpy, "controller.delay", "fmpy");
+    assert!(
+        (delay - 0.30).abs() < 1e-9,
+        "{label}: delay in use {delay} s"
     );
 }

@@ -4,12 +4,11 @@
 //! controller's g 20 % high, heading estimated from position, `tau_hat` = 0.18 s) over 50
 //! seeds of 60 s.
 //!
-//! The paper's method as written (fixed wind estimate, prediction of `N_d` samples) does
-//! not reach a median RMS below 3° here. Two documented additions do: the heading observer
-//! estimates the wind scale (`observer_q_wind`, on by default: as good in the ideal case,
-//! better with turbulence), and the prediction looks `prediction_extra` = 3 samples beyond
-//! `N_d` with the last command held, a lead for the steering lag (off by default: it costs
-//! the ideal loop accuracy).
+//! The paper's method as written (fixed wind estimate, prediction of `tau_hat / Ts`
+//! samples) does not reach a median RMS below 3° here: the steering lag adds to the delay
+//! that matters. With the defaults (the observer estimates the wind scale, the delay search
+//! finds the effective delay, about 0.27 s) it flies as well as the controller told that
+//! delay.
 
 use harness::master::ParamOverride;
 use harness::sweep::{sweep, Axis, SweepOptions};
@@ -33,29 +32,27 @@ fn options(params: &[&str]) -> SweepOptions {
 fn over_50_seeds_the_realistic_kite_never_crashes_and_compensation_is_what_flies_it() {
     kitefmu_tests::fmu_dir();
     let system = harness::systems_dir().join("closed_loop_realistic.ssd");
-    let (_, stats) = sweep(&system, &options(&["controller.prediction_extra=3"])).unwrap();
-    let (on, off) = (&stats[0], &stats[1]);
-    println!(
-        "{}",
-        harness::sweep::stats_table(&options(&[]).axes, &stats)
-    );
-    assert_eq!(on.point, ["true"]);
-    assert_eq!(
-        (on.runs, on.crashed, on.failed),
-        (50, 0, 0),
-        "no crash with compensation"
-    );
-    assert!(on.median_rms < 3.0, "median RMS {} deg", on.median_rms);
-    // Without compensation the same seeds crash or track measurably worse.
-    assert!(
-        off.crashed > 10 || off.median_rms > 1.5 * on.median_rms,
-        "{off:?}"
-    );
-    // With the defaults alone (no look-ahead) it still never crashes.
-    let (_, defaults) = sweep(&system, &options(&[])).unwrap();
-    println!(
-        "{}",
-        harness::sweep::stats_table(&options(&[]).axes, &defaults)
-    );
-    assert_eq!(defaults[0].crashed, 0);
+    // As shipped (the observer told the sensors' 0.2 deg), and with the observer's
+    // default noise model (a user who does not know the sensors).
+    for params in [&[][..], &["controller.observer_sigma=0.001"][..]] {
+        let (_, stats) = sweep(&system, &options(params)).unwrap();
+        let (on, off) = (&stats[0], &stats[1]);
+        println!(
+            "{params:?}\n{}",
+            harness::sweep::stats_table(&options(&[]).axes, &stats)
+        );
+        assert_eq!(on.point, ["true"]);
+        assert_eq!(
+            (on.runs, on.crashed, on.failed),
+            (50, 0, 0),
+            "no crash with compensation"
+        );
+        assert!(on.median_rms <= 1.0, "median RMS {} deg", on.median_rms);
+        assert!(on.p95_rms <= 1.5, "95th percentile RMS {} deg", on.p95_rms);
+        // Without compensation the same seeds crash or track measurably worse.
+        assert!(
+            off.crashed > 10 || off.median_rms > 2.0 * on.median_rms,
+            "{off:?}"
+        );
+    }
 }

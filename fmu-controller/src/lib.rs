@@ -54,7 +54,7 @@ fmi2_cosim::variables! {
         .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path");
     pub U_MAX: RealVar = VarDecl::real(15, "u_max").parameter().start(0.3).min(0.0).max(1.0)
         .describe("Input saturation");
-    pub F_C: RealVar = VarDecl::real(16, "f_c").parameter().start(3.0).min(0.01).max(1000.0).unit("Hz")
+    pub F_C: RealVar = VarDecl::real(16, "f_c").parameter().start(7.0).min(0.01).max(1000.0).unit("Hz")
         .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))");
     pub MU: RealVar = VarDecl::real(17, "mu").parameter().start(0.05).min(0.0).max(1.9)
         .describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample");
@@ -622,15 +622,64 @@ mod tests {
         );
     }
 
+    /// The controller flying kite_core's plant of delay `tau` for `seconds`, through the
+    /// model's FMI binding; returns the step outcomes.
+    fn fly(values: &mut Values, tau: f64, seconds: f64) -> (KiteController, Vec<StepOutcome>) {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
+        let mut plant =
+            kite_core::plant::Plant::new(p, tau, 10, path.engaged_state(0.0, 5.0), 0.0, 0.0);
+        let mut model = KiteController::initialize(values, 0.0).unwrap();
+        let mut outcomes = Vec::new();
+        for k in 0..(seconds / 0.03).round() as usize {
+            values.set_real(THETA, plant.state.theta);
+            values.set_real(PHI, plant.state.phi);
+            outcomes.push(model.do_step(values, k as f64 * 0.03, 0.03).unwrap());
+            let advance = plant.advance(k as f64 * 0.03, 0.03, values.real(U));
+            assert_eq!(advance, kite_core::plant::Advance::Flying, "t = {k} Ts");
+        }
+        (model, outcomes)
+    }
+
+    #[test]
+    fn a_delay_at_the_end_of_the_searched_range_is_warned_about_once() {
+        // The plant's 0.09 s lies below delay_min = 0.15 s: the search settles on 0.15 s
+        // (a kite predicted too far flies on for a while).
+        let mut values = Values::from_start(VARIABLES);
+        values.set_real(DELAY_MIN, 0.15);
+        let (_, outcomes) = fly(&mut values, 0.09, 3.0);
+        let warnings: Vec<&String> = outcomes
+            .iter()
+            .filter_map(|o| match o {
+                StepOutcome::Warning(m) => Some(m),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].contains("delay_min = 0.15 s"),
+            "{}",
+            warnings[0]
+        );
+        assert_eq!(values.real(DELAY), 0.15);
+        // Within the range: no warning.
+        let mut values = Values::from_start(VARIABLES);
+        let (_, outcomes) = fly(&mut values, 0.27, 20.0);
+        assert!(outcomes.iter().all(|o| *o == StepOutcome::Complete));
+        assert!((values.real(DELAY) - 0.27).abs() < 1e-12);
+    }
+
     #[test]
     fn saved_state_reloads_equal() {
+        // Long enough for the delay search to have evaluated and switched.
         let mut values = Values::from_start(VARIABLES);
-        let mut model = KiteController::initialize(&mut values, 0.0).unwrap();
-        for k in 0..20 {
-            values.set_real(THETA, 0.5 + 0.001 * k as f64);
-            values.set_real(PHI, 0.01 * k as f64);
-            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
-        }
+        let (model, _) = fly(&mut values, 0.27, 3.0);
+        assert_eq!(model.controller.n_d, 9);
         let mut w = StateWriter::new();
         model.save_state(&mut w);
         let bytes = w.into_bytes();

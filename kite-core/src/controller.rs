@@ -98,7 +98,7 @@ impl Default for ControllerConfig {
                 ts: 0.03,
             },
             u_max: 0.3,
-            f_c: 3.0,
+            f_c: 7.0,
             mu: 0.05,
             l_lms: 20,
             lms_warm_start: true,
@@ -734,5 +734,79 @@ mod tests {
             .unwrap_err()
             .0
             .contains("exceeds kappa_max"));
+    }
+
+    /// The closed loop against kite_core's plant with a delay `tau`, the controller told
+    /// 0.18 s, the measured angles with Gaussian noise of `sigma` [rad]; returns when the
+    /// delay in use changed last [s] and the controller.
+    fn fly_noisy(tau: f64, sigma: f64, seconds: f64) -> (f64, Controller) {
+        use crate::plant::{Advance, Plant};
+        use crate::random::Stream;
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let c = config();
+        let mut controller = Controller::new(c.clone(), path.clone()).unwrap();
+        let mut plant = Plant::new(
+            c.model,
+            tau,
+            10,
+            path.engaged_state(0.0, c.model.e),
+            0.0,
+            0.0,
+        );
+        let mut noise = Stream::new(7, 1);
+        let mut changed = 0.0;
+        for k in 0..(seconds / c.ts) as usize {
+            let s = plant.state;
+            let n_d = controller.n_d;
+            let sample = controller.step(&Measurement {
+                theta: s.theta + sigma * noise.normal(),
+                phi: s.phi + sigma * noise.normal(),
+                psi: 0.0,
+                psi_dot: 0.0,
+            });
+            if sample.n_d != n_d {
+                changed = k as f64 * c.ts;
+            }
+            assert!(sample.u.is_finite());
+            assert_eq!(
+                plant.advance(k as f64 * c.ts, c.ts, sample.u),
+                Advance::Flying
+            );
+        }
+        (changed, controller)
+    }
+
+    #[test]
+    fn the_delay_search_finds_the_plants_delay_from_noisy_positions_within_seconds() {
+        // 0.2 deg of noise on theta and phi, the observer told 0.06 deg (its default).
+        for (tau, n) in [(0.09, 3), (0.27, 9), (0.36, 12)] {
+            let (changed, controller) = fly_noisy(tau, 0.2f64.to_radians(), 20.0);
+            let search = controller.search.as_ref().unwrap();
+            println!(
+                "tau {tau}: N_d {} from {changed} s, confidence {}",
+                controller.n_d,
+                search.confidence()
+            );
+            assert_eq!(controller.n_d, n, "tau = {tau}");
+            assert!(changed < 3.0, "tau = {tau}: the last change at {changed} s");
+            assert!(search.confidence() > 0.9);
+            // The residual's deviation is the sensor's, estimated.
+            let sigma = search.noise_variance.sqrt().to_degrees();
+            assert!((0.15..0.3).contains(&sigma), "residual {sigma} deg");
+        }
+    }
+
+    #[test]
+    fn without_the_search_n_d_is_tau_hat_over_ts() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let c = ControllerConfig {
+            delay_search: false,
+            ..config()
+        };
+        let controller = Controller::new(c, path.clone()).unwrap();
+        assert_eq!(controller.n_d, 6);
+        assert!(controller.search.is_none());
+        let controller = Controller::new(config(), path).unwrap();
+        assert_eq!(controller.n_d, 9, "the search starts at 1.5 tau_hat");
     }
 }

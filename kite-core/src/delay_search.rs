@@ -263,12 +263,18 @@ impl DelaySearch {
         }
         self.since = 0;
         let fits = self.fit_window(history)?;
-        let best = fits
+        // A window the fit cannot use (a prior that is not positive definite, say, from a
+        // restored state) is skipped whole rather than scored in part.
+        if fits
             .iter()
-            .enumerate()
-            .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0))
-            .map(|(i, f)| (i, *f))?;
-        let (_, (best_sse, _, dof)) = best;
+            .any(|(sse, gain, _)| !(sse.is_finite() && gain.is_finite()))
+        {
+            return None;
+        }
+        let (best_sse, dof) = fits
+            .iter()
+            .map(|(sse, _, dof)| (*sse, *dof))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
         // Residual variance of the best fit, averaged over evaluations.
         let variance = (best_sse / dof).max(MIN_SIGMA * MIN_SIGMA);
         let weight = if self.evaluations == 0 { 1.0 } else { 0.1 };
@@ -555,6 +561,105 @@ mod tests {
                 search.noise_variance.sqrt()
             );
             assert_eq!(search.in_use, n);
+        }
+    }
+
+    #[test]
+    fn a_window_without_excitation_changes_nothing() {
+        // The kite flies straight (u = 0 throughout): every candidate explains it alike.
+        let p = params();
+        let ts = 0.03;
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.0,
+            psi: 0.3,
+        };
+        let mut plant = Plant::new(p, 0.0, 10, start, 0.0, 0.0);
+        let mut search = DelaySearch::new(p, ts, 0, 20, 6, 1e-3, DelaySearchTuning::default());
+        let history = InputHistory::new(100, 0.0);
+        for k in 0..60 {
+            let s = plant.state;
+            search.record(WindowSample {
+                state: Vector4::new(s.theta, s.phi, s.psi, 1.0),
+                covariance: Matrix4::from_diagonal(&Vector4::new(1e-6, 1e-6, 1e-4, 1e-4)),
+                measured: Some((s.theta, s.phi)),
+                turn: 0.0,
+            });
+            assert_eq!(search.evaluate(&history), None);
+            assert_eq!(plant.advance(k as f64 * ts, ts, 0.0), Advance::Flying);
+        }
+        assert!(search.evaluations > 5);
+        assert!(
+            search.scores.iter().all(|s| *s == 0.0),
+            "{:?}",
+            search.scores
+        );
+        assert_eq!(search.in_use, 6);
+        assert!((search.confidence() - 1.0 / 21.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_range_of_more_samples_than_candidates_is_searched_with_a_stride() {
+        // 0 to 0.6 s at Ts = 5 ms is 121 delays: every third, 41 candidates.
+        let search = DelaySearch::new(
+            params(),
+            0.005,
+            0,
+            120,
+            37,
+            1e-3,
+            DelaySearchTuning::default(),
+        );
+        assert_eq!(search.stride, 3);
+        assert_eq!(search.candidates().count(), MAX_CANDIDATES);
+        assert_eq!(search.in_use, 36, "the candidate nearest 37");
+        assert!(search.is_candidate(120) && search.is_candidate(0) && !search.is_candidate(37));
+        assert_eq!(search.window, 90, "0.45 s");
+        // At Ts = 0.1 s the window keeps its least length in samples.
+        let coarse = DelaySearch::new(params(), 0.1, 0, 6, 2, 1e-3, DelaySearchTuning::default());
+        assert_eq!((coarse.stride, coarse.window), (1, 8));
+    }
+
+    #[test]
+    fn seeded_random_samples_never_give_a_non_finite_score_or_a_panic() {
+        use crate::random::Stream;
+        let mut rng = Stream::new(2026, 9);
+        let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+        for case in 0..200 {
+            let mut search =
+                DelaySearch::new(params(), 0.03, 0, 20, 6, 1e-3, DelaySearchTuning::default());
+            let mut history = InputHistory::new(search.history_needed(), 0.0);
+            for _ in 0..80 {
+                let scale = if case % 4 == 0 { 1e6 } else { 1.0 };
+                let mut covariance = Matrix4::from_fn(|_, _| uniform(-1.0, 1.0) * scale);
+                if case % 2 == 0 {
+                    covariance = covariance * covariance.transpose();
+                }
+                search.record(WindowSample {
+                    state: Vector4::new(
+                        uniform(0.01, 1.56),
+                        uniform(-1.5, 1.5),
+                        uniform(-20.0, 20.0),
+                        uniform(0.2, 5.0),
+                    ),
+                    covariance,
+                    measured: (uniform(0.0, 1.0) < 0.8)
+                        .then(|| (uniform(0.01, 1.56), uniform(-1.5, 1.5))),
+                    turn: uniform(-50.0, 50.0),
+                });
+                search.evaluate(&history);
+                history.push(uniform(-1.0, 1.0));
+                assert!(
+                    search.scores.iter().all(|s| s.is_finite() && *s >= 0.0),
+                    "case {case}: {:?}",
+                    search.scores
+                );
+                assert!(search.gains.iter().all(|g| g.is_finite()));
+                assert!(search.noise_variance.is_finite() && search.noise_variance > 0.0);
+                let c = search.confidence();
+                assert!((0.0..=1.0).contains(&c), "case {case}: confidence {c}");
+                assert!(search.is_candidate(search.in_use));
+            }
         }
     }
 }

@@ -4,6 +4,7 @@
 //! Every test here goes through real `.fmu` files, built once per test process by
 //! `harness::package` (the same code as `cargo run --release -p harness -- package`).
 
+pub mod flight;
 use harness::package::{package_workspace, PackageOptions};
 use harness::record::Table;
 use harness::{RunOptions, RunReport, Simulation, SystemDef};

@@ -2,7 +2,7 @@
 
 Usage: closed_loop.py CONTROLLER.fmu PLANT.fmu OUT.csv --stop T --step H [--start T0]
                       [--controller NAME=VALUE]... [--plant NAME=VALUE]...
-                      [--connect FROM.VAR=TO.VAR]...
+                      [--connect FROM.VAR=TO.VAR]... [--jacobi]
 
 A second, independent master for the system of harness/systems/closed_loop.ssd, written
 against fmpy's low-level FMI 2.0 wrapper (fmpy.fmi2.FMU2Slave) and following the
@@ -18,7 +18,9 @@ harness's Simulation::run call for call:
   * communication points start + k h, the last one exactly the stop time; each step,
     Gauss-Seidel in the order controller, plant: set the component's connected inputs
     from the latest outputs of their sources, fmi2DoStep(t, h), read its outputs; record
-    a row at the next communication point;
+    a row at the next communication point; with --jacobi, as libcosim, OMSimulator and
+    fmpy's SSP runner do, every component's inputs are set from the outputs at t before
+    any of them steps, then each steps and its outputs are read;
   * if a component returns fmi2Discard (the plant, when the kite crashes), read its
     outputs once more (ignoring a failure), record a row at its fmi2LastSuccessfulTime
     (or t, if it cannot say) and stop.
@@ -203,6 +205,7 @@ def main():
     parser.add_argument("--controller", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--plant", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--connect", action="append", default=[], metavar="FROM.VAR=TO.VAR")
+    parser.add_argument("--jacobi", action="store_true")
     args = parser.parse_args()
 
     grid = time_grid(args.start, args.stop, args.step)
@@ -269,8 +272,12 @@ def main():
         for t, t_next in zip(grid, grid[1:]):
             h = t_next - t
             discarded = None
+            if args.jacobi:
+                for slot in slots:
+                    slot.set_inputs()
             for slot in slots:
-                slot.set_inputs()
+                if not args.jacobi:
+                    slot.set_inputs()
                 try:
                     slot.fmu.doStep(t, h)
                 except FMICallException as e:

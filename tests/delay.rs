@@ -1,0 +1,128 @@
+//! The controller finds the delay that matters: with its defaults and `tau_hat` left at
+//! 0.18 s it flies plants whose delay is another, masters that add a sample (Jacobi), and
+//! the inertial kite, each about as well as when told the truth; without compensation
+//! every case crashes or tracks at least twice as badly. Through the real FMUs, judged by
+//! the harness's metrics from the true kite position after 10 s of a 60 s flight.
+
+use harness::metrics::Metrics;
+use harness::{Algorithm, Outcome, RunReport};
+use kitefmu_tests::flight::{self, assert_flies, gerono_eight, path_file, sinusoidal_eight};
+use std::path::PathBuf;
+
+const TS: f64 = 0.03;
+
+fn closed_loop() -> PathBuf {
+    harness::default_system()
+}
+
+/// The last value of a controller output.
+fn last(table: &harness::record::Table, name: &str) -> f64 {
+    *table
+        .column(&format!("controller.{name}"))
+        .unwrap()
+        .last()
+        .unwrap()
+}
+
+/// Flies `params` and asserts the bounds and the delay found; returns the metrics.
+fn flies_finding(
+    system: &std::path::Path,
+    params: &[String],
+    algorithm: Algorithm,
+    rms: f64,
+    max: f64,
+    delay: f64,
+) -> Metrics {
+    let (report, table, metrics) = flight::fly(system, params, 60.0, algorithm);
+    let m = assert_flies(&metrics, &report, rms, max);
+    let (found, confidence) = (last(&table, "delay"), last(&table, "delay_confidence"));
+    assert!(
+        (found - delay).abs() < 1e-9 && last(&table, "n_d") == (delay / TS).round(),
+        "{params:?}: the delay in use is {found} s, not {delay} s"
+    );
+    assert!(confidence > 0.9, "{params:?}: confidence {confidence}");
+    m
+}
+
+/// Without compensation the same flight crashes or tracks at least twice as badly.
+fn worse_without_compensation(
+    system: &std::path::Path,
+    params: &[String],
+    algorithm: Algorithm,
+    compensated: &Metrics,
+) {
+    let mut off = params.to_vec();
+    off.push("controller.delay_compensation=false".into());
+    let (report, _, metrics): (RunReport, _, Option<Metrics>) =
+        flight::fly(system, &off, 60.0, algorithm);
+    let crashed = matches!(report.outcome, Outcome::Discarded { .. });
+    let worse = metrics.is_some_and(|m| m.crashed || m.rms_deg >= 2.0 * compensated.rms_deg);
+    assert!(
+        crashed || worse,
+        "{off:?}: {:?} is not worse than {compensated:?}",
+        report.outcome
+    );
+}
+
+fn with(base: &[String], more: &[&str]) -> Vec<String> {
+    let mut list = base.to_vec();
+    list.extend(more.iter().map(|s| s.to_string()));
+    list
+}
+
+#[test]
+fn told_the_right_delay_it_tracks_the_built_in_path_and_path_files() {
+    let m = flies_finding(&closed_loop(), &[], Algorithm::GaussSeidel, 0.4, 1.0, 0.18);
+    worse_without_compensation(&closed_loop(), &[], Algorithm::GaussSeidel, &m);
+    for points in [sinusoidal_eight(72), gerono_eight(90)] {
+        let eight = path_file(&points, 0.0);
+        let list = with(&eight.params, &["plant.tau=0.18"]);
+        let m = flies_finding(
+            &closed_loop(),
+            &list,
+            Algorithm::GaussSeidel,
+            0.7,
+            2.0,
+            0.18,
+        );
+        worse_without_compensation(&closed_loop(), &list, Algorithm::GaussSeidel, &m);
+    }
+}
+
+#[test]
+fn a_plant_delay_other_than_tau_hat_is_found_and_flown() {
+    let gerono = path_file(&gerono_eight(90), 0.0);
+    for tau in [0.09, 0.27, 0.36] {
+        for base in [&[][..], &gerono.params[..]] {
+            let list = with(base, &[&format!("plant.tau={tau}")]);
+            let m = flies_finding(&closed_loop(), &list, Algorithm::GaussSeidel, 1.0, 3.0, tau);
+            worse_without_compensation(&closed_loop(), &list, Algorithm::GaussSeidel, &m);
+        }
+    }
+}
+
+/// A Jacobi master (libcosim, OMSimulator, fmpy's SSP runner) steps both FMUs from the
+/// same communication point, so the plant gets each command one sample late: the search
+/// counts that sample into the delay.
+#[test]
+fn a_jacobi_master_adds_a_sample_and_the_search_counts_it() {
+    let sine = path_file(&sinusoidal_eight(72), 0.0);
+    for tau in [0.18, 0.27] {
+        for base in [&[][..], &sine.params[..]] {
+            let list = with(base, &[&format!("plant.tau={tau}")]);
+            let m = flies_finding(&closed_loop(), &list, Algorithm::Jacobi, 1.0, 3.0, tau + TS);
+            worse_without_compensation(&closed_loop(), &list, Algorithm::Jacobi, &m);
+        }
+    }
+}
+
+/// The inertial point-mass kite, whose turn law is only approximately Eq. 1c, with a
+/// 0.27 s delay and the controller told 0.18 s.
+#[test]
+fn the_inertial_kite_with_an_unknown_delay_flies() {
+    let system = harness::systems_dir().join("closed_loop_dynamic.ssd");
+    let list = vec!["plant.tau=0.27".to_string()];
+    let (report, _, metrics) = flight::fly(&system, &list, 60.0, Algorithm::GaussSeidel);
+    let m = assert_flies(&metrics, &report, 1.5, 4.0);
+    worse_without_compensation(&system, &list, Algorithm::GaussSeidel, &m);
+}
