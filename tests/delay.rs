@@ -89,13 +89,25 @@ fn told_the_right_delay_it_tracks_the_built_in_path_and_path_files() {
     }
 }
 
+/// Told 0.18 s, the controller flies a plant of another delay as well as when told the
+/// truth (within 5 %, once it has found it).
 #[test]
-fn a_plant_delay_other_than_tau_hat_is_found_and_flown() {
+fn a_plant_delay_other_than_tau_hat_is_found_and_flown_as_if_told() {
     let gerono = path_file(&gerono_eight(90), 0.0);
     for tau in [0.09, 0.27, 0.36] {
         for base in [&[][..], &gerono.params[..]] {
             let list = with(base, &[&format!("plant.tau={tau}")]);
             let m = flies_finding(&closed_loop(), &list, Algorithm::GaussSeidel, 1.0, 3.0, tau);
+            let told = with(&list, &[&format!("controller.tau_hat={tau}")]);
+            let (report, _, reference) =
+                flight::fly(&closed_loop(), &told, 60.0, Algorithm::GaussSeidel);
+            let reference = assert_flies(&reference, &report, 1.0, 3.0);
+            assert!(
+                m.rms_deg <= 1.05 * reference.rms_deg,
+                "{list:?}: RMS {} deg, told the truth {} deg",
+                m.rms_deg,
+                reference.rms_deg
+            );
             worse_without_compensation(&closed_loop(), &list, Algorithm::GaussSeidel, &m);
         }
     }

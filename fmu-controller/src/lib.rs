@@ -399,6 +399,7 @@ impl Model for KiteController {
         w.put_u64(c.fixes);
         w.put_u64(c.samples_since_previous as u64);
         w.put_u64(c.n_d as u64);
+        w.put_u64(c.lms_paused_until);
         w.put_bool(self.delay_at_edge);
         w.put_bool(c.search.is_some());
         if let Some(s) = &c.search {
@@ -537,6 +538,7 @@ impl Model for KiteController {
         controller.samples_since_previous = usize::try_from(r.get_u64()?)
             .map_err(|_| invalid("samples since the previous measurement"))?;
         let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
+        controller.lms_paused_until = r.get_u64()?;
         let delay_at_edge = r.get_bool()?;
         let has_search = r.get_bool()?;
         if has_search != controller.search.is_some() {

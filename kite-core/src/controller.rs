@@ -213,6 +213,9 @@ pub struct Controller {
     pub fixes: u64,
     /// Samples between the previous measurement and this one.
     pub samples_since_previous: usize,
+    /// The LMS does not adapt before this sample: the observer's estimates, made with the
+    /// delay before a change, settle first.
+    pub lms_paused_until: u64,
 }
 
 impl Controller {
@@ -321,6 +324,7 @@ impl Controller {
             k: 0,
             fixes: 0,
             samples_since_previous: 1,
+            lms_paused_until: 0,
         })
     }
 
@@ -565,11 +569,17 @@ impl Controller {
 
     /// Moves `N_d` to `n` and restarts the LMS from the search's model there, the gain
     /// `gain` at the first tap (Eq. 5): the weights learnt with another delay describe the
-    /// response relative to it.
+    /// response relative to it, and are not worth keeping.
     pub fn set_delay(&mut self, n: usize, gain: f64) {
         self.lms.weights.fill(0.0);
         self.lms.weights[0] = gain;
         self.n_d = n;
+        // The observer's estimates of the last window were made with the old delay: the
+        // LMS waits a window before it learns from them again (targets from a heading
+        // estimate still settling put weights into directions the periodic path never
+        // excites again, where they stay).
+        let window = self.search.as_ref().map_or(0, |s| s.window) as u64;
+        self.lms_paused_until = self.k + window;
     }
 
     /// Stage 3: the LMS update of Eq. 7-8 with the target of the interval just finished;
@@ -589,7 +599,12 @@ impl Controller {
         };
         let regressor = self.history.regressor(lag, self.lms.len());
         let p = self.flight_model();
-        self.lms.update(&regressor, target) * airspeed(&p, current.theta)
+        let error = if self.k < self.lms_paused_until {
+            target - self.lms.predict(&regressor)
+        } else {
+            self.lms.update(&regressor, target)
+        };
+        error * airspeed(&p, current.theta)
     }
 
     /// Stage 4: the state `N_d` samples ahead (Sec. III-A-2), or the current one without
