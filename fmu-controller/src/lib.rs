@@ -148,9 +148,18 @@ Kites with Input Delay Compensation</em>, Section III, sampled at <code>Ts</code
 <li><b>Heading</b>: an extended Kalman filter on (theta, phi, psi) with Eq. 1 driven by the
 controller's own delayed commands estimates psi from the measured theta and phi without
 differentiation lag (or, with <code>use_measured_heading</code>, the psi and psi_dot inputs).</li>
+<li><b>Delay search</b> (<code>delay_search</code>, on by default): every 0.09 s each
+candidate delay from <code>delay_min</code> to <code>delay_max</code> is scored by how well
+it explains the measured positions of the last 0.45 s (start state and turn gain fitted);
+<code>N_d</code> moves to a candidate that wins by a clear likelihood ratio. It starts at
+1.5 <code>tau_hat</code> (predicting too far is the safer error), counts steering lags and
+a master's extra sample as delay, and reports <code>delay</code>,
+<code>delay_confidence</code> and <code>delay_best</code>; a warning is logged when the
+delay settles on an end of the range. Without it, <code>N_d = tau_hat / Ts</code>.</li>
 <li><b>Adaptive turn-rate law</b> (Eq. 5-8): a normalised-LMS FIR filter of length
-<code>l_lms</code> over the inputs delayed by <code>N_d = tau_hat / Ts</code> models
-<code>(psi_dot - phi_dot cos theta) / w_bar</code>, w_bar = w_hat E cos theta (Eq. 2).</li>
+<code>l_lms</code> over the inputs delayed by <code>N_d</code> models
+<code>(psi_dot - phi_dot cos theta) / w_bar</code>, w_bar = w_hat E cos theta (Eq. 2); it
+restarts at the search's gain when <code>N_d</code> changes.</li>
 <li><b>Prediction</b>: Eq. 1a-1b with the adaptive turn law, integrated over the
 <code>N_d</code> commands that have not acted yet, gives the state <code>N_d</code> samples ahead.</li>
 <li><b>Guidance</b> (Eq. 9-13): the virtual target point where a circle of geodesic radius
