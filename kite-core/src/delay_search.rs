@@ -317,7 +317,10 @@ impl DelaySearch {
         let h = self.ts;
         let start = self.samples.front()?;
         // The input commanded at window sample i (0 = the window's start) delayed by n.
-        let input = |i: usize, n: usize| history.ago(w - 1 - i + n);
+        // The inputs the window's candidates read, newest first: window sample i delayed by
+        // n acts with u_{k-1-(w-1-i+n)}.
+        let commands: Vec<f64> = (0..w + self.n_max).map(|j| history.ago(j)).collect();
+        let input = |i: usize, n: usize| commands[w - 1 - i + n];
         let mut phis: Vec<Matrix4<f64>> = Vec::with_capacity(w);
         let mut bs: Vec<Vector4<f64>> = Vec::with_capacity(w);
         let mut y: Vec<f64> = Vec::with_capacity(2 * w);
@@ -358,20 +361,24 @@ impl DelaySearch {
                 next += 1;
             }
         }
-        // The response of the measured positions to a unit-gain turn `u_{k-n}`.
-        let response = |n: usize| -> Vec<f64> {
+        // The response `b` of the measured positions to a unit-gain turn `u_{k-n}`, as the
+        // sums the normal equations need: `Gᵀb`, `bᵀb`, `bᵀy`.
+        let response = |n: usize| -> (Vector4<f64>, f64, f64) {
+            let (mut gtb, mut btb, mut bty) = (Vector4::zeros(), 0.0, 0.0);
             let mut z = Vector4::zeros();
-            let mut out = Vec::with_capacity(rows);
-            let mut next = 0;
+            let mut row = 0;
             for i in 0..w {
                 z = phis[i] * z + bs[i] * input(i, n);
-                if measured_at.get(next) == Some(&(i + 1)) {
-                    out.push(z[0]);
-                    out.push(z[1]);
-                    next += 1;
+                if measured_at.get(row / 2) == Some(&(i + 1)) {
+                    for r in 0..2 {
+                        gtb += g_rows[row] * z[r];
+                        btb += z[r] * z[r];
+                        bty += z[r] * y[row];
+                        row += 1;
+                    }
                 }
             }
-            out
+            (gtb, btb, bty)
         };
         let sigma2 = self.noise_variance;
         // Priors: the observer's covariance with floors on the heading and the wind scale
@@ -395,13 +402,7 @@ impl DelaySearch {
         let fits = self
             .candidates()
             .map(|n| {
-                let b = response(n);
-                let mut gtb = Vector4::<f64>::zeros();
-                for (v, br) in g_rows.iter().zip(&b) {
-                    gtb += v * *br;
-                }
-                let btb: f64 = b.iter().map(|v| v * v).sum();
-                let bty: f64 = b.iter().zip(&y).map(|(a, c)| a * c).sum();
+                let (gtb, btb, bty) = response(n);
                 let mut normal = SMatrix::<f64, 5, 5>::zeros();
                 let mut rhs = SVector::<f64, 5>::zeros();
                 normal
