@@ -223,24 +223,10 @@ fn a_step_of_two_samples_holds_one_command_and_still_flies() {
 /// figure-of-eight with the same controller and its default parameters.
 #[test]
 fn the_inertial_kite_flies_the_default_figure_of_eight_with_the_same_controller() {
-    kitefmu_tests::fmu_dir();
-    let dir = kitefmu_tests::scratch();
     let system = harness::systems_dir().join("closed_loop_dynamic.ssd");
-    let simulation = Simulation::load(SystemDef::load(&system).unwrap()).unwrap();
     for (heading, rms, max) in [("false", 1.5, 5.0), ("true", 1.0, 3.0)] {
-        let mut options = RunOptions::new(dir.path().join(format!("dynamic-{heading}.csv")));
-        options.params =
-            vec![
-                ParamOverride::parse(&format!("controller.use_measured_heading={heading}"))
-                    .unwrap(),
-            ];
-        let report = simulation.run(&options).unwrap();
-        let table = Table::read(&report.output).unwrap();
-        let path = metrics::path_of(&simulation, &options.params)
-            .unwrap()
-            .unwrap();
-        let m = metrics::evaluate(&table, &path, &EvaluateOptions::default()).unwrap();
-        println!("inertial kite, measured heading {heading}: {m}");
-        assert_flies(&Some(m), &report, rms, max);
+        let list = vec![format!("controller.use_measured_heading={heading}")];
+        let (report, _, metrics) = flight::fly(&system, &list, 60.0, Algorithm::GaussSeidel);
+        assert_flies(&metrics, &report, rms, max);
     }
 }
