@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's delay tables (like the paper's Fig. 6 comparison): the default closed loop
-# at each plant delay, compensation on and off, with the controller told the true delay,
-# with tau_hat left at 0.18 s, and with tau_hat left at 0.18 s under a Jacobi master.
+# at each plant delay, compensation on and off, with the controller told the true delay
+# (and no delay search), with tau_hat left at 0.18 s, and with tau_hat left at 0.18 s
+# under a Jacobi master.
 # Each cell: RMS / max cross-track [deg] after 10 s of 60 s, or the crash time; with
 # tau_hat 0.18 s also the delay the controller uses at the end.
 cd "$(dirname "$0")/.." && cargo run --release -q -p harness -- package >/dev/null 2>&1
@@ -22,11 +23,11 @@ cell() {
   fi
 }
 
-echo "| plant tau [s] | told tau_hat = tau | same, no compensation | tau_hat 0.18 s | delay found [s] | same, no compensation | Jacobi, tau_hat 0.18 s | delay found [s] | same, no compensation |"
+echo "| plant tau [s] | told tau_hat = tau, no search | same, no compensation | tau_hat 0.18 s | delay found [s] | same, no compensation | Jacobi, tau_hat 0.18 s | delay found [s] | same, no compensation |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 for tau in 0 0.09 0.18 0.27 0.36; do
-  told=$(cell --param plant.tau=$tau --param controller.tau_hat=$tau)
-  told_off=$(cell --param plant.tau=$tau --param controller.tau_hat=$tau --param controller.delay_compensation=false)
+  told=$(cell --param plant.tau=$tau --param controller.tau_hat=$tau --param controller.delay_search=false)
+  told_off=$(cell --param plant.tau=$tau --param controller.tau_hat=$tau --param controller.delay_search=false --param controller.delay_compensation=false)
   fixed=$(cell --param plant.tau=$tau)
   fixed_off=$(cell --param plant.tau=$tau --param controller.delay_compensation=false)
   jacobi=$(cell --jacobi --param plant.tau=$tau)

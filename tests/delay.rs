@@ -6,7 +6,11 @@
 
 use harness::metrics::Metrics;
 use harness::{Algorithm, Outcome, RunReport};
-use kitefmu_tests::flight::{self, assert_flies, gerono_eight, path_file, sinusoidal_eight};
+use kitefmu_tests::flight::{self, assert_flies_laps, gerono_eight, path_file, sinusoidal_eight};
+
+/// The least laps in 60 s on the tests' paths (the Gerono eight, 3.2 rad long, is flown 19
+/// times; the others 27-31).
+const LAPS: u32 = 15;
 use std::path::PathBuf;
 
 const TS: f64 = 0.03;
@@ -34,7 +38,7 @@ fn flies_finding(
     delay: f64,
 ) -> Metrics {
     let (report, table, metrics) = flight::fly(system, params, 60.0, algorithm);
-    let m = assert_flies(&metrics, &report, rms, max);
+    let m = assert_flies_laps(&metrics, &report, rms, max, LAPS);
     let (found, confidence) = (last(&table, "delay"), last(&table, "delay_confidence"));
     assert!(
         (found - delay).abs() < 1e-9 && last(&table, "n_d") == (delay / TS).round(),
@@ -89,8 +93,8 @@ fn told_the_right_delay_it_tracks_the_built_in_path_and_path_files() {
     }
 }
 
-/// Told 0.18 s, the controller flies a plant of another delay as well as when told the
-/// truth (within 5 %, once it has found it).
+/// Told 0.18 s, the controller flies a plant of another delay as well as the controller
+/// told the truth without the search (within 5 %, once it has found it).
 #[test]
 fn a_plant_delay_other_than_tau_hat_is_found_and_flown_as_if_told() {
     let gerono = path_file(&gerono_eight(90), 0.0);
@@ -98,10 +102,16 @@ fn a_plant_delay_other_than_tau_hat_is_found_and_flown_as_if_told() {
         for base in [&[][..], &gerono.params[..]] {
             let list = with(base, &[&format!("plant.tau={tau}")]);
             let m = flies_finding(&closed_loop(), &list, Algorithm::GaussSeidel, 1.0, 3.0, tau);
-            let told = with(&list, &[&format!("controller.tau_hat={tau}")]);
+            let told = with(
+                &list,
+                &[
+                    &format!("controller.tau_hat={tau}"),
+                    "controller.delay_search=false",
+                ],
+            );
             let (report, _, reference) =
                 flight::fly(&closed_loop(), &told, 60.0, Algorithm::GaussSeidel);
-            let reference = assert_flies(&reference, &report, 1.0, 3.0);
+            let reference = assert_flies_laps(&reference, &report, 1.0, 3.0, LAPS);
             assert!(
                 m.rms_deg <= 1.05 * reference.rms_deg,
                 "{list:?}: RMS {} deg, told the truth {} deg",
@@ -135,6 +145,6 @@ fn the_inertial_kite_with_an_unknown_delay_flies() {
     let system = harness::systems_dir().join("closed_loop_dynamic.ssd");
     let list = vec!["plant.tau=0.27".to_string()];
     let (report, _, metrics) = flight::fly(&system, &list, 60.0, Algorithm::GaussSeidel);
-    let m = assert_flies(&metrics, &report, 1.5, 4.0);
+    let m = assert_flies_laps(&metrics, &report, 1.5, 4.0, LAPS);
     worse_without_compensation(&system, &list, Algorithm::GaussSeidel, &m);
 }

@@ -180,6 +180,8 @@ pub struct KiteController {
     /// The delay in use was at an end of the searched range after the last step (the
     /// warning is logged once each time it gets there).
     delay_at_edge: bool,
+    /// A step too long for the delay search to score was warned about.
+    long_step_warned: bool,
 }
 
 fn config(values: &Values) -> ControllerConfig {
@@ -297,6 +299,7 @@ impl Model for KiteController {
         Ok(KiteController {
             controller,
             delay_at_edge: false,
+            long_step_warned: false,
         })
     }
 
@@ -321,6 +324,23 @@ impl Model for KiteController {
         };
         let sample = self.controller.step_held(&measurement, samples as usize);
         write_outputs(values, &sample);
+        let starved = self
+            .controller
+            .search
+            .as_ref()
+            .is_some_and(|s| !s.can_score_steps_of(samples as usize));
+        if starved && !self.long_step_warned {
+            self.long_step_warned = true;
+            return Ok(StepOutcome::Warning(format!(
+                "communication steps of {step} s leave the delay search too few measurements \
+                 in its 0.45 s window to score the delays: it keeps {:.3} s (steps of at \
+                 most {:.3} s let it work)",
+                sample.delay,
+                self.controller.search.as_ref().map_or(0.0, |s| {
+                    (s.window / kite_core::delay_search::PARAMETERS) as f64 * ts
+                })
+            )));
+        }
         let reached_edge = sample.delay_at_edge && !self.delay_at_edge;
         self.delay_at_edge = sample.delay_at_edge;
         if reached_edge {
@@ -410,6 +430,7 @@ impl Model for KiteController {
         w.put_u64(c.n_d as u64);
         w.put_u64(c.lms_paused_until);
         w.put_bool(self.delay_at_edge);
+        w.put_bool(self.long_step_warned);
         w.put_bool(c.search.is_some());
         if let Some(s) = &c.search {
             w.put_f64_slice(&s.scores);
@@ -503,12 +524,13 @@ impl Model for KiteController {
             s: has_vtp.then_some(s),
         };
         let weights = r.get_f64_vec()?;
-        if weights.len() != l_lms {
+        if weights.len() != l_lms || weights.iter().any(|w| !w.is_finite()) {
             return Err(invalid("LMS weights"));
         }
         controller.lms = TurnRateLms::new(weights, mu);
         let history = r.get_f64_vec()?;
-        if history.len() != controller.history.as_vec().len() {
+        if history.len() != controller.history.capacity() || history.iter().any(|u| !u.is_finite())
+        {
             return Err(invalid("input history"));
         }
         controller.history = InputHistory::from_vec(history);
@@ -536,10 +558,10 @@ impl Model for KiteController {
         };
         let has_previous = r.get_bool()?;
         let previous = Measurement {
-            theta: r.get_f64()?,
-            phi: r.get_f64()?,
-            psi: r.get_f64()?,
-            psi_dot: r.get_f64()?,
+            theta: r.get_finite()?,
+            phi: r.get_finite()?,
+            psi: r.get_finite()?,
+            psi_dot: r.get_finite()?,
         };
         controller.previous = has_previous.then_some(previous);
         controller.k = r.get_u64()?;
@@ -549,38 +571,22 @@ impl Model for KiteController {
         let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
         controller.lms_paused_until = r.get_u64()?;
         let delay_at_edge = r.get_bool()?;
+        let long_step_warned = r.get_bool()?;
         let has_search = r.get_bool()?;
         if has_search != controller.search.is_some() {
             return Err(invalid("delay search"));
         }
         if let Some(search) = controller.search.as_mut() {
-            let scores = r.get_f64_vec()?;
-            if scores.len() != search.scores.len() || scores.iter().any(|s| !s.is_finite()) {
-                return Err(invalid("delay search scores"));
-            }
-            search.scores = scores;
-            let gains = r.get_f64_vec()?;
-            if gains.len() != search.gains.len() || gains.iter().any(|g| !g.is_finite()) {
-                return Err(invalid("delay search gains"));
-            }
-            search.gains = gains;
+            search.scores = r.get_f64_vec()?;
+            search.gains = r.get_f64_vec()?;
             search.noise_variance = r.get_finite()?;
-            let probe = search.clone();
-            let candidate = |n: u64| {
-                usize::try_from(n)
-                    .ok()
-                    .filter(|n| probe.is_candidate(*n))
-                    .ok_or_else(|| invalid("delay search candidate"))
-            };
-            search.in_use = candidate(r.get_u64()?)?;
-            search.since = usize::try_from(r.get_u64()?)
-                .ok()
-                .filter(|s| *s <= search.window)
-                .ok_or_else(|| invalid("delay search counter"))?;
+            search.in_use = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
+            // Any count: it is only compared with the samples between evaluations.
+            search.since = usize::try_from(r.get_u64()?).unwrap_or(usize::MAX);
             search.evaluations = r.get_u64()?;
             search.switches = r.get_u64()?;
             let count = r.get_u64()?;
-            if count > (search.window + 1) as u64 || search.noise_variance <= 0.0 {
+            if count > (search.window + 1) as u64 {
                 return Err(invalid("delay search window"));
             }
             search.samples.clear();
@@ -599,6 +605,7 @@ impl Model for KiteController {
                 .ok_or_else(|| invalid("delay search sample"))?;
                 search.samples.push_back(sample);
             }
+            search.check().map_err(invalid)?;
             if search.in_use != n_d {
                 return Err(invalid("N_d is not the delay search's delay in use"));
             }
@@ -609,6 +616,7 @@ impl Model for KiteController {
         Ok(KiteController {
             controller,
             delay_at_edge,
+            long_step_warned,
         })
     }
 }
@@ -633,70 +641,162 @@ mod tests {
         );
     }
 
-    /// The controller flying kite_core's plant of delay `tau` for `seconds`, through the
-    /// model's FMI binding; returns the step outcomes.
-    fn fly(values: &mut Values, tau: f64, seconds: f64) -> (KiteController, Vec<StepOutcome>) {
-        let path = Path::figure_eight(&FigureEight::default()).unwrap();
-        let p = KiteParams {
-            l: 25.0,
-            e: 5.0,
-            g: 1.2,
-            w: 7.0,
-        };
-        let mut plant =
-            kite_core::plant::Plant::new(p, tau, 10, path.engaged_state(0.0, 5.0), 0.0, 0.0);
-        let mut model = KiteController::initialize(values, 0.0).unwrap();
-        let mut outcomes = Vec::new();
-        for k in 0..(seconds / 0.03).round() as usize {
-            values.set_real(THETA, plant.state.theta);
-            values.set_real(PHI, plant.state.phi);
-            outcomes.push(model.do_step(values, k as f64 * 0.03, 0.03).unwrap());
-            let advance = plant.advance(k as f64 * 0.03, 0.03, values.real(U));
-            assert_eq!(advance, kite_core::plant::Advance::Flying, "t = {k} Ts");
+    /// The controller flying kite_core's plant through the model's FMI binding.
+    #[derive(Clone)]
+    struct Flight {
+        model: KiteController,
+        values: Values,
+        plant: kite_core::plant::Plant,
+        time: f64,
+    }
+
+    impl Flight {
+        /// A flight from the built-in eight's engaged start with a plant of delay `tau`
+        /// and the controller's start values changed by `set`.
+        fn new(tau: f64, set: impl FnOnce(&mut Values)) -> Self {
+            let path = Path::figure_eight(&FigureEight::default()).unwrap();
+            let p = ControllerConfig::default().model;
+            let start = path.engaged_state(0.0, p.e);
+            let mut values = Values::from_start(VARIABLES);
+            set(&mut values);
+            let model = KiteController::initialize(&mut values, 0.0).unwrap();
+            let plant = kite_core::plant::Plant::new(p, tau, 10, start, 0.0, 0.0);
+            Flight {
+                model,
+                values,
+                plant,
+                time: 0.0,
+            }
         }
-        (model, outcomes)
+
+        /// Flies `seconds` in steps of `samples` samples; returns the step outcomes.
+        fn fly(&mut self, samples: usize, seconds: f64) -> Vec<StepOutcome> {
+            let h = samples as f64 * 0.03;
+            let mut outcomes = Vec::new();
+            for _ in 0..(seconds / h).round() as usize {
+                let s = self.plant.state;
+                self.values.set_real(THETA, s.theta);
+                self.values.set_real(PHI, s.phi);
+                let outcome = self.model.do_step(&mut self.values, self.time, h).unwrap();
+                outcomes.push(outcome);
+                let advance = self.plant.advance(self.time, h, self.values.real(U));
+                assert_eq!(
+                    advance,
+                    kite_core::plant::Advance::Flying,
+                    "t = {}",
+                    self.time
+                );
+                self.time += h;
+            }
+            outcomes
+        }
+    }
+
+    fn warnings(outcomes: &[StepOutcome]) -> Vec<&String> {
+        outcomes
+            .iter()
+            .filter_map(|o| match o {
+                StepOutcome::Warning(m) => Some(m),
+                _ => None,
+            })
+            .collect()
     }
 
     #[test]
     fn a_delay_at_the_end_of_the_searched_range_is_warned_about_once() {
         // The plant's 0.09 s lies below delay_min = 0.15 s: the search settles on 0.15 s
         // (a kite predicted too far flies on for a while).
-        let mut values = Values::from_start(VARIABLES);
-        values.set_real(DELAY_MIN, 0.15);
-        let (_, outcomes) = fly(&mut values, 0.09, 3.0);
-        let warnings: Vec<&String> = outcomes
-            .iter()
-            .filter_map(|o| match o {
-                StepOutcome::Warning(m) => Some(m),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(
-            warnings[0].contains("delay_min = 0.15 s"),
-            "{}",
-            warnings[0]
-        );
-        assert_eq!(values.real(DELAY), 0.15);
+        let mut flight = Flight::new(0.09, |v| v.set_real(DELAY_MIN, 0.15));
+        let outcomes = flight.fly(1, 3.0);
+        let warned = warnings(&outcomes);
+        assert_eq!(warned.len(), 1, "{warned:?}");
+        assert!(warned[0].contains("delay_min = 0.15 s"), "{}", warned[0]);
+        assert_eq!(flight.values.real(DELAY), 0.15);
+        // It starts at the end and stays there: tau_hat = 0.2 s starts the search at
+        // 0.3 s = delay_max, the plant's 0.36 s lies beyond.
+        let mut flight = Flight::new(0.36, |v| {
+            v.set_real(TAU_HAT, 0.2);
+            v.set_real(DELAY_MAX, 0.3);
+        });
+        let warned = warnings(&flight.fly(1, 3.0)).len();
+        assert_eq!(warned, 1);
+        assert!((flight.values.real(DELAY) - 0.3).abs() < 1e-12);
         // Within the range: no warning.
-        let mut values = Values::from_start(VARIABLES);
-        let (_, outcomes) = fly(&mut values, 0.27, 20.0);
+        let mut flight = Flight::new(0.27, |_| {});
+        let outcomes = flight.fly(1, 20.0);
         assert!(outcomes.iter().all(|o| *o == StepOutcome::Complete));
-        assert!((values.real(DELAY) - 0.27).abs() < 1e-12);
+        assert!((flight.values.real(DELAY) - 0.27).abs() < 1e-12);
     }
 
     #[test]
-    fn saved_state_reloads_equal() {
-        // Long enough for the delay search to have evaluated and switched.
-        let mut values = Values::from_start(VARIABLES);
-        let (model, _) = fly(&mut values, 0.27, 3.0);
-        assert_eq!(model.controller.n_d, 9);
+    fn steps_too_long_for_the_search_to_score_are_warned_about_once() {
+        // 0.15 s steps leave 3 measurements in a 0.45 s window, fewer than the 5 it fits.
+        let mut flight = Flight::new(0.18, |_| {});
+        let outcomes = flight.fly(5, 0.3);
+        let warned = warnings(&outcomes);
+        assert_eq!(warned.len(), 1, "{warned:?}");
+        assert!(
+            warned[0].contains("steps of at most 0.090 s"),
+            "{}",
+            warned[0]
+        );
+        // 0.09 s steps are scored.
+        let mut flight = Flight::new(0.18, |_| {});
+        assert!(warnings(&flight.fly(3, 3.0)).is_empty());
+        assert!(flight.model.controller.search.as_ref().unwrap().evaluations > 10);
+    }
+
+    #[test]
+    fn a_restored_state_continues_bit_for_bit() {
+        // Steps of 1, 2 and 3 samples, long enough for the search to switch (0.27 s to the
+        // plant's 0.36 s), then one of 17, which records more samples than the window
+        // holds between two evaluations.
+        let mut flight = Flight::new(0.36, |_| {});
+        for samples in [1, 2, 3] {
+            flight.fly(samples, 1.5);
+        }
+        flight.fly(17, 0.51);
+        let search = flight.model.controller.search.as_ref().unwrap();
+        assert!(search.switches > 0 && search.since > search.window);
         let mut w = StateWriter::new();
-        model.save_state(&mut w);
+        flight.model.save_state(&mut w);
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
-        assert_eq!(KiteController::load_state(&mut r).unwrap(), model);
+        let mut restored = flight.clone();
+        restored.model = KiteController::load_state(&mut r).unwrap();
         r.finish().unwrap();
+        assert_eq!(restored.model, flight.model);
+        flight.fly(1, 3.0);
+        restored.fly(1, 3.0);
+        assert_eq!(restored.model, flight.model);
+        assert_eq!(restored.values, flight.values);
+        assert_eq!(flight.model.controller.n_d, 12);
+    }
+
+    /// A well-formed state whose delay search breaks an invariant (as a crafted or
+    /// corrupted one with its checksum recomputed may) is refused on load.
+    #[test]
+    fn a_state_with_an_absurd_delay_search_is_refused() {
+        let mut flight = Flight::new(0.36, |_| {});
+        flight.fly(1, 1.5);
+        type Edit = fn(&mut kite_core::delay_search::DelaySearch);
+        let edits: [(&str, Edit); 5] = [
+            ("gains", |s| s.gains[0] = 1e300),
+            ("gains", |s| s.gains[3] = -1.0),
+            ("residual variance", |s| s.noise_variance = 1e300),
+            ("scores", |s| s.scores[2] = -5.0),
+            ("candidate", |s| s.in_use = 25),
+        ];
+        for (what, edit) in edits {
+            let mut model = flight.model.clone();
+            edit(model.controller.search.as_mut().unwrap());
+            model.controller.n_d = model.controller.search.as_ref().unwrap().in_use;
+            let mut w = StateWriter::new();
+            model.save_state(&mut w);
+            let bytes = w.into_bytes();
+            let err = KiteController::load_state(&mut StateReader::new(&bytes)).unwrap_err();
+            assert!(err.to_string().contains(what), "{what}: {err}");
+        }
     }
 
     #[test]

@@ -260,7 +260,8 @@ impl Controller {
         }
         let Some(filter) = LowPass::new(config.f_c, config.ts, 0.0) else {
             return bad(format!(
-                "f_c = {} Hz must be above 0 and below the Nyquist frequency 1/(2 Ts) = {} Hz",
+                "f_c = {} Hz must be above 0 and below the Nyquist frequency 1/(2 Ts) = {} Hz \
+                 (the default 7 Hz suits Ts up to 0.07 s: with a longer Ts lower f_c)",
                 config.f_c,
                 0.5 / config.ts
             ));
@@ -470,11 +471,11 @@ impl Controller {
             // Until the observer has a heading, u stays 0 and there is no VTP.
             None => (gamma_hat, None, 0.0, false),
         };
-        let u = self.hold(u_raw, samples);
+        let u = self.hold(u_raw, samples, &current);
         self.previous = Some(*m);
         self.samples_since_previous = samples;
-        self.k += samples as u64;
-        self.fixes += 1;
+        self.k = self.k.saturating_add(samples as u64);
+        self.fixes = self.fixes.saturating_add(1);
 
         let (s_near, cross_track) = self.cross_track(&current, s_vtp);
         // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
@@ -579,7 +580,7 @@ impl Controller {
         // estimate still settling put weights into directions the periodic path never
         // excites again, where they stay).
         let window = self.search.as_ref().map_or(0, |s| s.window) as u64;
-        self.lms_paused_until = self.k + window;
+        self.lms_paused_until = self.k.saturating_add(window);
     }
 
     /// Stage 3: the LMS update of Eq. 7-8 with the target of the interval just finished;
@@ -597,6 +598,10 @@ impl Controller {
         } else {
             self.n_d
         };
+        // After a step longer than the history the inputs that acted are gone.
+        if lag + self.lms.len() > self.history.capacity() {
+            return 0.0;
+        }
         let regressor = self.history.regressor(lag, self.lms.len());
         let p = self.flight_model();
         let error = if self.k < self.lms_paused_until {
@@ -659,16 +664,18 @@ impl Controller {
     }
 
     /// Stage 7: filters `u_raw` over the `samples` of the step, records the held command
-    /// and runs the observer (and the delay search's record) to the last sample before the
-    /// next measurement. Returns the command.
-    fn hold(&mut self, u_raw: f64, samples: usize) -> f64 {
+    /// and runs the model to the last sample before the next measurement: the observer,
+    /// or with the measured heading a dead reckoning from `current`, so that the delay
+    /// search has a state at every sample. Returns the command.
+    fn hold(&mut self, u_raw: f64, samples: usize, current: &KiteState) -> f64 {
         let mut u = 0.0;
         for _ in 0..samples {
             u = self.filter.step(u_raw);
         }
+        let mut reckoned = *current;
         for j in 0..samples {
             self.history.push(u);
-            if j + 1 == samples || self.config.use_measured_heading {
+            if j + 1 == samples {
                 continue;
             }
             // Interval [t_{k+j}, t_{k+j+1}) acts with u_{k+j-N_d}: lag N_d once u_{k+j} is
@@ -676,12 +683,19 @@ impl Controller {
             let turn = self
                 .lms
                 .predict(&self.history.regressor(self.n_d, self.lms.len()));
-            let Some(observer) = self.observer.as_mut() else {
-                continue;
-            };
             // The observer scales the wind itself: it takes the unscaled model.
-            observer.predict(&self.config.model, turn, self.config.ts);
-            let state = observer.state;
+            let model = self.config.model;
+            let state = match (self.observer.as_mut(), self.config.use_measured_heading) {
+                (Some(observer), false) => {
+                    observer.predict(&model, turn, self.config.ts);
+                    observer.state
+                }
+                (_, true) => {
+                    reckoned = predict::advance(&model, &reckoned, turn, self.config.ts);
+                    reckoned
+                }
+                (None, false) => continue,
+            };
             if self.search_ready() {
                 let sample = self.window_sample(None, &state, turn);
                 if let Some(search) = self.search.as_mut() {
@@ -823,5 +837,55 @@ mod tests {
         assert!(controller.search.is_none());
         let controller = Controller::new(config(), path).unwrap();
         assert_eq!(controller.n_d, 9, "the search starts at 1.5 tau_hat");
+    }
+
+    /// With the measured heading (wrapped to (-π, π], as the plant FMU gives it) and
+    /// communication steps of several samples, on the built-in eight flown the other way
+    /// (its turns cross ψ = ±π), the search finds the plant's 0.27 s.
+    #[test]
+    fn with_the_measured_heading_and_long_steps_the_delay_is_found() {
+        use crate::plant::{Advance, Plant};
+        let forward = Path::figure_eight(&FigureEight::default()).unwrap();
+        let n = 200;
+        let points: Vec<(f64, f64)> = (0..n)
+            .rev()
+            .map(|i| sphere::angles(&forward.point(forward.length() * i as f64 / n as f64)))
+            .collect();
+        let path = Path::through(&points).unwrap();
+        let c = ControllerConfig {
+            use_measured_heading: true,
+            ..config()
+        };
+        for samples in [1, 2, 3] {
+            let mut controller = Controller::new(c.clone(), path.clone()).unwrap();
+            let start = path.engaged_state(0.0, c.model.e);
+            let mut plant = Plant::new(c.model, 0.27, 10, start, 0.0, 0.0);
+            let h = samples as f64 * c.ts;
+            let mut wraps = 0;
+            let mut last_psi = 0.0;
+            for k in 0..(20.0 / h) as usize {
+                let o = plant.outputs();
+                let psi = wrap_angle(o.psi);
+                wraps += usize::from((psi - last_psi).abs() > std::f64::consts::PI);
+                last_psi = psi;
+                let measurement = Measurement {
+                    theta: o.theta,
+                    phi: o.phi,
+                    psi,
+                    psi_dot: o.psi_dot,
+                };
+                let sample = controller.step_held(&measurement, samples);
+                let flying = plant.advance(k as f64 * h, h, sample.u);
+                let t = k as f64 * h;
+                assert_eq!(flying, Advance::Flying, "{samples}-sample steps, t = {t} s");
+            }
+            assert!(wraps > 10, "the heading wrapped {wraps} times");
+            assert_eq!(controller.n_d, 9, "{samples}-sample steps");
+            // Exact measurements: the residual is the linearisation's alone (a heading
+            // wrap mistaken for a turn of 2π would make it radians).
+            let sigma = controller.search.as_ref().unwrap().noise_variance.sqrt();
+            println!("{samples}-sample steps: residual {sigma:e} rad");
+            assert!(sigma < 1e-3, "{samples}-sample steps: residual {sigma} rad");
+        }
     }
 }

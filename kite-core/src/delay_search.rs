@@ -9,15 +9,18 @@
 //! one.
 //!
 //! **One evaluation** (every `every` samples, on the last `W` samples):
-//! 1. A nominal trajectory of Eq. 1 from the observer's estimate at the window's start, with
-//!    the turn law `ψ̄̇ = c ŵ̄ α u_{k-N}` of the best candidate `(N, α)` so far, and its
-//!    linearisation (the sample maps' Jacobians `Φ_i`, `B_i`).
-//! 2. For every candidate delay `n`, the positions it predicts are the nominal plus the
-//!    linear response to `α u_{k-n} - α_nom u_{k-N}`. Its free parameters, the start state
-//!    `(θ, φ, ψ, c)` and the turn gain `α`, are fitted to the measured positions by least
-//!    squares with weak priors (the observer's covariance, inflated, and `g`). The fitted
-//!    start state makes the score independent of the observer's own errors, which were
-//!    made with the delay in use and would otherwise confirm it.
+//! 1. Eq. 1 is linearised about the observer's estimates `x̂_i = (θ, φ, ψ, c)` of the
+//!    window, sample by sample (the sample maps' Jacobians `Φ_i`, `B_i`), with the turns
+//!    `τ_i` its model flew and the corrections the measurements made to it. The estimates
+//!    follow the measurements whatever the delay in use, so the candidate that is right
+//!    stays close to them, where the linearisation holds.
+//! 2. For every candidate delay `n`, the positions it predicts are the estimates plus the
+//!    linear response to its own turns `α u_{k-n}` in place of the model's. Its free
+//!    parameters, the start state `(θ, φ, ψ, c)` and the turn gain `α`, are fitted to the
+//!    measured positions by least squares with weak priors (the observer's covariance,
+//!    inflated, and `g`). The fitted start state makes the score independent of the
+//!    observer's own errors, which were made with the delay in use and would otherwise
+//!    confirm it.
 //! 3. The residual sum of squares, divided by the residual variance of the best candidate
 //!    (estimated, so that a wrong `observer_sigma` does not matter), is the candidate's
 //!    negative log-likelihood for the window; the scores add up with a forgetting time.
@@ -36,6 +39,32 @@ use crate::model::{self, KiteParams, KiteState};
 use nalgebra::{Matrix4, SMatrix, SVector, Vector4};
 use std::collections::VecDeque;
 
+/// One candidate's fit to a window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Fit {
+    /// Residual sum of squares [rad²].
+    sse: f64,
+    /// The fitted turn gain `α`.
+    gain: f64,
+    /// Degrees of freedom of the residual.
+    dof: f64,
+}
+
+impl Fit {
+    /// A fit that failed (its normal equations not positive definite).
+    fn unusable(g: f64, dof: f64) -> Self {
+        Fit {
+            sse: f64::INFINITY,
+            gain: g,
+            dof,
+        }
+    }
+
+    fn usable(&self) -> bool {
+        self.sse.is_finite() && self.gain.is_finite()
+    }
+}
+
 /// The search's tuning, in seconds where it is a time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DelaySearchTuning {
@@ -45,6 +74,8 @@ pub struct DelaySearchTuning {
     pub every: f64,
     /// Time constant of the scores' forgetting [s].
     pub memory: f64,
+    /// Time constant of the average of each candidate's fitted turn gain [s].
+    pub gain_memory: f64,
     /// Log-likelihood by which a candidate must beat the delay in use to replace it.
     pub switch_threshold: f64,
     /// Prior standard deviation of the turn gain `α`, relative to `g`.
@@ -61,6 +92,7 @@ impl Default for DelaySearchTuning {
             window: 0.45,
             every: 0.09,
             memory: 3.0,
+            gain_memory: 10.0,
             switch_threshold: 4.0,
             sigma_gain: 0.5,
             sigma_heading: 0.1,
@@ -128,8 +160,8 @@ pub struct DelaySearch {
     pub samples: VecDeque<WindowSample>,
     /// Accumulated negative log-likelihood of each candidate.
     pub scores: Vec<f64>,
-    /// Each candidate's turn gain `α` fitted over the recent windows (averaged with the
-    /// scores' forgetting).
+    /// Each candidate's turn gain `α`: its fits averaged over
+    /// [`DelaySearchTuning::gain_memory`], from `g`.
     pub gains: Vec<f64>,
     /// Residual variance per coordinate of the best candidate [rad²].
     pub noise_variance: f64,
@@ -147,8 +179,23 @@ pub struct DelaySearch {
 /// noise-free data.
 const MIN_SIGMA: f64 = 1e-5;
 
-/// The most candidates scored: a wider range (in samples) is searched with a stride.
+/// The most candidates scored: a wider range (in samples) is searched with a stride (up to
+/// the last multiple of it within the range).
 pub const MAX_CANDIDATES: usize = 41;
+
+/// The residual variance is taken as at most this [rad²]: a fit worse than 1 rad is no
+/// fit, and keeps the scores' scale finite.
+pub const MAX_VARIANCE: f64 = 1.0;
+
+/// A fitted turn gain `α` is kept within `[g / GAIN_RANGE, g · GAIN_RANGE]`: a kite
+/// steers the way `g` says, at some rate near it.
+pub const GAIN_RANGE: f64 = 10.0;
+
+/// The confidence from which a delay in use at an end of the range counts as found there.
+const EDGE_CONFIDENCE: f64 = 0.9;
+
+/// The parameters each candidate fits: the start state `(θ, φ, ψ, c)` and the gain.
+pub const PARAMETERS: usize = 5;
 
 /// The fewest samples in a window, whatever the sample period.
 const MIN_WINDOW: usize = 8;
@@ -193,6 +240,41 @@ impl DelaySearch {
         }
     }
 
+    /// Checks the invariants a restored state must keep: the scores finite, >= 0 and
+    /// normalised to a least of 0, the gains within [`GAIN_RANGE`] of `g`, the residual
+    /// variance within its bounds, the delay in use a candidate, at most a window of
+    /// samples.
+    pub fn check(&self) -> Result<(), &'static str> {
+        let count = (self.n_max - self.n_min) / self.stride + 1;
+        let g = self.model.g;
+        if self.scores.len() != count
+            || self.scores.iter().any(|s| !(s.is_finite() && *s >= 0.0))
+            || !self.scores.contains(&0.0)
+        {
+            return Err("delay search scores");
+        }
+        let gain_ok = |a: &f64| (g / GAIN_RANGE..=g * GAIN_RANGE).contains(a);
+        if self.gains.len() != count || !self.gains.iter().all(gain_ok) {
+            return Err("delay search gains");
+        }
+        if !(MIN_SIGMA * MIN_SIGMA..=MAX_VARIANCE).contains(&self.noise_variance) {
+            return Err("delay search residual variance");
+        }
+        if !self.is_candidate(self.in_use) {
+            return Err("delay search candidate");
+        }
+        if self.samples.len() > self.window + 1 {
+            return Err("delay search window");
+        }
+        Ok(())
+    }
+
+    /// Whether a measurement every `samples` samples leaves a window enough of them to
+    /// score the candidates (one per fitted parameter, each with two coordinates).
+    pub fn can_score_steps_of(&self, samples: usize) -> bool {
+        self.window / samples.max(1) >= PARAMETERS
+    }
+
     /// Whether `n` is one of the candidates.
     pub fn is_candidate(&self, n: usize) -> bool {
         (self.n_min..=self.n_max).contains(&n) && self.n_min + self.stride * self.index(n) == n
@@ -218,7 +300,7 @@ impl DelaySearch {
             self.samples.pop_front();
         }
         self.samples.push_back(sample);
-        self.since += 1;
+        self.since = self.since.saturating_add(1);
     }
 
     /// The posterior probability of the delay in use (flat prior over the candidates).
@@ -231,23 +313,27 @@ impl DelaySearch {
         (best - self.scores[self.index(self.in_use)]).exp() / total
     }
 
-    /// The candidate with the best accumulated score.
+    /// The candidate with the best accumulated score (the delay in use on a tie, as
+    /// before any evidence).
     pub fn best(&self) -> usize {
-        self.n_min
-            + self.stride
-                * self
-                    .scores
-                    .iter()
-                    .enumerate()
-                    .min_by(|a, b| a.1.total_cmp(b.1))
-                    .map_or(0, |(i, _)| i)
+        let in_use = self.scores[self.index(self.in_use)];
+        match self
+            .scores
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+        {
+            Some((i, score)) if *score < in_use => self.n_min + self.stride * i,
+            _ => self.in_use,
+        }
     }
 
-    /// Whether the delay in use, chosen on evidence, is the least (other than 0) or the
-    /// greatest candidate: the true delay may lie outside the range searched.
+    /// Whether the delay in use, confirmed by the evidence (confidence above 0.9), is the
+    /// least (other than 0) or the greatest candidate: the true delay may lie outside the
+    /// range searched.
     pub fn in_use_at_edge(&self) -> bool {
-        self.switches > 0
-            && ((self.in_use == self.n_min && self.n_min > 0) || self.in_use == self.n_max)
+        let edge = (self.in_use == self.n_min && self.n_min > 0) || self.in_use == self.n_max;
+        edge && self.evaluations > 0 && self.confidence() > EDGE_CONFIDENCE
     }
 
     /// The turn gain `α` fitted for the delay in use.
@@ -261,49 +347,50 @@ impl DelaySearch {
         if self.since < self.every || self.samples.len() <= self.window {
             return None;
         }
-        self.since = 0;
+        // Evaluations come every `every` samples, or later when a master's steps are longer.
+        let since = std::mem::replace(&mut self.since, 0);
         let fits = self.fit_window(history)?;
         // A window the fit cannot use (a prior that is not positive definite, say, from a
         // restored state) is skipped whole rather than scored in part.
-        if fits
-            .iter()
-            .any(|(sse, gain, _)| !(sse.is_finite() && gain.is_finite()))
-        {
+        if fits.iter().any(|f| !f.usable()) {
             return None;
         }
         let (best_sse, dof) = fits
             .iter()
-            .map(|(sse, _, dof)| (*sse, *dof))
+            .map(|f| (f.sse, f.dof))
             .min_by(|a, b| a.0.total_cmp(&b.0))?;
         // Residual variance of the best fit, averaged over evaluations.
-        let variance = (best_sse / dof).max(MIN_SIGMA * MIN_SIGMA);
+        let variance = (best_sse / dof).clamp(MIN_SIGMA * MIN_SIGMA, MAX_VARIANCE);
         let weight = if self.evaluations == 0 { 1.0 } else { 0.1 };
         self.noise_variance += weight * (variance - self.noise_variance);
-        // Overlapping windows see each sample window/every times.
-        let overlap = self.window as f64 / self.every as f64;
-        let forget = (-(self.every as f64) * self.ts / self.tuning.memory).exp();
-        for ((score, gain), (sse, fitted, _)) in
-            self.scores.iter_mut().zip(&mut self.gains).zip(&fits)
-        {
-            *score = forget * *score + 0.5 * sse / self.noise_variance / overlap;
-            *gain = forget * *gain + (1.0 - forget) * fitted;
+        // Overlapping windows see each sample window/since times.
+        let overlap = (self.window as f64 / since as f64).max(1.0);
+        let forget = (-(since as f64) * self.ts / self.tuning.memory).exp();
+        let gain_forget = (-(since as f64) * self.ts / self.tuning.gain_memory).exp();
+        for (i, fit) in fits.iter().enumerate() {
+            let evidence = 0.5 * fit.sse / self.noise_variance / overlap;
+            self.scores[i] = forget * self.scores[i] + evidence;
+            // The gain, a property of the kite, is averaged over a longer memory, from g:
+            // the first windows' fits are biased, linearised about an observer that still
+            // flies the starting delay.
+            self.gains[i] += (1.0 - gain_forget) * (fit.gain - self.gains[i]);
         }
         let low = self.scores.iter().copied().fold(f64::INFINITY, f64::min);
         for score in &mut self.scores {
             *score -= low;
         }
-        self.evaluations += 1;
+        self.evaluations = self.evaluations.saturating_add(1);
         let best = self.best();
         let margin = self.scores[self.index(self.in_use)] - self.scores[self.index(best)];
         (best != self.in_use && margin > self.tuning.switch_threshold).then(|| {
             self.in_use = best;
-            self.switches += 1;
+            self.switches = self.switches.saturating_add(1);
             best
         })
     }
 
-    /// Every candidate's `(residual sum of squares, fitted gain, degrees of freedom)` on
-    /// the window, or `None` when the window holds too few measurements.
+    /// Every candidate's fit to the window, or `None` when the window holds too few
+    /// measurements.
     ///
     /// Each candidate's trajectory is linearised about the observer's estimates
     /// `x̂_i` (near the truth whatever the delay in use, since they follow the
@@ -312,7 +399,7 @@ impl DelaySearch {
     /// gain `α` and start `x̂_0 + δ` is at `x̂_i + S_i δ + α b_i(n) - q_i`, where
     /// `S_{i+1} = Φ_i S_i`, `b_{i+1} = Φ_i b_i + B_i u_{i-n}` and
     /// `q_{i+1} = Φ_i q_i + B_i τ_i + c_{i+1}`.
-    fn fit_window(&self, history: &InputHistory) -> Option<Vec<(f64, f64, f64)>> {
+    fn fit_window(&self, history: &InputHistory) -> Option<Vec<Fit>> {
         let w = self.window;
         let h = self.ts;
         let start = self.samples.front()?;
@@ -331,7 +418,12 @@ impl DelaySearch {
             let turn = to.turn;
             let prior = step(&self.model, &from.state, turn, h);
             let (phi, b) = linearise(&self.model, &(0.5 * (from.state + prior)), turn, h);
-            q = phi * q + b * turn + (to.state - prior);
+            // The correction the measurement made (angles wrapped: a measured heading
+            // jumps by 2π where it is wrapped).
+            let mut correction = to.state - prior;
+            correction[1] = model::wrap_angle(correction[1]);
+            correction[2] = model::wrap_angle(correction[2]);
+            q = phi * q + b * turn + correction;
             phis.push(phi);
             bs.push(b);
             if !q.iter().all(|v| v.is_finite()) {
@@ -344,7 +436,6 @@ impl DelaySearch {
             }
         }
         let rows = y.len();
-        const PARAMETERS: usize = 5;
         if rows < 2 * PARAMETERS {
             return None;
         }
@@ -417,17 +508,23 @@ impl DelaySearch {
                 normal[(4, 4)] = btb / sigma2 + 1.0 / (sigma_gain * sigma_gain);
                 rhs.fixed_view_mut::<4, 1>(0, 0).copy_from(&(gty / sigma2));
                 rhs[4] = bty / sigma2 + self.model.g / (sigma_gain * sigma_gain);
-                let Some(p) = normal.cholesky().map(|c| c.solve(&rhs)) else {
-                    return (f64::INFINITY, self.model.g, dof);
+                let Some(cholesky) = normal.cholesky() else {
+                    return Fit::unusable(self.model.g, dof);
                 };
+                let p = cholesky.solve(&rhs);
                 let ps = p.fixed_rows::<4>(0).into_owned();
-                let gain = p[4];
+                let gain = p[4].clamp(self.model.g / GAIN_RANGE, self.model.g * GAIN_RANGE);
                 // |y - G δ - α b|² expanded with the sums above.
                 let sse = yty - 2.0 * (ps.dot(&gty) + gain * bty)
                     + (ps.transpose() * gtg * ps)[0]
                     + 2.0 * gain * ps.dot(&gtb)
                     + gain * gain * btb;
-                (sse.max(0.0), gain, dof)
+                Fit {
+                    // Rounding can make a perfect fit slightly negative; NaN stays NaN.
+                    sse: if sse < 0.0 { 0.0 } else { sse },
+                    gain,
+                    dof,
+                }
             })
             .collect();
         Some(fits)
@@ -529,8 +626,9 @@ mod tests {
         let mut history = InputHistory::new(100, 0.0);
         for k in 0..(seconds / ts) as usize {
             let s = plant.state;
+            // The heading wrapped, as a sensor gives it.
             search.record(WindowSample {
-                state: Vector4::new(s.theta, s.phi, s.psi, 1.0),
+                state: Vector4::new(s.theta, s.phi, model::wrap_angle(s.psi), 1.0),
                 covariance: Matrix4::from_diagonal(&Vector4::new(1e-6, 1e-6, 1e-4, 1e-4)),
                 measured: Some((s.theta, s.phi)),
                 turn: p.g * history.ago((tau / ts).round() as usize),
@@ -554,7 +652,7 @@ mod tests {
     #[test]
     fn with_exact_states_the_true_delay_is_found() {
         for n in [0, 3, 6, 12, 14] {
-            let search = fly(n as f64 * 0.03, 3.0, 6);
+            let search = fly(n as f64 * 0.03, 3.0, 9);
             println!(
                 "{n}: best {} scores {:?} sigma {}",
                 search.best(),
@@ -567,7 +665,7 @@ mod tests {
 
     #[test]
     fn a_window_without_excitation_changes_nothing() {
-        // The kite flies straight (u = 0 throughout): every candidate explains it alike.
+        // A constant input (a steady turn): every candidate explains it alike.
         let p = params();
         let ts = 0.03;
         let start = KiteState {
@@ -575,21 +673,23 @@ mod tests {
             phi: 0.0,
             psi: 0.3,
         };
-        let mut plant = Plant::new(p, 0.0, 10, start, 0.0, 0.0);
+        let u = 0.04;
+        let mut plant = Plant::new(p, 0.0, 10, start, 0.0, u);
         let mut search = DelaySearch::new(p, ts, 0, 20, 6, 1e-3, DelaySearchTuning::default());
-        let history = InputHistory::new(100, 0.0);
+        let history = InputHistory::new(100, u);
         for k in 0..60 {
             let s = plant.state;
             search.record(WindowSample {
                 state: Vector4::new(s.theta, s.phi, s.psi, 1.0),
                 covariance: Matrix4::from_diagonal(&Vector4::new(1e-6, 1e-6, 1e-4, 1e-4)),
                 measured: Some((s.theta, s.phi)),
-                turn: 0.0,
+                turn: p.g * u,
             });
             assert_eq!(search.evaluate(&history), None);
-            assert_eq!(plant.advance(k as f64 * ts, ts, 0.0), Advance::Flying);
+            assert_eq!(plant.advance(k as f64 * ts, ts, u), Advance::Flying);
         }
         assert!(search.evaluations > 5);
+        // Identical responses give identical scores.
         assert!(
             search.scores.iter().all(|s| *s == 0.0),
             "{:?}",
@@ -597,6 +697,7 @@ mod tests {
         );
         assert_eq!(search.in_use, 6);
         assert!((search.confidence() - 1.0 / 21.0).abs() < 1e-12);
+        assert!(!search.in_use_at_edge());
     }
 
     #[test]

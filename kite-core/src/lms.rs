@@ -85,6 +85,11 @@ impl InputHistory {
         self.inputs.truncate(self.capacity);
     }
 
+    /// How many inputs it keeps.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
     /// `u_{k-1-j}`: `j = 0` is the last command.
     pub fn ago(&self, j: usize) -> f64 {
         self.inputs

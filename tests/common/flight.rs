@@ -47,8 +47,20 @@ pub fn params(list: &[&str]) -> Vec<String> {
     list.iter().map(|s| s.to_string()).collect()
 }
 
-/// Asserts a completed flight within the bounds after 10 s of settling.
+/// Asserts a completed flight within the bounds after 10 s of settling, and at least 20
+/// laps in 60 s (the built-in eight is flown 31 times).
 pub fn assert_flies(metrics: &Option<Metrics>, report: &RunReport, rms: f64, max: f64) -> Metrics {
+    assert_flies_laps(metrics, report, rms, max, 20)
+}
+
+/// [`assert_flies`] with another least number of laps, for longer paths.
+pub fn assert_flies_laps(
+    metrics: &Option<Metrics>,
+    report: &RunReport,
+    rms: f64,
+    max: f64,
+    laps: u32,
+) -> Metrics {
     assert_eq!(report.outcome, Outcome::Completed);
     let m = metrics.clone().expect("metrics");
     assert!(!m.crashed);
@@ -58,9 +70,7 @@ pub fn assert_flies(metrics: &Option<Metrics>, report: &RunReport, rms: f64, max
         m.rms_deg,
         m.max_deg
     );
-    // A kite on any of the tests' paths (2.2-3.2 rad long, flown at about 1.2 rad/s)
-    // completes 19-31 laps in 60 s; fewer than 15 means it is not flying the path.
-    assert!(m.laps >= 15, "{} laps in 60 s", m.laps);
+    assert!(m.laps >= laps, "{} laps in 60 s (>= {laps})", m.laps);
     m
 }
 
