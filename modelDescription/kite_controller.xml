@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{f92f4d1d-6ecc-a81f-472b-70e12b41028c}"
+  guid="{76122cd7-af89-76a2-8359-d7906aad4d0c}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -262,7 +262,7 @@
       <Real unit="m/s"/>
     </ScalarVariable>
     <!-- index 53 -->
-    <ScalarVariable name="delay_search" valueReference="52" description="Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s) and predict that far; false: N_d = tau_hat / Ts" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="delay_search" valueReference="52" description="Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 54 -->

@@ -127,7 +127,7 @@ fmi2_cosim::variables! {
     pub W_EST: RealVar = VarDecl::real(51, "w_est").output().unit("m/s")
         .describe("The wind the prediction flies: c w_hat");
     pub DELAY_SEARCH: BooleanVar = VarDecl::boolean(52, "delay_search").parameter().start_boolean(true)
-        .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s) and predict that far; false: N_d = tau_hat / Ts");
+        .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts");
     pub DELAY_MIN: RealVar = VarDecl::real(53, "delay_min").parameter().start(0.0).min(0.0).max(5.0).unit("s")
         .describe("Least delay the search considers");
     pub DELAY_MAX: RealVar = VarDecl::real(54, "delay_max").parameter().start(0.6).min(0.0).max(5.0).unit("s")
@@ -177,9 +177,9 @@ local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</
 #[derive(Clone, Debug, PartialEq)]
 pub struct KiteController {
     controller: Controller,
-    /// The delay in use was at an end of the searched range after the last step (the
-    /// warning is logged once each time it gets there).
-    delay_at_edge: bool,
+    /// The delay in use, at an end of the searched range, was warned about (once each
+    /// time it gets there).
+    edge_warned: bool,
     /// A step too long for the delay search to score was warned about.
     long_step_warned: bool,
 }
@@ -285,6 +285,7 @@ impl Model for KiteController {
     fn initialize(values: &mut Values, _start_time: f64) -> Result<Self, ModelError> {
         let controller = Controller::new(config(values), path(values)?)
             .map_err(|e| ModelError(e.to_string()))?;
+        let delay = controller.n_d as f64 * controller.config.ts;
         let idle = ControlSample {
             theta_est: values.real(THETA),
             phi_est: values.real(PHI),
@@ -292,13 +293,16 @@ impl Model for KiteController {
             phi_hat: values.real(PHI),
             n_d: controller.n_d,
             w_est: values.real(W_HAT),
+            delay,
+            delay_best: delay,
+            delay_confidence: controller.search.as_ref().map_or(1.0, |s| s.confidence()),
             ..ControlSample::default()
         };
         write_outputs(values, &idle);
         values.set_real(PATH_LENGTH, controller.path.length());
         Ok(KiteController {
             controller,
-            delay_at_edge: false,
+            edge_warned: false,
             long_step_warned: false,
         })
     }
@@ -323,35 +327,45 @@ impl Model for KiteController {
             psi_dot: values.real(PSI_DOT),
         };
         let sample = self.controller.step_held(&measurement, samples as usize);
+        if !sample.is_finite() {
+            return Err(ModelError(format!(
+                "the controller's state became non-finite at the measurement theta = {}, \
+                 phi = {}, psi = {}, psi_dot = {}",
+                measurement.theta, measurement.phi, measurement.psi, measurement.psi_dot
+            )));
+        }
         write_outputs(values, &sample);
-        let starved = self
-            .controller
-            .search
-            .as_ref()
-            .is_some_and(|s| !s.can_score_steps_of(samples as usize));
-        if starved && !self.long_step_warned {
-            self.long_step_warned = true;
-            return Ok(StepOutcome::Warning(format!(
-                "communication steps of {step} s leave the delay search too few measurements \
-                 in its 0.45 s window to score the delays: it keeps {:.3} s (steps of at \
-                 most {:.3} s let it work)",
-                sample.delay,
-                self.controller.search.as_ref().map_or(0.0, |s| {
-                    (s.window / kite_core::delay_search::PARAMETERS) as f64 * ts
-                })
-            )));
+        let mut warnings = Vec::new();
+        if let Some(search) = &self.controller.search {
+            if !search.can_score_steps_of(samples as usize) && !self.long_step_warned {
+                self.long_step_warned = true;
+                warnings.push(format!(
+                    "communication steps of {step} s leave the delay search too few \
+                     measurements in its {:.3} s window to score the delays: it keeps {:.3} s \
+                     (steps of at most {:.3} s let it work)",
+                    search.window as f64 * ts,
+                    sample.delay,
+                    (search.window / kite_core::delay_search::PARAMETERS) as f64 * ts
+                ));
+            }
+            // Once each time the delay in use gets to an end of the range and is found there.
+            if !search.in_use_is_edge() {
+                self.edge_warned = false;
+            } else if sample.delay_at_edge && !self.edge_warned {
+                self.edge_warned = true;
+                let c = &self.controller.config;
+                warnings.push(format!(
+                    "the delay search settled on {:.3} s, an end of the range it searches \
+                     (delay_min = {} s to delay_max = {} s): the loop's delay may lie outside it",
+                    sample.delay, c.delay_min, c.delay_max
+                ));
+            }
         }
-        let reached_edge = sample.delay_at_edge && !self.delay_at_edge;
-        self.delay_at_edge = sample.delay_at_edge;
-        if reached_edge {
-            let c = &self.controller.config;
-            return Ok(StepOutcome::Warning(format!(
-                "the delay search settled on {:.3} s, an end of the range it searches \
-                 (delay_min = {} s to delay_max = {} s): the loop's delay may lie outside it",
-                sample.delay, c.delay_min, c.delay_max
-            )));
-        }
-        Ok(StepOutcome::Complete)
+        Ok(if warnings.is_empty() {
+            StepOutcome::Complete
+        } else {
+            StepOutcome::Warning(warnings.join("; "))
+        })
     }
 
     fn save_state(&self, w: &mut StateWriter) {
@@ -429,7 +443,7 @@ impl Model for KiteController {
         w.put_u64(c.samples_since_previous as u64);
         w.put_u64(c.n_d as u64);
         w.put_u64(c.lms_paused_until);
-        w.put_bool(self.delay_at_edge);
+        w.put_bool(self.edge_warned);
         w.put_bool(self.long_step_warned);
         w.put_bool(c.search.is_some());
         if let Some(s) = &c.search {
@@ -545,7 +559,10 @@ impl Model for KiteController {
             };
             let wind_scale = r.get_finite()?;
             let covariance = r.get_f64_vec()?;
-            if covariance.len() != 16 || !(0.2..=5.0).contains(&wind_scale) {
+            if covariance.len() != 16
+                || covariance.iter().any(|x| !x.is_finite())
+                || !(0.2..=5.0).contains(&wind_scale)
+            {
                 return Err(invalid("observer covariance"));
             }
             let mut observer = HeadingObserver::new(controller.config.observer, 0.0, 0.0, 0.0, 1.0);
@@ -570,7 +587,7 @@ impl Model for KiteController {
             .map_err(|_| invalid("samples since the previous measurement"))?;
         let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
         controller.lms_paused_until = r.get_u64()?;
-        let delay_at_edge = r.get_bool()?;
+        let edge_warned = r.get_bool()?;
         let long_step_warned = r.get_bool()?;
         let has_search = r.get_bool()?;
         if has_search != controller.search.is_some() {
@@ -615,7 +632,7 @@ impl Model for KiteController {
         controller.n_d = n_d;
         Ok(KiteController {
             controller,
-            delay_at_edge,
+            edge_warned,
             long_step_warned,
         })
     }
@@ -648,24 +665,47 @@ mod tests {
         values: Values,
         plant: kite_core::plant::Plant,
         time: f64,
+        /// Gaussian noise on the measured angles: its generator and deviation [rad].
+        noise: (kite_core::random::Stream, f64),
     }
 
     impl Flight {
         /// A flight from the built-in eight's engaged start with a plant of delay `tau`
         /// and the controller's start values changed by `set`.
         fn new(tau: f64, set: impl FnOnce(&mut Values)) -> Self {
+            Self::lagged(tau, 0.0, set)
+        }
+
+        /// [`Flight::new`] with a first-order steering lag of `lag` [s] after the delay.
+        fn lagged(tau: f64, lag: f64, set: impl FnOnce(&mut Values)) -> Self {
             let path = Path::figure_eight(&FigureEight::default()).unwrap();
             let p = ControllerConfig::default().model;
             let start = path.engaged_state(0.0, p.e);
             let mut values = Values::from_start(VARIABLES);
             set(&mut values);
             let model = KiteController::initialize(&mut values, 0.0).unwrap();
-            let plant = kite_core::plant::Plant::new(p, tau, 10, start, 0.0, 0.0);
+            let disturbances = kite_core::plant::Disturbances {
+                steering: kite_core::plant::SteeringParams {
+                    lag,
+                    ..Default::default()
+                },
+                ..kite_core::plant::Disturbances::none(p.w)
+            };
+            let plant = kite_core::plant::Plant::with_disturbances(
+                p,
+                tau,
+                10,
+                start,
+                0.0,
+                0.0,
+                &disturbances,
+            );
             Flight {
                 model,
                 values,
                 plant,
                 time: 0.0,
+                noise: (kite_core::random::Stream::new(3, 0), 0.0),
             }
         }
 
@@ -675,8 +715,13 @@ mod tests {
             let mut outcomes = Vec::new();
             for _ in 0..(seconds / h).round() as usize {
                 let s = self.plant.state;
-                self.values.set_real(THETA, s.theta);
-                self.values.set_real(PHI, s.phi);
+                let (noise, sigma) = &mut self.noise;
+                self.values
+                    .set_real(THETA, s.theta + *sigma * noise.normal());
+                self.values.set_real(PHI, s.phi + *sigma * noise.normal());
+                let o = self.plant.outputs();
+                self.values.set_real(PSI, o.psi);
+                self.values.set_real(PSI_DOT, o.psi_dot);
                 let outcome = self.model.do_step(&mut self.values, self.time, h).unwrap();
                 outcomes.push(outcome);
                 let advance = self.plant.advance(self.time, h, self.values.real(U));
@@ -712,6 +757,25 @@ mod tests {
         assert_eq!(warned.len(), 1, "{warned:?}");
         assert!(warned[0].contains("delay_min = 0.15 s"), "{}", warned[0]);
         assert_eq!(flight.values.real(DELAY), 0.15);
+        // A 0.12 s steering lag after 0.18 s puts the effective delay at the range's end
+        // (0.27 s) and near its neighbour: with 0.2 deg of sensor noise the confidence
+        // wavers about 0.9, and the warning still comes once (re-armed only when the
+        // delay in use leaves the end).
+        let mut flight = Flight::lagged(0.18, 0.12, |v| v.set_real(DELAY_MAX, 0.27));
+        flight.noise.1 = 0.2f64.to_radians();
+        let (mut warned, mut crossings, mut confident) = (0, 0, false);
+        for _ in 0..2000 {
+            warned += warnings(&flight.fly(1, 0.03)).len();
+            let now = flight.values.real(DELAY_CONFIDENCE) > 0.9;
+            crossings += usize::from(now && !confident);
+            confident = now;
+        }
+        assert!(
+            crossings > 2,
+            "the confidence crossed 0.9 {crossings} times"
+        );
+        assert_eq!(warned, 1);
+        assert!((flight.values.real(DELAY) - 0.27).abs() < 1e-12);
         // It starts at the end and stays there: tau_hat = 0.2 s starts the search at
         // 0.3 s = delay_max, the plant's 0.36 s lies beyond.
         let mut flight = Flight::new(0.36, |v| {
@@ -736,7 +800,7 @@ mod tests {
         let warned = warnings(&outcomes);
         assert_eq!(warned.len(), 1, "{warned:?}");
         assert!(
-            warned[0].contains("steps of at most 0.090 s"),
+            warned[0].contains("0.450 s window") && warned[0].contains("steps of at most 0.090 s"),
             "{}",
             warned[0]
         );
@@ -771,6 +835,21 @@ mod tests {
         assert_eq!(restored.model, flight.model);
         assert_eq!(restored.values, flight.values);
         assert_eq!(flight.model.controller.n_d, 12);
+    }
+
+    /// A measurement the model cannot use (θ = 0, on the wind axis: Eq. 1b divides by
+    /// sin θ) makes the measured-heading controller's numbers non-finite: the step is an
+    /// error, never NaN outputs with an OK status.
+    #[test]
+    fn a_step_that_would_give_non_finite_outputs_is_an_error() {
+        let mut flight = Flight::new(0.18, |v| v.set_boolean(USE_MEASURED_HEADING, true));
+        flight.fly(1, 1.0);
+        flight.values.set_real(THETA, 0.0);
+        let t = flight.time;
+        let first = flight.model.do_step(&mut flight.values, t, 0.03);
+        let second = flight.model.do_step(&mut flight.values, t + 0.03, 0.03);
+        let error = first.and(second).unwrap_err();
+        assert!(error.0.contains("non-finite"), "{error}");
     }
 
     /// A well-formed state whose delay search breaks an invariant (as a crafted or

@@ -179,6 +179,35 @@ pub struct ControlSample {
     pub delay_at_edge: bool,
 }
 
+impl ControlSample {
+    /// Whether every number in it is finite.
+    pub fn is_finite(&self) -> bool {
+        [
+            self.u,
+            self.u_raw,
+            self.gamma,
+            self.gamma_des,
+            self.theta_hat,
+            self.phi_hat,
+            self.psi_hat,
+            self.gamma_hat,
+            self.theta_est,
+            self.phi_est,
+            self.psi_est,
+            self.psi_dot_est,
+            self.s_vtp,
+            self.cross_track,
+            self.lms_error,
+            self.w_est,
+            self.delay,
+            self.delay_confidence,
+            self.delay_best,
+        ]
+        .iter()
+        .all(|x| x.is_finite())
+    }
+}
+
 /// Why a configuration cannot run.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("{0}")]
@@ -594,12 +623,15 @@ impl Controller {
         // The measured ψ̇ is the previous measurement's: max(N_d, 1) samples of delay
         // (see `estimate`), counted from that measurement.
         let lag = if self.config.use_measured_heading {
-            self.n_d.max(1) + self.samples_since_previous - 1
+            self.n_d
+                .max(1)
+                .saturating_add(self.samples_since_previous)
+                .saturating_sub(1)
         } else {
             self.n_d
         };
         // After a step longer than the history the inputs that acted are gone.
-        if lag + self.lms.len() > self.history.capacity() {
+        if lag.saturating_add(self.lms.len()) > self.history.capacity() {
             return 0.0;
         }
         let regressor = self.history.regressor(lag, self.lms.len());
@@ -690,10 +722,11 @@ impl Controller {
                     observer.predict(&model, turn, self.config.ts);
                     observer.state
                 }
-                (_, true) => {
+                (_, true) if self.search.is_some() => {
                     reckoned = predict::advance(&model, &reckoned, turn, self.config.ts);
                     reckoned
                 }
+                (_, true) => continue,
                 (None, false) => continue,
             };
             if self.search_ready() {

@@ -328,12 +328,16 @@ impl DelaySearch {
         }
     }
 
+    /// Whether the delay in use is the least (other than 0) or the greatest candidate.
+    pub fn in_use_is_edge(&self) -> bool {
+        (self.in_use == self.n_min && self.n_min > 0) || self.in_use == self.n_max
+    }
+
     /// Whether the delay in use, confirmed by the evidence (confidence above 0.9), is the
     /// least (other than 0) or the greatest candidate: the true delay may lie outside the
     /// range searched.
     pub fn in_use_at_edge(&self) -> bool {
-        let edge = (self.in_use == self.n_min && self.n_min > 0) || self.in_use == self.n_max;
-        edge && self.evaluations > 0 && self.confidence() > EDGE_CONFIDENCE
+        self.in_use_is_edge() && self.evaluations > 0 && self.confidence() > EDGE_CONFIDENCE
     }
 
     /// The turn gain `α` fitted for the delay in use.
@@ -367,8 +371,14 @@ impl DelaySearch {
         let overlap = (self.window as f64 / since as f64).max(1.0);
         let forget = (-(since as f64) * self.ts / self.tuning.memory).exp();
         let gain_forget = (-(since as f64) * self.ts / self.tuning.gain_memory).exp();
-        for (i, fit) in fits.iter().enumerate() {
-            let evidence = 0.5 * fit.sse / self.noise_variance / overlap;
+        let evidence: Vec<f64> = fits
+            .iter()
+            .map(|fit| 0.5 * fit.sse / self.noise_variance / overlap)
+            .collect();
+        if !evidence.iter().all(|e| e.is_finite()) {
+            return None;
+        }
+        for (i, (fit, evidence)) in fits.iter().zip(evidence).enumerate() {
             self.scores[i] = forget * self.scores[i] + evidence;
             // The gain, a property of the kite, is averaged over a longer memory, from g:
             // the first windows' fits are biased, linearised about an observer that still
