@@ -17,6 +17,11 @@ use nalgebra::{Matrix4, Vector4};
 /// (the first fix, then the first velocity from two fixes).
 pub const WARM_UP_SAMPLES: u64 = 2;
 
+/// The most samples of delay, of LMS taps or of extra prediction a configuration may
+/// ask for: bounds what the input history allocates (5 s at the least `Ts` of 1 ms is
+/// 5000).
+pub const MAX_SAMPLES: usize = 100_000;
+
 /// The delay search starts this many times `τ̂` (rounded to samples): until the data
 /// show the delay, predicting too far is the safer error. A kite predicted 0.18 s too
 /// far drifts off for several seconds before it crashes; one predicted 0.18 s too short
@@ -254,8 +259,13 @@ impl Controller {
         if !(config.ts > 0.0 && config.ts.is_finite()) {
             return bad(format!("Ts = {} must be > 0", config.ts));
         }
-        if config.l_lms == 0 {
-            return bad("l_lms must be at least 1".into());
+        if config.l_lms == 0 || config.l_lms > MAX_SAMPLES || config.prediction_extra > MAX_SAMPLES
+        {
+            return bad(format!(
+                "l_lms = {} must be 1 to {MAX_SAMPLES} and prediction_extra = {} at most \
+                 {MAX_SAMPLES}",
+                config.l_lms, config.prediction_extra
+            ));
         }
         let g = &config.guidance;
         let positive = |x: f64| x.is_finite() && x > 0.0;
@@ -318,13 +328,21 @@ impl Controller {
         let n_min = predict::delay_samples(config.delay_min, config.ts);
         let n_max = predict::delay_samples(config.delay_max, config.ts).max(n_min);
         let n_tau_hat = predict::delay_samples(config.tau_hat, config.ts);
+        let cautious = predict::delay_samples(CAUTIOUS_START * config.tau_hat, config.ts);
+        if n_max.max(cautious) > MAX_SAMPLES {
+            return bad(format!(
+                "tau_hat = {} s and delay_max = {} s are more than {MAX_SAMPLES} samples of \
+                 Ts = {} s",
+                config.tau_hat, config.delay_max, config.ts
+            ));
+        }
         let search = config.delay_search.then(|| {
             DelaySearch::new(
                 config.model,
                 config.ts,
                 n_min,
                 n_max,
-                predict::delay_samples(CAUTIOUS_START * config.tau_hat, config.ts),
+                cautious,
                 config.observer.sigma_measurement,
                 config.delay_tuning,
             )
@@ -790,6 +808,17 @@ mod tests {
             .unwrap_err()
             .0
             .contains("Nyquist"));
+        // Sizes that would allocate without bound (a crafted FMU state may carry them).
+        let mut c = config();
+        c.l_lms = 1 << 40;
+        assert!(Controller::new(c, path()).unwrap_err().0.contains("l_lms"));
+        let mut c = config();
+        c.tau_hat = 1e300;
+        c.delay_search = false;
+        assert!(Controller::new(c, path())
+            .unwrap_err()
+            .0
+            .contains("samples"));
         let mut c = config();
         c.u_max = 0.1; // κ_max = 3 < the path's 7.2
         assert!(Controller::new(c, path())
