@@ -179,8 +179,8 @@ pub struct ControlSample {
     pub delay_confidence: f64,
     /// The delay the search scores best now [s] (the delay in use without search).
     pub delay_best: f64,
-    /// The delay in use is the least or the greatest searched (and not 0): the true delay
-    /// may lie outside the range.
+    /// The delay in use is the least or the greatest searched (and not 0), with a
+    /// confidence above 0.9: the true delay may lie outside the range.
     pub delay_at_edge: bool,
 }
 
@@ -509,7 +509,7 @@ impl Controller {
         let ahead = self.predict(&current);
         let p = self.flight_model();
         let gamma_hat = model::velocity_angle(&p, &ahead);
-        let steering = self.guide(&ahead, gamma_hat).map(|(gamma_des, s)| {
+        let steering = self.guide(&ahead).map(|(gamma_des, s)| {
             let (u_raw, saturated) = self.steer(&ahead, gamma_des, gamma_hat, s);
             (gamma_des, s, u_raw, saturated)
         });
@@ -684,7 +684,7 @@ impl Controller {
     /// Stage 5: NLGL guidance (Eq. 9-13) from the predicted position: `(γ_des, s_VTP)`, or
     /// `None` while the observer is still finding the heading (Eq. 9 would choose the
     /// first VTP from a wrong position).
-    fn guide(&mut self, ahead: &KiteState, _gamma_hat: f64) -> Option<(f64, f64)> {
+    fn guide(&mut self, ahead: &KiteState) -> Option<(f64, f64)> {
         let warming_up = !self.config.use_measured_heading && self.fixes < WARM_UP_SAMPLES;
         if warming_up {
             return None;
