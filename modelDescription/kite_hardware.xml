@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_hardware"
-  guid="{c1a0dece-0b59-74a1-8cdb-37bd77678e0c}"
+  guid="{725343d8-f320-9d1c-04ca-b83701652740}"
   description="Hardware adapter: the ground station&apos;s steering motor and line-angle encoders over a serial link"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -55,11 +55,11 @@
       <Integer start="115200" min="1200" max="4000000"/>
     </ScalarVariable>
     <!-- index 5 -->
-    <ScalarVariable name="link_timeout" valueReference="4" description="A step fails (fmi2Error) when the newest trusted state is older than this" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="link_timeout" valueReference="4" description="The link is lost when the newest trusted state is older than this (by the device&apos;s clock) or the device has applied none of the commands sent for this long: checked inside long steps too, the step fails at once, steering neutral and disarmed" causality="parameter" variability="fixed" initial="exact">
       <Real start="0.5" min="0.01" max="60" unit="s"/>
     </ScalarVariable>
     <!-- index 6 -->
-    <ScalarVariable name="stale_after" valueReference="5" description="A step warns (fmi2Warning) when the newest trusted state is older than this" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="stale_after" valueReference="5" description="A step warns (fmi2Warning) when the newest trusted state is older than this, or the device has not applied the commands of this long" causality="parameter" variability="fixed" initial="exact">
       <Real start="0.05" min="0.001" max="60" unit="s"/>
     </ScalarVariable>
     <!-- index 7 -->
@@ -103,11 +103,11 @@
       <Real/>
     </ScalarVariable>
     <!-- index 17 -->
-    <ScalarVariable name="link_ok" valueReference="16" description="A valid state frame arrived within stale_after" causality="output" variability="discrete" initial="calculated">
+    <ScalarVariable name="link_ok" valueReference="16" description="The newest trusted state is at most stale_after old by the device&apos;s clock, the device applies the commands, and the port works" causality="output" variability="discrete" initial="calculated">
       <Boolean/>
     </ScalarVariable>
     <!-- index 18 -->
-    <ScalarVariable name="state_age" valueReference="17" description="Age of the newest trusted state when the step ended" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="state_age" valueReference="17" description="Age of the newest trusted state when the step ended, by the device&apos;s clock (at least the time since it arrived)" causality="output" variability="continuous" initial="calculated">
       <Real unit="s"/>
     </ScalarVariable>
     <!-- index 19 -->
@@ -115,7 +115,7 @@
       <Boolean/>
     </ScalarVariable>
     <!-- index 20 -->
-    <ScalarVariable name="bad_frames" valueReference="19" description="Frames from the device that failed to decode (noise, CRC, version, length)" causality="output" variability="discrete" initial="calculated">
+    <ScalarVariable name="bad_frames" valueReference="19" description="Frames from the device that failed to decode (noise, CRC, version, length) or were refused (implausible values, a repeated or older state, a clock that stood still or jumped)" causality="output" variability="discrete" initial="calculated">
       <Integer/>
     </ScalarVariable>
     <!-- index 21 -->

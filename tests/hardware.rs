@@ -20,6 +20,15 @@ use std::time::{Duration, Instant};
 /// The communication step of the flight system.
 const TS: f64 = 0.03;
 
+/// The tests that measure real-time behaviour (deadlines of a few hundred milliseconds,
+/// a real-time flight) run one at a time: on a loaded two-core machine their device
+/// threads would otherwise starve each other.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn hardware_fmu() -> Fmu {
     Fmu::load(kitefmu_tests::fmu_dir().join("kite_hardware.fmu")).expect("kite_hardware.fmu loads")
 }
@@ -229,6 +238,7 @@ fn assert_complete(table: &Table, report: &RunReport) {
 
 #[test]
 fn the_controller_flies_the_simulated_kite_in_real_time_over_a_pty() {
+    let _serial = one_at_a_time();
     let dir = kitefmu_tests::scratch();
     let device_log = dir.path().join("device.csv");
     let (_sim_dir, sim) = simulator(|o| o.log = Some(device_log.clone()));
@@ -281,6 +291,7 @@ fn the_controller_flies_the_simulated_kite_in_real_time_over_a_pty() {
 
 #[test]
 fn noise_and_corrupted_frames_are_counted_and_the_kite_keeps_flying() {
+    let _serial = one_at_a_time();
     let (dir, sim) = simulator(|o| {
         o.faults = vec![fault("noise=20"), fault("corrupt=0.05")];
     });
@@ -317,6 +328,7 @@ fn step(inst: &mut Instance, fmu: &Fmu, t: f64, n: usize, u: f64) -> f64 {
 
 #[test]
 fn when_the_host_stops_sending_the_device_is_at_neutral_within_250_ms() {
+    let _serial = one_at_a_time();
     let fmu = hardware_fmu();
     let (_dir, sim) = simulator(|_| {});
     let mut inst = connected(&fmu, &sim);
@@ -337,6 +349,7 @@ fn when_the_host_stops_sending_the_device_is_at_neutral_within_250_ms() {
 
 #[test]
 fn when_the_device_stalls_the_link_warns_then_fails_at_link_timeout() {
+    let _serial = one_at_a_time();
     let fmu = hardware_fmu();
     let (_dir, sim) = simulator(|_| {});
     let mut inst = connected(&fmu, &sim);
@@ -458,6 +471,7 @@ fn hardware_alone(dir: &Path) -> std::path::PathBuf {
 /// (to f32 rounding: the sine moves at most 0.03 per step, far below the slew limit).
 #[test]
 fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
+    let _serial = one_at_a_time();
     let dir = kitefmu_tests::scratch();
     let stop = 3.0;
     let table = dir.path().join("u.csv");
@@ -536,6 +550,7 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
 
 #[test]
 fn an_unplugged_device_fails_the_step_at_once() {
+    let _serial = one_at_a_time();
     let fmu = hardware_fmu();
     let (_dir, sim) = simulator(|_| {});
     let mut inst = connected(&fmu, &sim);
@@ -559,6 +574,7 @@ fn an_unplugged_device_fails_the_step_at_once() {
 
 #[test]
 fn a_long_real_time_step_keeps_the_device_watchdog_fed() {
+    let _serial = one_at_a_time();
     let fmu = hardware_fmu();
     let (_dir, sim) = simulator(|_| {});
     let mut inst = connected(&fmu, &sim);
@@ -573,4 +589,351 @@ fn a_long_real_time_step_keeps_the_device_watchdog_fed() {
         "{status:?}\nbefore {before:?}\nafter {after:?}"
     );
     assert!(after.armed && !after.failsafe, "{after:?}");
+}
+
+/// A scripted device on a bare pty: it answers Hellos (every one, or only the first),
+/// sends a State every 10 ms echoing the last command while `talking` is set, and records
+/// every command it reads with its arrival time.
+struct Scripted {
+    path: String,
+    talking: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    commands: std::sync::Arc<std::sync::Mutex<Vec<(Instant, kite_protocol::Command)>>>,
+    /// When the last State was written.
+    last_state: std::sync::Arc<std::sync::Mutex<Option<Instant>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    _slave: TTYPort,
+}
+
+impl Scripted {
+    fn start(every_hello: bool) -> Scripted {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::{Arc, Mutex};
+        let (mut master, slave, path) = silent_pty();
+        master
+            .set_timeout(Duration::from_millis(2))
+            .expect("timeout");
+        let talking = Arc::new(AtomicBool::new(true));
+        let stop = Arc::new(AtomicBool::new(false));
+        let commands = Arc::new(Mutex::new(Vec::new()));
+        let last_state = Arc::new(Mutex::new(None));
+        let thread = {
+            let (talking, stop, commands) = (talking.clone(), stop.clone(), commands.clone());
+            let last_state = last_state.clone();
+            std::thread::spawn(move || {
+                let began = Instant::now();
+                let mut reader = FrameReader::new();
+                let mut buffer = [0u8; 1024];
+                let (mut hellos, mut seq, mut applied) = (0, 0u32, 0u32);
+                let mut next_state = began;
+                while !stop.load(Ordering::SeqCst) {
+                    if let Ok(n) = master.read(&mut buffer) {
+                        for frame in reader.push(&buffer[..n]) {
+                            match frame {
+                                Ok(Message::Hello { seq: hello }) => {
+                                    hellos += 1;
+                                    if every_hello || hellos == 1 {
+                                        let ack = Message::HelloAck {
+                                            seq: hello,
+                                            device_id: 7,
+                                        };
+                                        let _ = std::io::Write::write_all(
+                                            &mut master,
+                                            &kite_protocol::encode(&ack),
+                                        );
+                                    }
+                                }
+                                Ok(Message::Command(c)) => {
+                                    applied = c.seq;
+                                    commands.lock().unwrap().push((Instant::now(), c));
+                                }
+                                _ => {}
+                            }
+                        }
+                    }
+                    if Instant::now() >= next_state {
+                        next_state += Duration::from_millis(10);
+                        if talking.load(Ordering::SeqCst) {
+                            seq += 1;
+                            let state = kite_protocol::State {
+                                seq,
+                                command_seq: applied,
+                                angle_1: 0.5,
+                                angle_2: 0.1,
+                                motor_position: 0.0,
+                                u_applied: 0.0,
+                                status: kite_protocol::Status::default(),
+                                bad_frames: 0,
+                                device_time_us: began.elapsed().as_micros() as u64,
+                            };
+                            let _ = std::io::Write::write_all(
+                                &mut master,
+                                &kite_protocol::encode(&Message::State(state)),
+                            );
+                            *last_state.lock().unwrap() = Some(Instant::now());
+                        }
+                    }
+                }
+            })
+        };
+        Scripted {
+            path,
+            talking,
+            stop,
+            commands,
+            last_state,
+            thread: Some(thread),
+            _slave: slave,
+        }
+    }
+
+    fn silence(&self) {
+        self.talking
+            .store(false, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    fn commands(&self) -> Vec<(Instant, kite_protocol::Command)> {
+        self.commands.lock().unwrap().clone()
+    }
+}
+
+impl Drop for Scripted {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// The device falls silent at the start of a 3 s real-time step: the step fails within
+/// link_timeout (0.5 s) of the last state, not at its end, and no armed or non-neutral
+/// command leaves after that (the device's watchdog is not fed on stale information).
+#[test]
+fn link_timeout_holds_inside_a_long_step() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let device = Scripted::start(true);
+    let mut inst = in_initialization(&fmu, &device.path);
+    inst.exit_initialization_mode().expect("handshake");
+    let t = step(&mut inst, &fmu, 0.0, 5, 0.3);
+    inst.set_real(&[vr(&fmu, "u")], &[0.3]).unwrap();
+    device.silence();
+    let silent = Instant::now();
+    let status = inst.do_step(t, 3.0);
+    let returned = silent.elapsed().as_secs_f64();
+    println!("a 3 s step with the device silent: fmi2Error after {returned:.3} s");
+    assert!(status.is_err(), "{status:?}");
+    let message = last_error(&inst);
+    assert!(message.contains("past link_timeout = 0.5 s"), "{message}");
+    assert!(
+        message.contains("steering neutral and disarmed"),
+        "{message}"
+    );
+    // Near link_timeout after the last state, long before the step's end.
+    assert!(
+        (0.45..1.0).contains(&returned),
+        "the step returned after {returned} s"
+    );
+    // The farewell may still be on the pty: wait for it (the device polls every 2 ms).
+    let farewell = Instant::now();
+    while !device
+        .commands()
+        .iter()
+        .any(|(at, c)| *at > silent && !c.arm)
+    {
+        assert!(
+            farewell.elapsed() < Duration::from_secs(1),
+            "no neutral command"
+        );
+        std::thread::yield_now();
+    }
+    let commands = device.commands();
+    let last_state = device.last_state.lock().unwrap().expect("states were sent");
+    // Commands read more than link_timeout after the last state, with 15 ms for one in
+    // flight on the pty.
+    let after = |at: &Instant| at.saturating_duration_since(last_state).as_secs_f64();
+    let late: Vec<_> = commands
+        .iter()
+        .filter(|(at, _)| after(at) > 0.515)
+        .collect();
+    for (at, c) in &late {
+        assert!(
+            !c.arm && c.u == 0.0,
+            "{c:?} {:.3} s after the last state",
+            after(at)
+        );
+    }
+    assert!(
+        commands
+            .iter()
+            .any(|(at, c)| after(at) > 0.45 && !c.arm && c.u == 0.0),
+        "the farewell: neutral, disarmed"
+    );
+    let armed_during = commands
+        .iter()
+        .filter(|(at, c)| *at > silent && c.arm && c.u == 0.3)
+        .count();
+    assert!(
+        armed_during >= 5,
+        "the command was repeated: {armed_during}"
+    );
+}
+
+/// The device answers only the first Hello: it is taken (the first frame after the
+/// port's input was cleared is decoded, not skipped).
+#[test]
+fn the_first_hello_ack_counts() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let device = Scripted::start(false);
+    let mut inst = in_initialization(&fmu, &device.path);
+    let began = Instant::now();
+    inst.exit_initialization_mode()
+        .expect("handshake on the first HelloAck");
+    assert!(
+        began.elapsed() < Duration::from_millis(100),
+        "{:?}",
+        began.elapsed()
+    );
+}
+
+/// Steps until the first error (at most `within`); the error and when it came after `from`.
+fn until_error(inst: &mut Instance, t: f64, from: Instant, within: Duration) -> (String, f64) {
+    let mut t = t;
+    loop {
+        if inst.do_step(t, TS).is_err() {
+            return (last_error(inst), from.elapsed().as_secs_f64());
+        }
+        t += TS;
+        assert!(from.elapsed() < within, "no error within {within:?}");
+    }
+}
+
+#[test]
+fn a_device_that_replays_one_frame_is_stale_then_lost() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    sim.set_fault(fault("replay")).unwrap();
+    let replaying = Instant::now();
+    let (mut t, mut bad) = (t, [0]);
+    let failed_after = loop {
+        if inst.do_step(t, TS).is_err() {
+            break replaying.elapsed().as_secs_f64();
+        }
+        inst.get_integer(&[vr(&fmu, "bad_frames")], &mut bad)
+            .unwrap();
+        t += TS;
+        assert!(replaying.elapsed() < Duration::from_secs(2), "no error");
+    };
+    let message = last_error(&inst);
+    assert!(message.contains("no trusted state"), "{message}");
+    assert!(message.contains("repeats or precedes"), "{message}");
+    println!(
+        "replay: fmi2Error after {failed_after:.3} s, {} bad frames",
+        bad[0]
+    );
+    assert!((0.45..0.7).contains(&failed_after), "{failed_after} s");
+    assert!(bad[0] >= 30, "{} replays counted", bad[0]);
+}
+
+#[test]
+fn a_device_that_stops_reading_commands_ends_the_flight() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    sim.set_fault(fault("deaf")).unwrap();
+    let (message, after) = until_error(&mut inst, t, Instant::now(), Duration::from_secs(2));
+    println!("deaf: fmi2Error after {after:.3} s");
+    assert!(
+        message.contains("applied none of the commands"),
+        "{message}"
+    );
+    assert!((0.45..0.7).contains(&after), "{after} s");
+}
+
+/// A device 0.3 s late both ways: its states are 0.3 s old (by its clock) when they
+/// arrive, and the commands' echo comes back after 0.6 s, past link_timeout.
+#[test]
+fn a_late_device_is_seen_late() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let mut t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    sim.set_fault(fault("latency=0.3")).unwrap();
+    let late = Instant::now();
+    let mut worst_age: f64 = 0.0;
+    let (message, _) = loop {
+        match inst.do_step(t, TS) {
+            Ok(_) => {
+                let mut age = [0.0];
+                inst.get_real(&[vr(&fmu, "state_age")], &mut age).unwrap();
+                worst_age = worst_age.max(age[0]);
+            }
+            Err(_) => break (last_error(&inst), late.elapsed()),
+        }
+        t += TS;
+        assert!(late.elapsed() < Duration::from_secs(3), "no error");
+    };
+    println!("latency 0.3 s: state_age up to {worst_age:.3} s, then: {message}");
+    assert!(worst_age > 0.25, "state_age reached only {worst_age} s");
+    assert!(
+        message.contains("applied none of the commands") || message.contains("no trusted state"),
+        "{message}"
+    );
+}
+
+#[test]
+fn implausible_states_are_bad_frames_and_change_nothing() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let mut t = step(&mut inst, &fmu, 0.0, 10, 0.0);
+    let read = |inst: &mut Instance, name: &str| {
+        let mut x = [0.0];
+        inst.get_real(&[vr(&fmu, name)], &mut x).unwrap();
+        x[0]
+    };
+    let before = (read(&mut inst, "theta"), read(&mut inst, "motor_position"));
+    sim.set_fault(fault("implausible+0.2")).unwrap();
+    let mut warned = false;
+    for _ in 0..5 {
+        warned |= matches!(inst.do_step(t, TS), Ok(StepStatus::Warning));
+        t += TS;
+        let theta = read(&mut inst, "theta");
+        let motor = read(&mut inst, "motor_position");
+        assert!(theta.abs() < 2.0 && motor.abs() <= 1.0, "{theta} {motor}");
+    }
+    assert!(warned, "stale while the states are refused");
+    assert!(before.0.abs() < 2.0);
+    let mut bad = [0];
+    inst.get_integer(&[vr(&fmu, "bad_frames")], &mut bad)
+        .unwrap();
+    assert!(bad[0] >= 10, "{} refused", bad[0]);
+    // After the fault the link is fresh again.
+    t = step(&mut inst, &fmu, t, 10, 0.0);
+    let mut ok = [false];
+    inst.get_boolean(&[vr(&fmu, "link_ok")], &mut ok).unwrap();
+    assert!(ok[0], "t = {t}");
+}
+
+#[test]
+fn a_hello_ack_for_another_hello_is_named_as_such() {
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|o| o.faults.push(fault("hello-seq=5")));
+    let mut inst = in_initialization(&fmu, &link(&sim));
+    assert!(inst.exit_initialization_mode().is_err());
+    let message = last_error(&inst);
+    assert!(
+        message.contains("answered the handshake for sequence number")
+            && !message.contains("encoder"),
+        "{message}"
+    );
 }

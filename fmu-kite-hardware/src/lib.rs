@@ -13,7 +13,7 @@ use fmi2_cosim::{
     CodecError, DefaultExperiment, Model, ModelError, ModelInfo, StateReader, StateWriter,
     StepOutcome, Values, VarDecl,
 };
-use link::{Link, LinkConfig, Received, Shared};
+use link::{Calibration, Link, LinkConfig, Received, Shared};
 use pacing::Pacer;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -29,9 +29,9 @@ fmi2_cosim::variables! {
     pub BAUD: IntegerVar = VarDecl::integer(3, "baud").parameter().start_integer(115200).min(1200.0).max(4000000.0)
         .describe("Baud rate");
     pub LINK_TIMEOUT: RealVar = VarDecl::real(4, "link_timeout").parameter().start(0.5).min(0.01).max(60.0).unit("s")
-        .describe("A step fails (fmi2Error) when the newest trusted state is older than this");
+        .describe("The link is lost when the newest trusted state is older than this (by the device's clock) or the device has applied none of the commands sent for this long: checked inside long steps too, the step fails at once, steering neutral and disarmed");
     pub STALE_AFTER: RealVar = VarDecl::real(5, "stale_after").parameter().start(0.05).min(0.001).max(60.0).unit("s")
-        .describe("A step warns (fmi2Warning) when the newest trusted state is older than this");
+        .describe("A step warns (fmi2Warning) when the newest trusted state is older than this, or the device has not applied the commands of this long");
     pub HANDSHAKE_TIMEOUT: RealVar = VarDecl::real(6, "handshake_timeout").parameter().start(1.0).min(0.01).max(60.0).unit("s")
         .describe("Time the device has to answer the handshake and send its first state");
     pub THETA_OFFSET: RealVar = VarDecl::real(7, "theta_offset").parameter().start(0.0).min(-7.0).max(7.0).unit("rad")
@@ -53,13 +53,13 @@ fmi2_cosim::variables! {
     pub U_APPLIED: RealVar = VarDecl::real(15, "u_applied").output()
         .describe("The u the device reports it applied, after its clamp and rate limit");
     pub LINK_OK: BooleanVar = VarDecl::boolean(16, "link_ok").output()
-        .describe("A valid state frame arrived within stale_after");
+        .describe("The newest trusted state is at most stale_after old by the device's clock, the device applies the commands, and the port works");
     pub STATE_AGE: RealVar = VarDecl::real(17, "state_age").output().unit("s")
-        .describe("Age of the newest trusted state when the step ended");
+        .describe("Age of the newest trusted state when the step ended, by the device's clock (at least the time since it arrived)");
     pub FAILSAFE: BooleanVar = VarDecl::boolean(18, "failsafe").output()
         .describe("The device's watchdog fired: neutral steering, latched until a fresh armed command");
     pub BAD_FRAMES: IntegerVar = VarDecl::integer(19, "bad_frames").output()
-        .describe("Frames from the device that failed to decode (noise, CRC, version, length)");
+        .describe("Frames from the device that failed to decode (noise, CRC, version, length) or were refused (implausible values, a repeated or older state, a clock that stood still or jumped)");
     pub DEVICE_BAD_FRAMES: IntegerVar = VarDecl::integer(20, "device_bad_frames").output()
         .describe("Frames from the host that the device reports it dropped");
     pub ARMED: BooleanVar = VarDecl::boolean(21, "armed").output()
@@ -86,10 +86,18 @@ answer and its first state. A missing port, a busy port, a device that does not 
 and a device of another protocol version each fail with fmi2Error and a message that says
 which. Instantiating and setting parameters never touch the port.</li>
 <li><b>fmi2DoStep(t, h)</b> sends one command (u, arm), then with <code>real_time</code>
-waits until the wall clock reaches t + h on the schedule of the first step, and copies the
-newest state a reader thread decoded. It never blocks on the device: a stale state
-(older than <code>stale_after</code>) gives fmi2Warning; older than
-<code>link_timeout</code>, fmi2Error, with the last trusted values kept in the outputs.</li>
+waits until the wall clock reaches t + h on the schedule of the first step, repeating the
+command every 50 ms, and copies the newest state a reader thread decoded. It never blocks
+on the device: a stale state (older than <code>stale_after</code>) gives fmi2Warning;
+older than <code>link_timeout</code>, or no command applied by the device for that long,
+is fmi2Error at once, inside a long step too: neutral, disarmed and the port released,
+the last trusted values kept in the outputs.</li>
+<li><b>Freshness</b> comes from the device's own counters: a state is taken only if its
+sequence number is newer and its clock later than the last one's (a frozen device that
+replays a frame is stale), and it is aged by the device's clock (a late device is old).
+A state with implausible values (angles off the sphere after calibration, steering
+outside [-1, 1], an acknowledged command that was never sent) is a bad frame and changes
+no output.</li>
 <li><b>fmi2Terminate</b>, fmi2Reset and fmi2FreeInstance send neutral, disarmed commands,
 stop the reader and close the port. If the host dies instead, the device's watchdog goes
 to neutral by itself.</li>
@@ -105,8 +113,6 @@ struct Settings {
     link: LinkConfig,
     link_timeout: f64,
     stale_after: f64,
-    theta: (f64, f64),
-    phi: (f64, f64),
     real_time: bool,
 }
 
@@ -139,14 +145,16 @@ impl Settings {
                 port,
                 baud,
                 handshake_timeout: Duration::from_secs_f64(values.real(HANDSHAKE_TIMEOUT)),
+                calibration: Calibration {
+                    theta: (
+                        values.real(THETA_OFFSET),
+                        sign(values, THETA_SIGN, "theta_sign")?,
+                    ),
+                    phi: (values.real(PHI_OFFSET), sign(values, PHI_SIGN, "phi_sign")?),
+                },
             },
             link_timeout,
             stale_after,
-            theta: (
-                values.real(THETA_OFFSET),
-                sign(values, THETA_SIGN, "theta_sign")?,
-            ),
-            phi: (values.real(PHI_OFFSET), sign(values, PHI_SIGN, "phi_sign")?),
             real_time: values.boolean(REAL_TIME),
         })
     }
@@ -164,6 +172,9 @@ pub struct KiteHardware {
 /// With `real_time`, the command is repeated this often during a step, well inside the
 /// device's watchdog (0.2 s), so that a long communication step does not trip it.
 const RESEND_INTERVAL: Duration = Duration::from_millis(50);
+/// A step waiting for its end wakes this long after the link would pass `link_timeout`,
+/// so that the check then finds it past.
+const EXPIRY_SLACK: Duration = Duration::from_millis(1);
 
 fn as_i32(n: u64) -> i32 {
     i32::try_from(n).unwrap_or(i32::MAX)
@@ -179,9 +190,18 @@ impl KiteHardware {
         }
     }
 
-    /// Copies what the reader has seen into the outputs; returns the trusted state's age.
-    fn write_outputs(&self, values: &mut Values, seen: &Shared, now: Instant) -> Option<f64> {
-        if let Some(Received { state, at }) = seen.newest {
+    /// Copies what the reader has seen into the outputs; returns the trusted state's age
+    /// and how long the device has gone without applying a command.
+    fn write_outputs(
+        &self,
+        values: &mut Values,
+        link: &Link,
+        seen: &Shared,
+        now: Instant,
+    ) -> (f64, f64) {
+        let age = link.state_age(seen, now);
+        let commands = link.command_age(seen, now);
+        if let Some(Received { state, .. }) = seen.newest {
             values.set_real(MOTOR_POSITION, f64::from(state.motor_position));
             values.set_real(U_APPLIED, f64::from(state.u_applied));
             values.set_boolean(FAILSAFE, state.status.failsafe);
@@ -189,33 +209,37 @@ impl KiteHardware {
             values.set_boolean(ENCODER_FAULT, state.status.encoder_fault);
             values.set_integer(DEVICE_BAD_FRAMES, as_i32(u64::from(state.bad_frames)));
             values.set_real(DEVICE_TIME, state.device_time_us as f64 * 1e-6);
-            let age = now.saturating_duration_since(at).as_secs_f64();
-            values.set_boolean(
-                LINK_OK,
-                age <= self.settings.stale_after && seen.failure.is_none(),
-            );
-        } else {
-            values.set_boolean(LINK_OK, false);
         }
+        let stale_after = self.settings.stale_after;
+        values.set_boolean(
+            LINK_OK,
+            age <= stale_after && commands <= stale_after && seen.failure.is_none(),
+        );
         values.set_integer(BAD_FRAMES, as_i32(seen.bad_frames));
         values.set_integer(
             OVERRUNS,
             i32::try_from(self.pacer.overruns).unwrap_or(i32::MAX),
         );
-        let trusted = seen.newest_trusted?;
-        let (theta_offset, theta_sign) = self.settings.theta;
-        let (phi_offset, phi_sign) = self.settings.phi;
-        values.set_real(
-            THETA,
-            theta_sign * (f64::from(trusted.state.angle_1) - theta_offset),
-        );
-        values.set_real(
-            PHI,
-            phi_sign * (f64::from(trusted.state.angle_2) - phi_offset),
-        );
-        let age = now.saturating_duration_since(trusted.at).as_secs_f64();
-        values.set_real(STATE_AGE, age);
-        Some(age)
+        if let Some(trusted) = seen.newest_trusted {
+            values.set_real(THETA, trusted.theta);
+            values.set_real(PHI, trusted.phi);
+            values.set_real(STATE_AGE, age);
+        }
+        (age, commands)
+    }
+
+    /// Ends a step on a lost link: neutral, disarmed and the port released at once (the
+    /// master may not call fmi2Terminate after the error), theta and phi kept.
+    fn lose(&mut self, why: &str) -> ModelError {
+        let port = self
+            .link
+            .as_ref()
+            .map_or(String::new(), |l| l.port().to_string());
+        self.release();
+        ModelError(format!(
+            "the link to \"{port}\" is lost: {why}; steering neutral and disarmed, the port \
+             released; theta and phi keep the last trusted values"
+        ))
     }
 }
 
@@ -247,7 +271,7 @@ impl Model for KiteHardware {
 
     fn exit_initialization(&mut self, values: &mut Values) -> Result<(), ModelError> {
         let link = Link::open(&self.settings.link).map_err(|e| ModelError(e.to_string()))?;
-        self.write_outputs(values, &link.snapshot(), Instant::now());
+        self.write_outputs(values, &link, &link.snapshot(), Instant::now());
         self.link = Some(Arc::new(link));
         Ok(())
     }
@@ -262,39 +286,60 @@ impl Model for KiteHardware {
             Arc::clone(self.link.as_ref().ok_or_else(|| {
                 ModelError::new("the link is not open: initialization did not end")
             })?);
+        let link_timeout = self.settings.link_timeout;
+        // No armed command goes out on information older than link_timeout.
+        if let Some(why) = link.lost(&link.snapshot(), Instant::now(), link_timeout) {
+            return Err(self.lose(&why));
+        }
         let (u, arm) = (values.real(U), values.boolean(ARM));
         let mut sent = link.send(u, arm);
         if self.settings.real_time {
             // A step longer than the device's watchdog must not trip it: the command is
-            // repeated every RESEND_INTERVAL while the step waits, and a failed port ends
-            // the wait.
+            // repeated every RESEND_INTERVAL while the step waits. The link is checked at
+            // each wake-up, and the wake-ups come no later than the moment the newest
+            // state or the oldest unapplied command would pass link_timeout: the step
+            // fails then, not at its end.
             let due = self.pacer.due(Instant::now(), time, step);
-            while Instant::now() < due && !link.failed() {
-                std::thread::sleep(
-                    due.saturating_duration_since(Instant::now())
-                        .min(RESEND_INTERVAL),
-                );
-                if Instant::now() < due {
-                    sent = sent.and(link.send(u, arm));
+            let mut next_send = Instant::now() + RESEND_INTERVAL;
+            loop {
+                let now = Instant::now();
+                let seen = link.snapshot();
+                if let Some(why) = link.lost(&seen, now, link_timeout) {
+                    return Err(self.lose(&why));
                 }
+                if now >= due {
+                    break;
+                }
+                if now >= next_send {
+                    sent = sent.and(link.send(u, arm));
+                    next_send = now + RESEND_INTERVAL;
+                }
+                let margin =
+                    link_timeout - link.state_age(&seen, now).max(link.command_age(&seen, now));
+                let expiry = now + Duration::from_secs_f64(margin.max(0.0)) + EXPIRY_SLACK;
+                std::thread::sleep(
+                    due.min(next_send)
+                        .min(expiry)
+                        .saturating_duration_since(now),
+                );
             }
         }
         let seen = link.snapshot();
         let now = Instant::now();
-        let port = link.port().to_string();
-        let age = self
-            .write_outputs(values, &seen, now)
-            .unwrap_or(f64::INFINITY);
+        let (age, commands) = self.write_outputs(values, &link, &seen, now);
+        if let Some(why) = link.lost(&seen, now, link_timeout) {
+            return Err(self.lose(&why));
+        }
         let why = || {
             let mut why = Vec::new();
-            if let Some(failure) = &seen.failure {
-                why.push(failure.clone());
-            }
             if let Err(e) = &sent {
                 why.push(e.to_string());
             }
             if seen.newest.is_some_and(|r| r.state.status.encoder_fault) {
                 why.push("the device reports an encoder fault".into());
+            }
+            if let Some(refused) = &seen.refused {
+                why.push(format!("the last state refused: {refused}"));
             }
             if why.is_empty() {
                 String::new()
@@ -302,25 +347,17 @@ impl Model for KiteHardware {
                 format!(" ({})", why.join("; "))
             }
         };
-        if let Some(failure) = &seen.failure {
-            // The port is gone (unplugged, hung up): no state will come; release it now.
-            self.release();
-            return Err(ModelError(format!(
-                "the serial port \"{port}\" failed: {failure}; theta and phi keep the last trusted values"
-            )));
-        }
-        if age > self.settings.link_timeout {
-            self.release();
-            return Err(ModelError(format!(
-                "no trusted state from the device at \"{port}\" for {age:.3} s, past link_timeout = {} s{}: theta and phi keep the last trusted values",
-                self.settings.link_timeout,
+        let stale_after = self.settings.stale_after;
+        if age > stale_after {
+            return Ok(StepOutcome::Warning(format!(
+                "the newest trusted state is {age:.3} s old (stale_after = {stale_after} s){}",
                 why()
             )));
         }
-        if age > self.settings.stale_after {
+        if commands > stale_after {
             return Ok(StepOutcome::Warning(format!(
-                "the newest trusted state is {age:.3} s old (stale_after = {} s){}",
-                self.settings.stale_after,
+                "the device has not applied the commands of the last {commands:.3} s \
+                 (stale_after = {stale_after} s){}",
                 why()
             )));
         }
@@ -387,38 +424,13 @@ mod tests {
     }
 
     #[test]
-    fn calibration_undoes_offsets_and_signs() {
+    fn the_calibration_is_read_from_the_parameters() {
         let mut values = Values::from_start(VARIABLES);
         values.set_real(THETA_OFFSET, 0.25);
         values.set_integer(PHI_SIGN, -1);
         values.set_real(PHI_OFFSET, -0.5);
         let model = KiteHardware::initialize(&mut values, 0.0).unwrap();
-        let now = Instant::now();
-        let state = kite_protocol::State {
-            seq: 1,
-            command_seq: 1,
-            angle_1: 0.75,
-            angle_2: -0.25,
-            motor_position: 0.125,
-            u_applied: 0.25,
-            status: kite_protocol::Status::default(),
-            bad_frames: 4,
-            device_time_us: 2_500_000,
-        };
-        let received = Received { state, at: now };
-        let seen = Shared {
-            newest: Some(received),
-            newest_trusted: Some(received),
-            bad_frames: 7,
-            ..Shared::default()
-        };
-        assert_eq!(model.write_outputs(&mut values, &seen, now), Some(0.0));
-        assert_eq!(values.real(THETA), 0.5);
-        assert_eq!(values.real(PHI), -0.25);
-        assert_eq!(values.real(U_APPLIED), 0.25);
-        assert_eq!(values.integer(BAD_FRAMES), 7);
-        assert_eq!(values.integer(DEVICE_BAD_FRAMES), 4);
-        assert_eq!(values.real(DEVICE_TIME), 2.5);
-        assert!(values.boolean(LINK_OK));
+        let c = model.settings.link.calibration;
+        assert_eq!((c.theta, c.phi), ((0.25, 1.0), (-0.5, -1.0)));
     }
 }

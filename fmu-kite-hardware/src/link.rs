@@ -4,9 +4,23 @@
 //! The reader thread owns a duplicate of the port's descriptor and decodes every byte that
 //! arrives; the FMU's step only copies the newest state out of [`Shared`], so a step never
 //! waits for the device longer than the port's write timeout.
+//!
+//! **What counts as fresh.** A state is taken only if it is newer than the last one by
+//! the device's own counters (its `seq` newer, its clock later, and not further ahead than
+//! the host's clock allows), and if every field is plausible (calibrated angles on the
+//! sphere, steering in [-1, 1], no command acknowledged that was never sent); anything else
+//! is a bad frame. A state's age comes from the device's clock: the host maps it with the
+//! least transit offset seen ([`DeviceClock`]), so states that arrive later than before
+//! are older than their receipt says. The commands' side is checked by their echo: every
+//! State reports the last command the device applied, and a device that applies none of
+//! the commands sent for a while (it stopped reading, or the link is late both ways) is
+//! found from the send times.
 
-use kite_protocol::{encode, Command, FrameError, FrameReader, Message, State, VERSION};
+use kite_protocol::{
+    encode, seq_is_newer, Command, FrameError, FrameReader, Message, State, VERSION,
+};
 use serialport::{ClearBuffer, ErrorKind, SerialPort, TTYPort};
+use std::collections::VecDeque;
 use std::io::{self, Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
@@ -32,6 +46,34 @@ const DRAIN_TIMEOUT: Duration = Duration::from_millis(100);
 /// Each open's Hello has its own sequence number, so an answer to an earlier session's
 /// Hello is never taken for this one's.
 static NEXT_HELLO: AtomicU32 = AtomicU32::new(1);
+/// The commands whose send times are kept, to age the device's echo of them (at one
+/// command per 30 ms step, or per 50 ms in long steps, several seconds).
+const SENT_KEPT: usize = 256;
+/// How fast the device's clock may drift against the host's [s/s]: a crystal's 100 ppm.
+const CLOCK_DRIFT: f64 = 1e-4;
+/// How far the device's clock may run ahead of the host's between two states [s].
+const CLOCK_JUMP: f64 = 1.0;
+
+/// The encoder calibration: `theta = theta_sign (angle_1 - theta_offset)`, likewise φ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Calibration {
+    /// `(theta_offset, theta_sign)`.
+    pub theta: (f64, f64),
+    /// `(phi_offset, phi_sign)`.
+    pub phi: (f64, f64),
+}
+
+impl Calibration {
+    /// The calibrated `(θ, φ)` of a state.
+    pub fn angles(&self, state: &State) -> (f64, f64) {
+        let (theta_offset, theta_sign) = self.theta;
+        let (phi_offset, phi_sign) = self.phi;
+        (
+            theta_sign * (f64::from(state.angle_1) - theta_offset),
+            phi_sign * (f64::from(state.angle_2) - phi_offset),
+        )
+    }
+}
 
 /// What the link needs to open.
 #[derive(Clone, Debug, PartialEq)]
@@ -42,6 +84,9 @@ pub struct LinkConfig {
     pub baud: u32,
     /// How long the device has to answer the handshake and send its first state.
     pub handshake_timeout: Duration,
+    /// The encoders' calibration (states whose calibrated angles are off the sphere are
+    /// refused).
+    pub calibration: Calibration,
 }
 
 /// Why the link could not be opened or used. Every message names the port and says what
@@ -72,15 +117,61 @@ pub enum LinkError {
     NoState { port: String, timeout_s: f64 },
     #[error("the device at \"{port}\" answered the handshake, but every state it sent within {timeout_s} s reports an encoder fault")]
     EncoderFault { port: String, timeout_s: f64 },
+    #[error("the device at \"{port}\" answered the handshake for sequence number {got}, not for this Hello's {expected} (another host's session, or a firmware that does not echo it)")]
+    HelloMismatch {
+        port: String,
+        expected: u32,
+        got: u32,
+    },
+    #[error("the device at \"{port}\" sends states but did not answer the Hello within {timeout_s} s: its firmware does not do the handshake of protocol version {VERSION}")]
+    NoHelloAck { port: String, timeout_s: f64 },
     #[error("the link to \"{port}\" failed: {detail}")]
     Failed { port: String, detail: String },
 }
 
-/// A state and when the reader decoded it (host clock).
+/// A state, when the reader decoded it (host clock) and its calibrated angles.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Received {
     pub state: State,
     pub at: Instant,
+    /// `at` in host seconds since the link's start.
+    pub received: f64,
+    /// Calibrated θ [rad].
+    pub theta: f64,
+    /// Calibrated φ [rad].
+    pub phi: f64,
+}
+
+/// The device's clock mapped to the host's: `host = device + offset`, with the least
+/// transit offset seen (the state that travelled fastest), allowed to creep up at the
+/// crystal drift [`CLOCK_DRIFT`]. A state that arrives later than that is older than its
+/// receipt says.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DeviceClock {
+    /// `host - device` [s], host seconds counted from the link's start.
+    offset: Option<f64>,
+    /// When the offset was last lowered or crept [host s].
+    updated: f64,
+}
+
+impl DeviceClock {
+    /// Takes a state of device time `device` received at host time `received`.
+    fn observe(&mut self, device: f64, received: f64) {
+        let transit = received - device;
+        self.offset = Some(match self.offset {
+            Some(offset) => {
+                let crept = offset + CLOCK_DRIFT * (received - self.updated).max(0.0);
+                crept.min(transit)
+            }
+            None => transit,
+        });
+        self.updated = received;
+    }
+
+    /// The host time of device time `device` [host s], if a state was seen.
+    fn host_time(&self, device: f64) -> Option<f64> {
+        self.offset.map(|offset| device + offset)
+    }
 }
 
 /// What the reader thread has seen, shared with the FMU.
@@ -90,8 +181,15 @@ pub struct Shared {
     pub newest: Option<Received>,
     /// The newest state whose angles the device trusts (no encoder fault).
     pub newest_trusted: Option<Received>,
-    /// Frames that failed to decode (COBS, CRC, version, type, length, field).
+    /// Frames that failed to decode (COBS, CRC, version, type, length, field), and states
+    /// refused (implausible, repeated, older than the last).
     pub bad_frames: u64,
+    /// Why the last state was refused.
+    pub refused: Option<String>,
+    /// The device's clock against the host's.
+    pub clock: DeviceClock,
+    /// The newest command sent: its sequence number.
+    pub last_sent: Option<u32>,
     /// Bytes received.
     pub bytes: u64,
     /// The handshake's answer: the Hello's sequence number and the device identifier.
@@ -114,6 +212,8 @@ pub struct Link {
     port_name: String,
     writer: Mutex<Option<TTYPort>>,
     shared: SharedCell,
+    /// The recent commands' sequence numbers and send times, oldest first.
+    sent: Mutex<VecDeque<(u32, Instant)>>,
     stop: Arc<AtomicBool>,
     /// The reader returns its duplicate of the port, kept open until the link closes:
     /// closing one descriptor clears the port's `TIOCEXCL` for all of them.
@@ -169,12 +269,14 @@ impl Link {
 
         let shared: SharedCell = Arc::default();
         let stop = Arc::new(AtomicBool::new(false));
+        let started = Instant::now();
         let reader = {
             let shared = Arc::clone(&shared);
             let stop = Arc::clone(&stop);
+            let calibration = config.calibration;
             std::thread::Builder::new()
                 .name(format!("kite_hardware reader {port}"))
-                .spawn(move || read_loop(reader_port, &shared, &stop))
+                .spawn(move || read_loop(reader_port, &shared, &stop, calibration, started))
                 .map_err(|e| LinkError::Failed {
                     port: port.clone(),
                     detail: format!("cannot start the reader thread: {e}"),
@@ -184,10 +286,11 @@ impl Link {
             port_name: port.clone(),
             writer: Mutex::new(Some(writer)),
             shared,
+            sent: Mutex::new(VecDeque::with_capacity(SENT_KEPT)),
             stop,
             reader: Mutex::new(Some(reader)),
             next_seq: Mutex::new(1),
-            started: Instant::now(),
+            started,
         };
         link.handshake(config)?;
         Ok(link)
@@ -231,24 +334,25 @@ impl Link {
                 if let (Some(e), None) = (write_error, shared.hello_ack) {
                     return Err(e);
                 }
-                return Err(if shared.newest.is_some() {
-                    LinkError::EncoderFault {
-                        port: self.port_name.clone(),
-                        timeout_s,
+                let port = self.port_name.clone();
+                return Err(match shared.hello_ack {
+                    Some((got, _)) if got != hello_seq => LinkError::HelloMismatch {
+                        port,
+                        expected: hello_seq,
+                        got,
+                    },
+                    Some(_) if shared.newest.is_some() => {
+                        LinkError::EncoderFault { port, timeout_s }
                     }
-                } else if shared.hello_ack.is_some() {
-                    LinkError::NoState {
-                        port: self.port_name.clone(),
-                        timeout_s,
-                    }
-                } else {
-                    LinkError::NoAnswer {
-                        port: self.port_name.clone(),
+                    Some(_) => LinkError::NoState { port, timeout_s },
+                    None if shared.newest.is_some() => LinkError::NoHelloAck { port, timeout_s },
+                    None => LinkError::NoAnswer {
+                        port,
                         timeout_s,
                         bytes: shared.bytes,
                         bad_frames: shared.bad_frames,
                         baud: config.baud,
-                    }
+                    },
                 });
             }
             let wake = deadline.min(next_hello).max(now);
@@ -283,9 +387,18 @@ impl Link {
         let seq = {
             let mut next = self.next_seq.lock().unwrap_or_else(PoisonError::into_inner);
             let seq = *next;
-            *next = next.wrapping_add(1);
+            // 0 means "no command yet" in a State: never send it.
+            *next = next.wrapping_add(1).max(1);
             seq
         };
+        {
+            let mut sent = self.sent.lock().unwrap_or_else(PoisonError::into_inner);
+            if sent.len() == SENT_KEPT {
+                sent.pop_front();
+            }
+            sent.push_back((seq, Instant::now()));
+        }
+        lock(&self.shared).last_sent = Some(seq);
         let host_time_us = u64::try_from(self.started.elapsed().as_micros()).unwrap_or(u64::MAX);
         self.write(&Message::Command(Command {
             seq,
@@ -298,6 +411,53 @@ impl Link {
     /// A copy of what the reader has seen.
     pub fn snapshot(&self) -> Shared {
         lock(&self.shared).clone()
+    }
+
+    /// The age at `now` of the newest trusted state by the device's clock [s] (infinite
+    /// before one): at least the time since it was received.
+    pub fn state_age(&self, seen: &Shared, now: Instant) -> f64 {
+        state_age(
+            seen,
+            now.saturating_duration_since(self.started).as_secs_f64(),
+        )
+    }
+
+    /// How long the device has gone without applying a command sent to it [s]: the time
+    /// since the oldest command newer than the one its newest state reports (0 when it
+    /// has applied the last one sent).
+    pub fn command_age(&self, seen: &Shared, now: Instant) -> f64 {
+        let applied = seen.newest.map_or(0, |r| r.state.command_seq);
+        let sent = self.sent.lock().unwrap_or_else(PoisonError::into_inner);
+        oldest_unapplied(&sent, applied)
+            .map_or(0.0, |at| now.saturating_duration_since(at).as_secs_f64())
+    }
+
+    /// Why the link cannot be trusted at `now` after `link_timeout` seconds, if it cannot:
+    /// the reader stopped, the newest trusted state is older than that, or the device has
+    /// applied none of the commands of that long.
+    pub fn lost(&self, seen: &Shared, now: Instant, link_timeout: f64) -> Option<String> {
+        if let Some(failure) = &seen.failure {
+            return Some(format!("the serial port failed: {failure}"));
+        }
+        let age = self.state_age(seen, now);
+        if age > link_timeout {
+            let why = seen
+                .refused
+                .as_ref()
+                .map_or(String::new(), |r| format!("; the last state refused: {r}"));
+            return Some(format!(
+                "no trusted state for {age:.3} s, past link_timeout = {link_timeout} s{why}"
+            ));
+        }
+        let commands = self.command_age(seen, now);
+        (commands > link_timeout).then(|| {
+            format!(
+                "the device has applied none of the commands sent in the last {commands:.3} s, \
+                 past link_timeout = {link_timeout} s (it reports command {}): it does not \
+                 read them, or the link is late",
+                seen.newest.map_or(0, |r| r.state.command_seq)
+            )
+        })
     }
 
     /// Whether the reader stopped because the port failed (cheaper than a snapshot).
@@ -366,12 +526,18 @@ impl Drop for Link {
 }
 
 /// Decodes everything that arrives until stopped or the port fails; returns the port.
-fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBool) -> TTYPort {
+fn read_loop(
+    mut port: TTYPort,
+    cell: &(Mutex<Shared>, Condvar),
+    stop: &AtomicBool,
+    calibration: Calibration,
+    started: Instant,
+) -> TTYPort {
     let mut frames = FrameReader::new();
     let mut buffer = [0u8; 512];
-    // The input was cleared at open, maybe inside a frame: start at the first delimiter,
-    // so that a clean link counts no bad frame.
-    let mut synchronised = false;
+    // The input was cleared at open, maybe inside a frame: the first frame is decoded (it
+    // may be whole, as the first HelloAck often is) but not counted as bad if it fails.
+    let mut first = true;
     while !stop.load(Ordering::Acquire) {
         match port.read(&mut buffer) {
             Ok(0) => {
@@ -381,21 +547,15 @@ fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBo
             }
             Ok(n) => {
                 let at = Instant::now();
-                let mut bytes = &buffer[..n];
-                if !synchronised {
-                    match bytes.iter().position(|&b| b == 0) {
-                        Some(zero) => {
-                            synchronised = true;
-                            bytes = &bytes[zero + 1..];
-                        }
-                        None => bytes = &[],
-                    }
-                }
-                let decoded = frames.push(bytes);
+                let decoded = frames.push(&buffer[..n]);
                 let mut shared = lock(cell);
                 shared.bytes += n as u64;
                 for frame in decoded {
-                    take_frame(&mut shared, frame, at);
+                    if std::mem::replace(&mut first, false) && frame.is_err() {
+                        continue;
+                    }
+                    let received = at.saturating_duration_since(started).as_secs_f64();
+                    take_frame(&mut shared, frame, at, received, &calibration);
                 }
                 drop(shared);
                 cell.1.notify_all();
@@ -417,13 +577,107 @@ fn read_loop(mut port: TTYPort, cell: &(Mutex<Shared>, Condvar), stop: &AtomicBo
     port
 }
 
-fn take_frame(shared: &mut Shared, frame: Result<Message, FrameError>, at: Instant) {
+/// The age of `seen`'s newest trusted state at host time `now` [s since the link's start]
+/// by the device's clock, and at least since its receipt; infinite before one.
+fn state_age(seen: &Shared, now: f64) -> f64 {
+    let Some(trusted) = seen.newest_trusted else {
+        return f64::INFINITY;
+    };
+    let received = now - trusted.received;
+    let device = trusted.state.device_time_us as f64 * 1e-6;
+    let by_clock = seen
+        .clock
+        .host_time(device)
+        .map_or(received, |host| now - host);
+    by_clock.max(received)
+}
+
+/// When the oldest command the device has not applied was sent: the first of `sent`
+/// newer than `applied` (every one when `applied` is 0, none yet).
+fn oldest_unapplied(sent: &VecDeque<(u32, Instant)>, applied: u32) -> Option<Instant> {
+    sent.iter()
+        .find(|(seq, _)| applied == 0 || seq_is_newer(*seq, applied))
+        .map(|(_, at)| *at)
+}
+
+/// Why a decoded state cannot be taken after `shared`'s newest, if it cannot.
+fn refusal(
+    shared: &Shared,
+    state: &State,
+    received: f64,
+    calibration: &Calibration,
+) -> Option<String> {
+    if let Some(why) = state.implausible() {
+        return Some(why.into());
+    }
+    if !state.status.encoder_fault {
+        let (theta, phi) = calibration.angles(state);
+        let pi = std::f64::consts::PI;
+        if !((0.0..=pi).contains(&theta) && (-pi..=pi).contains(&phi)) {
+            return Some(format!(
+                "calibrated angles theta = {theta}, phi = {phi} rad are off the sphere"
+            ));
+        }
+    }
+    // Before this link's first command the device may still report the previous
+    // session's (states already on the line when it took the Hello).
+    if state.command_seq != 0
+        && shared
+            .last_sent
+            .is_some_and(|sent| seq_is_newer(state.command_seq, sent))
+    {
+        return Some(format!(
+            "it acknowledges command {}, which was never sent",
+            state.command_seq
+        ));
+    }
+    if let Some(last) = shared.newest {
+        if !seq_is_newer(state.seq, last.state.seq) {
+            return Some(format!(
+                "state {} repeats or precedes state {} (a replayed or frozen device)",
+                state.seq, last.state.seq
+            ));
+        }
+        let device = |us: u64| us as f64 * 1e-6;
+        let ahead = device(state.device_time_us) - device(last.state.device_time_us);
+        let host = received - last.received;
+        if !(ahead > 0.0 && ahead <= host.max(0.0) + CLOCK_JUMP) {
+            return Some(format!(
+                "its clock moved {ahead:.6} s in {host:.6} s of the host's"
+            ));
+        }
+    }
+    None
+}
+
+fn take_frame(
+    shared: &mut Shared,
+    frame: Result<Message, FrameError>,
+    at: Instant,
+    received: f64,
+    calibration: &Calibration,
+) {
     match frame {
         Ok(Message::State(state)) => {
-            let received = Received { state, at };
-            shared.newest = Some(received);
+            if let Some(why) = refusal(shared, &state, received, calibration) {
+                shared.bad_frames += 1;
+                shared.refused = Some(why);
+                return;
+            }
+            let (theta, phi) = calibration.angles(&state);
+            let taken = Received {
+                state,
+                at,
+                received,
+                theta,
+                phi,
+            };
+            shared
+                .clock
+                .observe(state.device_time_us as f64 * 1e-6, received);
+            shared.newest = Some(taken);
             if !state.status.encoder_fault {
-                shared.newest_trusted = Some(received);
+                shared.newest_trusted = Some(taken);
             }
         }
         Ok(Message::HelloAck { seq, device_id }) => shared.hello_ack = Some((seq, device_id)),
@@ -442,9 +696,14 @@ mod tests {
     use super::*;
     use kite_protocol::Status;
 
-    fn state(encoder_fault: bool) -> State {
+    const IDENTITY: Calibration = Calibration {
+        theta: (0.0, 1.0),
+        phi: (0.0, 1.0),
+    };
+
+    fn state(seq: u32, device_s: f64, encoder_fault: bool) -> State {
         State {
-            seq: 1,
+            seq,
             command_seq: 0,
             angle_1: 0.5,
             angle_2: 0.1,
@@ -456,31 +715,161 @@ mod tests {
                 encoder_fault,
             },
             bad_frames: 0,
-            device_time_us: 10,
+            device_time_us: (device_s * 1e6).round() as u64,
         }
+    }
+
+    /// Takes `state` at host time `host` [s] after `t0`.
+    fn take(shared: &mut Shared, t0: Instant, host: f64, state: State) {
+        let at = t0 + Duration::from_secs_f64(host);
+        take_frame(shared, Ok(Message::State(state)), at, host, &IDENTITY);
     }
 
     #[test]
     fn an_encoder_fault_keeps_the_last_trusted_state() {
         let mut shared = Shared::default();
         let t0 = Instant::now();
-        take_frame(&mut shared, Ok(Message::State(state(false))), t0);
-        let t1 = t0 + Duration::from_millis(10);
-        take_frame(&mut shared, Ok(Message::State(state(true))), t1);
-        assert_eq!(shared.newest.map(|r| r.at), Some(t1));
-        assert_eq!(shared.newest_trusted.map(|r| r.at), Some(t0));
+        take(&mut shared, t0, 0.0, state(1, 0.0, false));
+        take(&mut shared, t0, 0.01, state(2, 0.01, true));
+        assert_eq!(shared.newest.map(|r| r.state.seq), Some(2));
+        assert_eq!(shared.newest_trusted.map(|r| r.state.seq), Some(1));
     }
 
     #[test]
     fn bad_and_foreign_frames_are_counted() {
         let mut shared = Shared::default();
         let now = Instant::now();
-        take_frame(&mut shared, Err(FrameError::Crc), now);
-        take_frame(&mut shared, Err(FrameError::Version(2)), now);
-        take_frame(&mut shared, Ok(Message::Hello { seq: 3 }), now);
+        take_frame(&mut shared, Err(FrameError::Crc), now, 0.0, &IDENTITY);
+        take_frame(
+            &mut shared,
+            Err(FrameError::Version(2)),
+            now,
+            0.0,
+            &IDENTITY,
+        );
+        take_frame(
+            &mut shared,
+            Ok(Message::Hello { seq: 3 }),
+            now,
+            0.0,
+            &IDENTITY,
+        );
         assert_eq!(shared.bad_frames, 3);
         assert_eq!(shared.foreign_version, Some(2));
         assert!(shared.newest.is_none());
+    }
+
+    #[test]
+    fn replayed_older_and_implausible_states_are_refused() {
+        let t0 = Instant::now();
+        let mut shared = Shared::default();
+        take(&mut shared, t0, 0.0, state(10, 5.0, false));
+        let refused = |shared: &mut Shared, host: f64, s: State, why: &str| {
+            let bad = shared.bad_frames;
+            take(shared, t0, host, s);
+            assert_eq!(shared.bad_frames, bad + 1, "{why}: not refused");
+            assert_eq!(shared.newest.map(|r| r.state.seq), Some(10), "{why}");
+            let reason = shared.refused.clone().unwrap();
+            assert!(reason.contains(why), "{reason} (expected {why})");
+        };
+        // The same frame again (a frozen device), an older one, a clock that stood still
+        // or jumped.
+        refused(
+            &mut shared,
+            0.01,
+            state(10, 5.0, false),
+            "repeats or precedes",
+        );
+        refused(
+            &mut shared,
+            0.01,
+            state(9, 5.01, false),
+            "repeats or precedes",
+        );
+        refused(&mut shared, 0.01, state(11, 5.0, false), "its clock moved");
+        refused(&mut shared, 0.01, state(11, 50.0, false), "its clock moved");
+        // Physically impossible values.
+        let mut s = state(11, 5.01, false);
+        s.motor_position = 1e30;
+        refused(&mut shared, 0.01, s, "motor position");
+        let mut s = state(11, 5.01, false);
+        s.angle_1 = -2.0;
+        refused(&mut shared, 0.01, s, "off the sphere");
+        let mut s = state(11, 5.01, false);
+        s.angle_2 = 4.0;
+        refused(&mut shared, 0.01, s, "off the sphere");
+        let mut s = state(11, 5.01, false);
+        s.command_seq = 3;
+        shared.last_sent = Some(2);
+        refused(&mut shared, 0.01, s, "never sent");
+        // A good next state is taken (a gap in seq is a lost frame, not a fault).
+        take(&mut shared, t0, 0.02, state(13, 5.02, false));
+        assert_eq!(shared.newest.map(|r| r.state.seq), Some(13));
+        // With an encoder fault the angles are not checked (they are not used).
+        let mut s = state(14, 5.03, true);
+        s.angle_1 = -2.0;
+        take(&mut shared, t0, 0.03, s);
+        assert_eq!(shared.newest.map(|r| r.state.seq), Some(14));
+    }
+
+    #[test]
+    fn a_state_that_arrives_late_is_aged_by_the_device_clock() {
+        let t0 = Instant::now();
+        let mut shared = Shared::default();
+        // A hundred states, 10 ms apart, each 2 ms in transit.
+        for k in 0..100 {
+            let device = 1.0 + 0.01 * k as f64;
+            take(&mut shared, t0, device - 0.998, state(k + 1, device, false));
+        }
+        let host = 0.99 + 0.002;
+        assert!((state_age(&shared, host) - 0.0).abs() < 1e-6);
+        assert!((state_age(&shared, host + 0.1) - 0.1).abs() < 1e-6);
+        // Then a state 0.3 s in transit: received now, but 0.3 s old.
+        take(&mut shared, t0, 1.3 + 0.002, state(101, 2.0, false));
+        let age = state_age(&shared, 1.3 + 0.002);
+        assert!((age - 0.3).abs() < 1e-3, "{age}");
+    }
+
+    #[test]
+    fn the_oldest_unapplied_command_ages_the_link() {
+        let t0 = Instant::now();
+        let sent: VecDeque<(u32, Instant)> = (1..=5)
+            .map(|seq| (seq, t0 + Duration::from_millis(30 * u64::from(seq))))
+            .collect();
+        assert_eq!(oldest_unapplied(&sent, 5), None, "all applied");
+        assert_eq!(oldest_unapplied(&sent, 3), Some(sent[3].1));
+        assert_eq!(
+            oldest_unapplied(&sent, 0),
+            Some(sent[0].1),
+            "none applied yet"
+        );
+    }
+
+    #[test]
+    fn the_clock_offset_creeps_at_the_drift_and_drops_at_once() {
+        let mut clock = DeviceClock::default();
+        clock.observe(10.0, 1.0);
+        assert_eq!(clock.host_time(10.0), Some(1.0));
+        // 1000 s later a state with 0.05 s more transit: the offset crept by 0.1 s.
+        clock.observe(1010.0, 1001.05);
+        assert!((clock.host_time(1010.0).unwrap() - 1001.05).abs() < 1e-9);
+        clock.observe(1020.0, 1011.0);
+        assert!(
+            (clock.host_time(1020.0).unwrap() - 1011.0).abs() < 1e-9,
+            "lower: taken"
+        );
+    }
+
+    #[test]
+    fn calibration_undoes_offsets_and_signs() {
+        let calibration = Calibration {
+            theta: (0.25, 1.0),
+            phi: (-0.5, -1.0),
+        };
+        let mut s = state(1, 0.0, false);
+        s.angle_1 = 0.75;
+        s.angle_2 = -0.25;
+        assert_eq!(calibration.angles(&s), (0.5, -0.25));
     }
 
     #[test]
@@ -489,6 +878,7 @@ mod tests {
             port: "/dev/kitefmu-no-such-port".into(),
             baud: 115_200,
             handshake_timeout: Duration::from_millis(100),
+            calibration: IDENTITY,
         };
         let err = Link::open(&config).unwrap_err();
         assert!(matches!(err, LinkError::Missing { .. }), "{err}");

@@ -352,6 +352,8 @@ pub struct DeviceSim {
     corrupt: Stream,
     /// The angles an encoder fault froze.
     frozen: Option<(f64, f64)>,
+    /// The last State frame sent, for a replay.
+    last_state: Option<Vec<u8>>,
     time: f64,
     session_start: f64,
     states: u64,
@@ -433,6 +435,7 @@ impl DeviceSim {
             drop: Stream::new(seed, DROP_STREAM),
             corrupt: Stream::new(seed, CORRUPT_STREAM),
             frozen: None,
+            last_state: None,
             time: 0.0,
             session_start: 0.0,
             states: 0,
@@ -552,7 +555,8 @@ impl DeviceSim {
         if let Some(pty) = &mut self.pty {
             let mut bytes = Vec::new();
             pty.read_available(&mut bytes);
-            if !bytes.is_empty() {
+            // A deaf device's receiver drops what arrives.
+            if !bytes.is_empty() && !active.deaf {
                 self.incoming.push_back((t + active.latency, bytes));
             }
         }
@@ -586,7 +590,10 @@ impl DeviceSim {
             self.kite.release(self.motor.position);
             self.say("armed: kite released");
         }
-        if let Some(reply) = reply {
+        if let Some(mut reply) = reply {
+            if let Message::HelloAck { seq, .. } = &mut reply {
+                *seq = seq.wrapping_add(active.hello_seq);
+            }
             let bytes = match active.version {
                 Some(v) => kite_protocol::encode_with_version(&reply, v),
                 None => kite_protocol::encode(&reply),
@@ -595,8 +602,18 @@ impl DeviceSim {
         }
     }
 
-    /// Makes this tick's State frame and writes what is due, with any noise.
+    /// Makes this tick's State frame (or replays the last one) and writes what is due,
+    /// with any noise.
     fn send(&mut self, t: f64, h: f64, active: &ActiveFaults) {
+        match (&self.last_state, active.replay) {
+            (Some(frame), true) => self.outgoing.push_back((t + active.latency, frame.clone())),
+            _ => self.send_state(t, active),
+        }
+        self.write_due(t, h, active);
+    }
+
+    /// Makes this tick's State frame.
+    fn send_state(&mut self, t: f64, active: &ActiveFaults) {
         let measured = self.kite.measured();
         let (theta, phi) = if active.encoder_fault {
             *self.frozen.get_or_insert(measured)
@@ -605,15 +622,22 @@ impl DeviceSim {
             measured
         };
         let (angle_1, angle_2) = self.options.encoders.read(theta, phi);
-        let state = self.device.state(
-            t,
-            &Measurement {
+        let measurement = if active.implausible {
+            Measurement {
+                angle_1: 3e38,
+                angle_2: -3e38,
+                motor_position: 1e30,
+                encoder_fault: false,
+            }
+        } else {
+            Measurement {
                 angle_1,
                 angle_2,
                 motor_position: self.motor.position,
                 encoder_fault: active.encoder_fault,
-            },
-        );
+            }
+        };
+        let state = self.device.state(t, &measurement);
         self.states += 1;
         let message = Message::State(state);
         if !(active.drop > 0.0 && self.drop.uniform() < active.drop) {
@@ -624,8 +648,13 @@ impl DeviceSim {
             } else {
                 kite_protocol::encode(&message)
             };
+            self.last_state = Some(bytes.clone());
             self.outgoing.push_back((t + active.latency, bytes));
         }
+    }
+
+    /// Writes what is due, with any noise.
+    fn write_due(&mut self, t: f64, h: f64, active: &ActiveFaults) {
         let mut out = Vec::new();
         while self.outgoing.front().is_some_and(|(due, _)| *due <= t) {
             if let Some((_, bytes)) = self.outgoing.pop_front() {

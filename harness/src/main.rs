@@ -165,8 +165,9 @@ struct DeviceSimArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// A fault from the start (repeatable): noise=BYTES_PER_S, drop=FRACTION,
-    /// corrupt=FRACTION, latency=S, stall, disconnect, encoder-fault, version=N, each with
-    /// an optional @START (seconds into every session) and +DURATION.
+    /// corrupt=FRACTION, latency=S, stall, disconnect, encoder-fault, version=N, replay,
+    /// deaf, implausible, hello-seq=N, each with an optional @START (seconds into every
+    /// session) and +DURATION.
     #[arg(long = "fault", value_name = "SPEC")]
     faults: Vec<String>,
 }

@@ -123,10 +123,7 @@ pub struct Device {
     state_seq: u32,
 }
 
-/// `seq` is newer than `last` in serial-number arithmetic (RFC 1982 for 32 bits).
-fn is_newer(seq: u32, last: u32) -> bool {
-    (seq.wrapping_sub(last) as i32) > 0
-}
+use crate::seq_is_newer as is_newer;
 
 /// A finite f64 as f32, or `None`.
 fn finite_f32(x: f64) -> Option<f32> {

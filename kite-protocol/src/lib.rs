@@ -179,6 +179,27 @@ fn payload(message: &Message) -> Vec<u8> {
     p
 }
 
+/// `seq` is newer than `last` in serial-number arithmetic (RFC 1982 for 32 bits): the
+/// counters may wrap.
+pub fn seq_is_newer(seq: u32, last: u32) -> bool {
+    (seq.wrapping_sub(last) as i32) > 0
+}
+
+impl State {
+    /// Why the state cannot be a real device's, if it cannot: `motor_position` and
+    /// `u_applied` are normalised steering in [-1, 1] (to f32 rounding).
+    pub fn implausible(&self) -> Option<&'static str> {
+        let steering = |x: f32| (-1.0001..=1.0001).contains(&x);
+        if !steering(self.motor_position) {
+            Some("a motor position outside [-1, 1]")
+        } else if !steering(self.u_applied) {
+            Some("an applied steering outside [-1, 1]")
+        } else {
+            None
+        }
+    }
+}
+
 /// The complete frame of a message, terminating zero included.
 pub fn encode(message: &Message) -> Vec<u8> {
     encode_with_version(message, VERSION)

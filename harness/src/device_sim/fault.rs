@@ -31,6 +31,18 @@ pub enum Fault {
     EncoderFault,
     /// The HelloAck is sent in this protocol version (a device of another version).
     Version(u8),
+    /// The last State frame is sent again, byte for byte, at every tick (a frozen device
+    /// that replays one frame: the same `seq`, the same device time).
+    Replay,
+    /// Commands are not read (the device's receiver broke): its watchdog fires, and its
+    /// States report no newer command.
+    Deaf,
+    /// State frames carry physically impossible values: angles of 3e38 rad and a motor
+    /// position of 1e30.
+    Implausible,
+    /// The HelloAck answers with the Hello's sequence number plus this (a device that
+    /// does not echo it, or another host's session).
+    HelloSeq(u32),
 }
 
 /// The kinds of [`Fault`], without their values.
@@ -52,6 +64,14 @@ pub enum FaultKind {
     EncoderFault,
     /// [`Fault::Version`].
     Version,
+    /// [`Fault::Replay`].
+    Replay,
+    /// [`Fault::Deaf`].
+    Deaf,
+    /// [`Fault::Implausible`].
+    Implausible,
+    /// [`Fault::HelloSeq`].
+    HelloSeq,
 }
 
 impl FaultKind {
@@ -66,6 +86,10 @@ impl FaultKind {
             FaultKind::Disconnect => "disconnect",
             FaultKind::EncoderFault => "encoder-fault",
             FaultKind::Version => "version",
+            FaultKind::Replay => "replay",
+            FaultKind::Deaf => "deaf",
+            FaultKind::Implausible => "implausible",
+            FaultKind::HelloSeq => "hello-seq",
         }
     }
 
@@ -79,6 +103,10 @@ impl FaultKind {
             "disconnect" => FaultKind::Disconnect,
             "encoder-fault" | "encoder" => FaultKind::EncoderFault,
             "version" => FaultKind::Version,
+            "replay" => FaultKind::Replay,
+            "deaf" => FaultKind::Deaf,
+            "implausible" => FaultKind::Implausible,
+            "hello-seq" => FaultKind::HelloSeq,
             _ => return Err(FaultError::Kind(name.to_string())),
         })
     }
@@ -96,6 +124,10 @@ impl Fault {
             Fault::Disconnect => FaultKind::Disconnect,
             Fault::EncoderFault => FaultKind::EncoderFault,
             Fault::Version(_) => FaultKind::Version,
+            Fault::Replay => FaultKind::Replay,
+            Fault::Deaf => FaultKind::Deaf,
+            Fault::Implausible => FaultKind::Implausible,
+            Fault::HelloSeq(_) => FaultKind::HelloSeq,
         }
     }
 
@@ -121,7 +153,13 @@ impl fmt::Display for Fault {
                 write!(f, "{name}={x}")
             }
             Fault::Version(v) => write!(f, "{name}={v}"),
-            Fault::Stall | Fault::Disconnect | Fault::EncoderFault => f.write_str(name),
+            Fault::HelloSeq(d) => write!(f, "{name}={d}"),
+            Fault::Stall
+            | Fault::Disconnect
+            | Fault::EncoderFault
+            | Fault::Replay
+            | Fault::Deaf
+            | Fault::Implausible => f.write_str(name),
         }
     }
 }
@@ -182,7 +220,8 @@ pub enum FaultError {
     /// An unknown kind.
     #[error(
         "unknown fault {0:?}: one of noise=BYTES_PER_S, drop=FRACTION, corrupt=FRACTION, \
-         latency=S, stall, disconnect, encoder-fault, version=N"
+         latency=S, stall, disconnect, encoder-fault, version=N, replay, deaf, implausible, \
+         hello-seq=N"
     )]
     Kind(String),
     /// A value out of range.
@@ -222,12 +261,23 @@ impl FromStr for FaultSpec {
                     .and_then(|v| v.parse::<u8>().ok())
                     .ok_or_else(syntax)?,
             ),
+            FaultKind::HelloSeq => Fault::HelloSeq(
+                value
+                    .and_then(|v| v.parse::<u32>().ok())
+                    .ok_or_else(syntax)?,
+            ),
             FaultKind::Stall if value.is_none() => Fault::Stall,
             FaultKind::Disconnect if value.is_none() => Fault::Disconnect,
             FaultKind::EncoderFault if value.is_none() => Fault::EncoderFault,
-            FaultKind::Stall | FaultKind::Disconnect | FaultKind::EncoderFault => {
-                return Err(syntax())
-            }
+            FaultKind::Replay if value.is_none() => Fault::Replay,
+            FaultKind::Deaf if value.is_none() => Fault::Deaf,
+            FaultKind::Implausible if value.is_none() => Fault::Implausible,
+            FaultKind::Stall
+            | FaultKind::Disconnect
+            | FaultKind::EncoderFault
+            | FaultKind::Replay
+            | FaultKind::Deaf
+            | FaultKind::Implausible => return Err(syntax()),
         };
         let (mut start, mut duration) = (None, None);
         while let Some(marker) = tail.chars().next() {
@@ -298,6 +348,14 @@ pub struct ActiveFaults {
     pub encoder_fault: bool,
     /// The HelloAck's protocol version, if not this crate's.
     pub version: Option<u8>,
+    /// The last State frame is replayed.
+    pub replay: bool,
+    /// Commands are not read.
+    pub deaf: bool,
+    /// States carry impossible values.
+    pub implausible: bool,
+    /// Added to the HelloAck's sequence number.
+    pub hello_seq: u32,
 }
 
 impl ActiveFaults {
@@ -311,6 +369,10 @@ impl ActiveFaults {
             Fault::Disconnect => self.disconnect = true,
             Fault::EncoderFault => self.encoder_fault = true,
             Fault::Version(v) => self.version = Some(v),
+            Fault::Replay => self.replay = true,
+            Fault::Deaf => self.deaf = true,
+            Fault::Implausible => self.implausible = true,
+            Fault::HelloSeq(d) => self.hello_seq = d,
         }
     }
 
@@ -331,6 +393,9 @@ impl ActiveFaults {
             (self.stall, FaultKind::Stall),
             (self.disconnect, FaultKind::Disconnect),
             (self.encoder_fault, FaultKind::EncoderFault),
+            (self.replay, FaultKind::Replay),
+            (self.deaf, FaultKind::Deaf),
+            (self.implausible, FaultKind::Implausible),
         ] {
             if on {
                 parts.push(kind.name().to_string());
@@ -338,6 +403,9 @@ impl ActiveFaults {
         }
         if let Some(v) = self.version {
             parts.push(format!("version={v}"));
+        }
+        if self.hello_seq != 0 {
+            parts.push(format!("hello-seq={}", self.hello_seq));
         }
         if parts.is_empty() {
             "none".into()
@@ -419,6 +487,10 @@ mod tests {
             ("disconnect", Fault::Disconnect, None, None),
             ("encoder-fault@1", Fault::EncoderFault, Some(1.0), None),
             ("version=2", Fault::Version(2), None, None),
+            ("replay@1+2", Fault::Replay, Some(1.0), Some(2.0)),
+            ("deaf", Fault::Deaf, None, None),
+            ("implausible", Fault::Implausible, None, None),
+            ("hello-seq=7", Fault::HelloSeq(7), None, None),
         ] {
             let spec: FaultSpec = text.parse().unwrap();
             assert_eq!(
