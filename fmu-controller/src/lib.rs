@@ -182,6 +182,9 @@ pub struct KiteController {
     edge_warned: bool,
     /// A step too long for the delay search to score was warned about.
     long_step_warned: bool,
+    /// Measurements outside the model's domain were warned about (once until a usable
+    /// one comes again).
+    ignored_warned: bool,
 }
 
 fn config(values: &Values) -> ControllerConfig {
@@ -235,10 +238,37 @@ fn path(values: &Values) -> Result<Path, ModelError> {
         };
         Path::figure_eight(&shape).map_err(|e| ModelError(format!("built-in path: {e}")))
     } else {
-        let text = std::fs::read_to_string(&file)
-            .map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))?;
+        let text =
+            read_path_file(&file).map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))?;
         Path::from_csv(&text).map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))
     }
+}
+
+/// A path file's text: only a regular file (a FIFO would block the open, /dev/zero never
+/// end), of at most [`kite_core::path::MAX_FILE_BYTES`], read no further than that.
+fn read_path_file(file: &str) -> Result<String, String> {
+    use std::io::Read;
+    let limit = kite_core::path::MAX_FILE_BYTES;
+    let metadata = std::fs::metadata(file).map_err(|e| e.to_string())?;
+    if !metadata.is_file() {
+        return Err("not a regular file".into());
+    }
+    if metadata.len() > limit {
+        return Err(format!(
+            "{} bytes, more than the {limit} a path file may have",
+            metadata.len()
+        ));
+    }
+    let mut text = String::new();
+    std::fs::File::open(file)
+        .map_err(|e| e.to_string())?
+        .take(limit + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())?;
+    if text.len() as u64 > limit {
+        return Err(format!("more than the {limit} bytes a path file may have"));
+    }
+    Ok(text)
 }
 
 fn write_outputs(values: &mut Values, c: &ControlSample) {
@@ -304,6 +334,7 @@ impl Model for KiteController {
             controller,
             edge_warned: false,
             long_step_warned: false,
+            ignored_warned: false,
         })
     }
 
@@ -318,6 +349,15 @@ impl Model for KiteController {
         if samples < 1.0 || (samples * ts - step).abs() > 1e-9 * step.max(1.0) {
             return Err(ModelError(format!(
                 "communicationStepSize = {step} s is not a whole multiple of Ts = {ts} s"
+            )));
+        }
+        // The observer runs its model through every sample of a step: bound the work.
+        let most = kite_core::controller::MAX_STEP_SAMPLES;
+        if samples > most as f64 {
+            return Err(ModelError(format!(
+                "communicationStepSize = {step} s is more than {most} samples of Ts = {ts} s \
+                 (at most {} s per step)",
+                most as f64 * ts
             )));
         }
         let measurement = Measurement {
@@ -336,6 +376,25 @@ impl Model for KiteController {
         }
         write_outputs(values, &sample);
         let mut warnings = Vec::new();
+        if !sample.measurement_ignored {
+            self.ignored_warned = false;
+        } else if !self.ignored_warned {
+            self.ignored_warned = true;
+            let edge = std::f64::consts::FRAC_PI_2 - kite_core::controller::DOMAIN_MARGIN;
+            warnings.push(format!(
+                "the measurement theta = {}, phi = {} rad lies outside the model's domain \
+                 ({} <= theta <= {edge:.4}, |phi| <= {edge:.4}) or is not finite: it is \
+                 ignored ({}) until a usable one comes",
+                measurement.theta,
+                measurement.phi,
+                kite_core::controller::DOMAIN_MARGIN,
+                if self.controller.fixes >= kite_core::controller::WARM_UP_SAMPLES {
+                    "the estimate is predicted through it"
+                } else {
+                    "steering neutral, no estimate yet"
+                }
+            ));
+        }
         if let Some(search) = &self.controller.search {
             if !search.can_score_steps_of(samples as usize) && !self.long_step_warned {
                 self.long_step_warned = true;
@@ -445,6 +504,7 @@ impl Model for KiteController {
         w.put_u64(c.lms_paused_until);
         w.put_bool(self.edge_warned);
         w.put_bool(self.long_step_warned);
+        w.put_bool(self.ignored_warned);
         w.put_bool(c.search.is_some());
         if let Some(s) = &c.search {
             w.put_f64_slice(&s.scores);
@@ -589,6 +649,7 @@ impl Model for KiteController {
         controller.lms_paused_until = r.get_u64()?;
         let edge_warned = r.get_bool()?;
         let long_step_warned = r.get_bool()?;
+        let ignored_warned = r.get_bool()?;
         let has_search = r.get_bool()?;
         if has_search != controller.search.is_some() {
             return Err(invalid("delay search"));
@@ -634,6 +695,7 @@ impl Model for KiteController {
             controller,
             edge_warned,
             long_step_warned,
+            ignored_warned,
         })
     }
 }
@@ -838,17 +900,65 @@ mod tests {
     }
 
     /// A measurement the model cannot use (θ = 0, on the wind axis: Eq. 1b divides by
-    /// sin θ) makes the measured-heading controller's numbers non-finite: the step is an
-    /// error, never NaN outputs with an OK status.
+    /// sin θ; the kite parked downwind with its encoders zeroed) is ignored with one
+    /// warning: before the first usable fixes the command is neutral, afterwards the
+    /// estimate is predicted through it. Never NaN outputs.
+    #[test]
+    fn measurements_outside_the_domain_are_ignored_with_a_warning() {
+        for measured_heading in [false, true] {
+            // Parked on the wind axis from the start.
+            let mut flight = Flight::new(0.18, |v| {
+                v.set_boolean(USE_MEASURED_HEADING, measured_heading)
+            });
+            let mut outcomes = Vec::new();
+            for k in 0..10 {
+                flight.values.set_real(THETA, 0.0);
+                let t = k as f64 * 0.03;
+                outcomes.push(flight.model.do_step(&mut flight.values, t, 0.03).unwrap());
+                assert_eq!(flight.values.real(U), 0.0);
+                assert!(flight.values.real(THETA_EST).is_finite());
+            }
+            assert_eq!(warnings(&outcomes).len(), 1, "{outcomes:?}");
+            assert!(
+                warnings(&outcomes)[0].contains("steering neutral"),
+                "{outcomes:?}"
+            );
+            // In flight, one bad sample among good ones.
+            let mut flight = Flight::new(0.18, |v| {
+                v.set_boolean(USE_MEASURED_HEADING, measured_heading)
+            });
+            flight.fly(1, 1.0);
+            flight.values.set_real(THETA, 0.0);
+            let t = flight.time;
+            let outcome = flight.model.do_step(&mut flight.values, t, 0.03).unwrap();
+            assert!(
+                matches!(&outcome, StepOutcome::Warning(m) if m.contains("predicted through it")),
+                "{outcome:?}"
+            );
+            assert!(flight.values.real(U).is_finite() && flight.values.real(U) != 0.0);
+            flight.time += 0.03;
+            flight.plant.advance(t, 0.03, flight.values.real(U));
+            flight.fly(1, 2.0);
+        }
+    }
+
+    /// The last guard: a step whose numbers come out non-finite (here from a restored
+    /// state with an LMS weight of 1e308, finite but absurd) is an error, never NaN
+    /// outputs with an OK status.
     #[test]
     fn a_step_that_would_give_non_finite_outputs_is_an_error() {
-        let mut flight = Flight::new(0.18, |v| v.set_boolean(USE_MEASURED_HEADING, true));
+        let mut flight = Flight::new(0.18, |_| {});
         flight.fly(1, 1.0);
-        flight.values.set_real(THETA, 0.0);
+        flight.model.controller.lms.weights[0] = 1e308;
         let t = flight.time;
-        let first = flight.model.do_step(&mut flight.values, t, 0.03);
-        let second = flight.model.do_step(&mut flight.values, t + 0.03, 0.03);
-        let error = first.and(second).unwrap_err();
+        let error = (0..5)
+            .map(|k| {
+                flight
+                    .model
+                    .do_step(&mut flight.values, t + 0.03 * k as f64, 0.03)
+            })
+            .find_map(Result::err)
+            .expect("an error");
         assert!(error.0.contains("non-finite"), "{error}");
     }
 

@@ -97,6 +97,15 @@ pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<R
                 height: number("path_height")?,
             })
         } else {
+            // As the controller reads it: a regular file of bounded size (a FIFO or
+            // /dev/zero would block or never end).
+            let metadata = std::fs::metadata(&file).map_err(|e| Error::io(&file, e))?;
+            if !metadata.is_file() || metadata.len() > kite_core::path::MAX_FILE_BYTES {
+                return Err(Error::Usage(format!(
+                    "path file \"{file}\": not a regular file of at most {} bytes",
+                    kite_core::path::MAX_FILE_BYTES
+                )));
+            }
             let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
             Path::from_csv(&text)
         };

@@ -12,6 +12,7 @@ use crate::predict;
 use crate::sphere;
 use crate::steering::{self, LowPass};
 use nalgebra::{Matrix4, Vector4};
+use std::f64::consts::FRAC_PI_2;
 
 /// Samples at the start during which the observer finds the heading and `u` stays 0
 /// (the first fix, then the first velocity from two fixes).
@@ -21,6 +22,10 @@ pub const WARM_UP_SAMPLES: u64 = 2;
 /// ask for: bounds what the input history allocates (5 s at the least `Ts` of 1 ms is
 /// 5000).
 pub const MAX_SAMPLES: usize = 100_000;
+
+/// The most samples one [`Controller::step_held`] runs (more are run as this many): the
+/// work of a communication step is bounded (100 000 samples: 50 min at 30 ms).
+pub const MAX_STEP_SAMPLES: usize = 100_000;
 
 /// The delay search starts this many times `τ̂` (rounded to samples): until the data
 /// show the delay, predicting too far is the safer error. A kite predicted 0.18 s too
@@ -32,6 +37,10 @@ pub const CAUTIOUS_START: f64 = 1.5;
 /// Below this `cos θ` (θ within 3° of π/2) the airspeed is too small to normalise the LMS
 /// target by: the sample is not used for adaptation.
 const MIN_COS_THETA: f64 = 0.05;
+
+/// A measured θ, φ closer than this to the edge of the model's domain (θ = 0 or π/2,
+/// |φ| = π/2) is not used [rad]: 0.01 rad, half a degree.
+pub const DOMAIN_MARGIN: f64 = 0.01;
 
 /// The controller's parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -182,6 +191,9 @@ pub struct ControlSample {
     /// The delay in use is the least or the greatest searched (and not 0), with a
     /// confidence above 0.9: the true delay may lie outside the range.
     pub delay_at_edge: bool,
+    /// The measurement lay outside the model's domain and was not used
+    /// ([`Controller::usable`]).
+    pub measurement_ignored: bool,
 }
 
 impl ControlSample {
@@ -502,9 +514,17 @@ impl Controller {
     /// [`predict`](Self::predict) `N_d` samples ahead, [`guide`](Self::guide) towards the
     /// VTP, [`steer`](Self::steer), then [`hold`](Self::hold) the command over the step.
     pub fn step_held(&mut self, m: &Measurement, samples: usize) -> ControlSample {
-        let samples = samples.max(1);
-        let (current, target) = self.estimate(m);
-        self.identify_delay(m, &current);
+        let samples = samples.clamp(1, MAX_STEP_SAMPLES);
+        let usable = self.usable(m);
+        let (current, target) = if usable {
+            self.estimate(m)
+        } else {
+            match self.coast() {
+                Some(state) => (state, None),
+                None => return self.idle(m, samples),
+            }
+        };
+        self.identify_delay(usable.then_some(m), &current);
         let lms_error = self.adapt(&current, target);
         let ahead = self.predict(&current);
         let p = self.flight_model();
@@ -519,10 +539,14 @@ impl Controller {
             None => (gamma_hat, None, 0.0, false),
         };
         let u = self.hold(u_raw, samples, &current);
-        self.previous = Some(*m);
-        self.samples_since_previous = samples;
+        if usable {
+            self.previous = Some(*m);
+            self.samples_since_previous = samples;
+            self.fixes = self.fixes.saturating_add(1);
+        } else {
+            self.samples_since_previous = self.samples_since_previous.saturating_add(samples);
+        }
         self.k = self.k.saturating_add(samples as u64);
-        self.fixes = self.fixes.saturating_add(1);
 
         let (s_near, cross_track) = self.cross_track(&current, s_vtp);
         // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
@@ -557,6 +581,73 @@ impl Controller {
                 .search
                 .as_ref()
                 .is_some_and(DelaySearch::in_use_at_edge),
+            measurement_ignored: !usable,
+        }
+    }
+
+    /// Whether the model can use `m`: finite, θ and φ inside its domain (Eq. 1b divides
+    /// by sin θ, Eq. 2 vanishes at θ = π/2, the ground is |φ| = π/2) by a margin of
+    /// [`DOMAIN_MARGIN`]; with the measured heading, ψ and ψ̇ finite too.
+    pub fn usable(&self, m: &Measurement) -> bool {
+        let edge = FRAC_PI_2 - DOMAIN_MARGIN;
+        let position = (DOMAIN_MARGIN..=edge).contains(&m.theta) && (-edge..=edge).contains(&m.phi);
+        let heading =
+            !self.config.use_measured_heading || (m.psi.is_finite() && m.psi_dot.is_finite());
+        position && heading
+    }
+
+    /// The state estimate without a measurement: the observer's model run over the
+    /// sample (no correction), or the previous measurement with the measured heading;
+    /// `None` before there is one.
+    fn coast(&mut self) -> Option<KiteState> {
+        if self.config.use_measured_heading {
+            return self.previous.map(|p| KiteState {
+                theta: p.theta,
+                phi: p.phi,
+                psi: p.psi,
+            });
+        }
+        if self.fixes < WARM_UP_SAMPLES {
+            return None;
+        }
+        let turn = self
+            .lms
+            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let observer = self.observer.as_mut()?;
+        observer.predict(&self.config.model, turn, self.config.ts);
+        Some(observer.state)
+    }
+
+    /// A step on an unusable measurement before there is an estimate: neutral steering
+    /// (through the filter, recorded in the history), the estimates at the measurement
+    /// moved into the domain.
+    fn idle(&mut self, m: &Measurement, samples: usize) -> ControlSample {
+        let mut u = 0.0;
+        for _ in 0..samples {
+            u = self.filter.step(0.0);
+            self.history.push(u);
+        }
+        self.k = self.k.saturating_add(samples as u64);
+        let edge = FRAC_PI_2 - DOMAIN_MARGIN;
+        let inside = |x: f64, lo: f64, hi: f64| if x.is_finite() { x.clamp(lo, hi) } else { lo };
+        let (theta, phi) = (
+            inside(m.theta, DOMAIN_MARGIN, edge),
+            inside(m.phi, -edge, edge),
+        );
+        let delay = self.n_d as f64 * self.config.ts;
+        ControlSample {
+            u,
+            theta_hat: theta,
+            phi_hat: phi,
+            theta_est: theta,
+            phi_est: phi,
+            n_d: self.n_d,
+            w_est: self.config.model.w,
+            delay,
+            delay_confidence: self.search.as_ref().map_or(1.0, DelaySearch::confidence),
+            delay_best: delay,
+            measurement_ignored: true,
+            ..ControlSample::default()
         }
     }
 
@@ -595,7 +686,7 @@ impl Controller {
 
     /// Stage 2: records the sample for the delay search and, when it finds another delay,
     /// moves `N_d` there.
-    fn identify_delay(&mut self, m: &Measurement, current: &KiteState) {
+    fn identify_delay(&mut self, m: Option<&Measurement>, current: &KiteState) {
         if !self.search_ready() {
             return;
         }
@@ -604,7 +695,7 @@ impl Controller {
         let turn = self
             .lms
             .predict(&self.history.regressor(self.n_d, self.lms.len()));
-        let sample = self.window_sample(Some((m.theta, m.phi)), current, turn);
+        let sample = self.window_sample(m.map(|m| (m.theta, m.phi)), current, turn);
         let Some(search) = self.search.as_mut() else {
             return;
         };

@@ -181,6 +181,20 @@ mod tests {
         }
     }
 
+    /// A tiny step is at most `substeps` sub-steps (h / substeps would underflow).
+    #[test]
+    fn a_tiny_step_is_bounded_work() {
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.0,
+            psi: 1.0,
+        };
+        for h in [5e-324, 1e-300] {
+            let mut kite = DynamicPlant::new(params(), 0.18, 20, &start, 0.0, 0.0);
+            assert_eq!(kite.advance(0.0, h, 0.1), crate::plant::Advance::Flying);
+        }
+    }
+
     #[test]
     fn without_gravity_steady_crosswind_flight_has_the_kinematic_speed() {
         // Start across the wind at θ = 0.3 flying along +φ at the kinematic speed, let the
@@ -296,13 +310,16 @@ impl DynamicPlant {
         use crate::plant::Advance;
         self.delay.hold(t, u);
         let end = t + h;
-        let dt_max = h / f64::from(self.substeps);
         let mut knots = self.delay.switches_in(t, end);
         knots.push(end);
         let mut start = t;
         for knot in knots {
             let roll = self.params.roll(self.delay.delayed_on(start, knot));
-            let n = (((knot - start) / dt_max) * (1.0 - 1e-12)).ceil().max(1.0) as u32;
+            // A fraction of h, at most `substeps` (h / substeps underflows for a tiny h).
+            let substeps = f64::from(self.substeps);
+            let n = (((knot - start) / h * substeps) * (1.0 - 1e-12))
+                .ceil()
+                .clamp(1.0, substeps) as u32;
             let dt = (knot - start) / f64::from(n);
             for i in 0..n {
                 let next = self.params.rk4_step(&self.state, roll, dt);

@@ -13,6 +13,29 @@ use crate::sphere::{self, Vec3};
 /// Points of the arc-length resampling.
 pub const SAMPLES: usize = 4096;
 
+/// The most points a path may be given (a path file's rows): bounds what resampling it
+/// allocates.
+pub const MAX_POINTS: usize = 100_000;
+
+/// The largest path file read [bytes] (100 000 rows of two numbers with room to spare).
+pub const MAX_FILE_BYTES: u64 = 8 << 20;
+
+/// Dense points the spline through a path's points is sampled at, in all (at most 256
+/// per segment, at least 4).
+const DENSE_POINTS: usize = 32 * SAMPLES;
+
+/// The largest turn between two successive samples a path may make [rad]: a path within
+/// any κ_max of this model turns by `κ ds`, a few mrad; a cusp or a reversal by ~π.
+const MAX_TURN_PER_SAMPLE: f64 = 0.5;
+
+/// Two stretches of a path closer than this run along each other [rad]...
+const OVERLAP_TOLERANCE: f64 = 1e-3;
+/// ...when they do so for longer than this [rad] (a crossing at 5° is within the
+/// tolerance for 0.023 rad).
+const OVERLAP_LENGTH: f64 = 0.05;
+/// Stretches less than this apart along the path are neighbours, not an overlap [rad].
+const OVERLAP_SEPARATION: f64 = 0.2;
+
 /// Samples between the points of the coarse pass of [`Path::closest_in`].
 const COARSE_STRIDE: usize = 8;
 
@@ -43,6 +66,25 @@ pub enum PathError {
     },
     #[error("path file: {0}")]
     File(String),
+    #[error("a path has at most {max} points, this one has {got}")]
+    TooManyPoints { max: usize, got: usize },
+    #[error("the path turns back on itself (a cusp or a reversal: {angle_deg:.0} deg within {ds:.5} rad) near s = {s:.4} rad: theta = {theta:.4}, phi = {phi:.4} rad")]
+    TurnsBack {
+        angle_deg: f64,
+        ds: f64,
+        s: f64,
+        theta: f64,
+        phi: f64,
+    },
+    #[error("the path runs along itself for {length:.3} rad from s = {s:.4} rad (theta = {theta:.4}, phi = {phi:.4} rad), within {tolerance} rad of its stretch near s = {other:.4} rad: a lap flown twice, or out and back along one line (a figure-of-eight crosses itself only at a point)")]
+    Overlaps {
+        length: f64,
+        s: f64,
+        other: f64,
+        tolerance: f64,
+        theta: f64,
+        phi: f64,
+    },
     #[error("figure-of-eight: {0}")]
     Shape(String),
 }
@@ -123,6 +165,12 @@ impl Path {
     /// last point equal to the first is dropped), joined by a periodic cubic spline.
     pub fn through(points: &[(f64, f64)]) -> Result<Self, PathError> {
         const MIN: usize = 20;
+        if points.len() > MAX_POINTS {
+            return Err(PathError::TooManyPoints {
+                max: MAX_POINTS,
+                got: points.len(),
+            });
+        }
         let mut vectors: Vec<Vec3> = Vec::with_capacity(points.len());
         for (index, &(theta, phi)) in points.iter().enumerate() {
             let p = sphere::position(theta, phi);
@@ -143,7 +191,8 @@ impl Path {
                 got: vectors.len(),
             });
         }
-        let dense = periodic_spline(&vectors, 256);
+        let per_segment = (DENSE_POINTS / vectors.len()).clamp(4, 256);
+        let dense = periodic_spline(&vectors, per_segment);
         Self::from_dense(&dense)
     }
 
@@ -179,6 +228,12 @@ impl Path {
                 ))
             })?;
             points.push(point);
+            if points.len() > MAX_POINTS {
+                return Err(PathError::TooManyPoints {
+                    max: MAX_POINTS,
+                    got: points.len(),
+                });
+            }
         }
         Self::through(&points)
     }
@@ -307,6 +362,7 @@ impl Path {
     /// Accepts the path if it stays above the ground and below θ = π/2, and within
     /// `kappa_max` of geodesic curvature; otherwise says where it fails.
     pub fn check(&self, kappa_max: f64) -> Result<(), PathError> {
+        self.check_shape()?;
         for (i, p) in self.points.iter().enumerate() {
             let (theta, phi) = sphere::angles(p);
             let s = i as f64 * self.ds;
@@ -327,6 +383,65 @@ impl Path {
                 theta,
                 phi,
             });
+        }
+        Ok(())
+    }
+
+    /// Refuses a path that turns back on itself (a cusp, or a reversal, where the curvature
+    /// stencil reads 0) or runs along itself (a lap given twice, out and back along one
+    /// line): a figure-of-eight crosses itself only at a point.
+    fn check_shape(&self) -> Result<(), PathError> {
+        let n = self.points.len();
+        let at = |i: usize| {
+            let (theta, phi) = sphere::angles(&self.points[i % n]);
+            (i as f64 * self.ds, theta, phi)
+        };
+        for i in 0..n {
+            let (a, b, c) = (
+                self.points[i],
+                self.points[(i + 1) % n],
+                self.points[(i + 2) % n],
+            );
+            let (u, v) = (b - a, c - b);
+            let angle = (u.dot(&v) / (u.norm() * v.norm())).clamp(-1.0, 1.0).acos();
+            if angle.is_nan() || angle > MAX_TURN_PER_SAMPLE {
+                let (s, theta, phi) = at(i + 1);
+                return Err(PathError::TurnsBack {
+                    angle_deg: angle.to_degrees(),
+                    ds: self.ds,
+                    s,
+                    theta,
+                    phi,
+                });
+            }
+        }
+        // Every sample against every COARSE_STRIDE-th far along the path (the tolerance
+        // widened by the stride's chord), looking for a long run of near samples.
+        let stride = COARSE_STRIDE;
+        let reach = OVERLAP_TOLERANCE + 0.5 * stride as f64 * self.ds;
+        let separation = (OVERLAP_SEPARATION / self.ds).ceil() as usize;
+        let needed = (OVERLAP_LENGTH / self.ds).ceil() as usize;
+        // Chords, not arcs: the same at these distances, and no arccosine in the O(n²) loop.
+        let reach_squared = reach * reach;
+        let mut run = 0;
+        for i in 0..n {
+            let p = self.points[i];
+            let near = (0..n).step_by(stride).find(|&j| {
+                let apart = i.abs_diff(j).min(n - i.abs_diff(j));
+                apart >= separation && (p - self.points[j]).norm_squared() < reach_squared
+            });
+            run = if near.is_some() { run + 1 } else { 0 };
+            if let (Some(j), true) = (near, run >= needed) {
+                let (s, theta, phi) = at(i + 1 - run);
+                return Err(PathError::Overlaps {
+                    length: run as f64 * self.ds,
+                    s,
+                    other: j as f64 * self.ds,
+                    tolerance: OVERLAP_TOLERANCE,
+                    theta,
+                    phi,
+                });
+            }
         }
         Ok(())
     }
@@ -476,6 +591,68 @@ fn solve_cyclic(lower: &[f64], diagonal: &[f64], upper: &[f64], rhs: &[Vec3]) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// θ, φ points of a path, `n` of them, along the built-in eight.
+    fn eight_points(n: usize) -> Vec<(f64, f64)> {
+        let eight = Path::figure_eight(&FigureEight::default()).unwrap();
+        (0..n)
+            .map(|k| sphere::angles(&eight.point(eight.length() * k as f64 / n as f64)))
+            .collect()
+    }
+
+    #[test]
+    fn a_path_flown_twice_or_out_and_back_is_refused_with_where() {
+        // The eight's points twice over: a loop flown twice.
+        let once = eight_points(60);
+        let twice: Vec<(f64, f64)> = once.iter().chain(&once).copied().collect();
+        let err = Path::through(&twice).unwrap().check(9.0).unwrap_err();
+        assert!(matches!(err, PathError::Overlaps { .. }), "{err}");
+        assert!(err.to_string().contains("runs along itself"), "{err}");
+        // Out along a line of constant theta and back: a reversal at each end.
+        let out: Vec<(f64, f64)> = (0..30).map(|k| (0.5, -0.3 + 0.02 * k as f64)).collect();
+        let back: Vec<(f64, f64)> = out.iter().rev().skip(1).take(28).copied().collect();
+        let there_and_back: Vec<(f64, f64)> = out.iter().chain(&back).copied().collect();
+        let err = Path::through(&there_and_back)
+            .unwrap()
+            .check(1e9)
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                PathError::TurnsBack { .. } | PathError::Overlaps { .. }
+            ),
+            "{err}"
+        );
+        // The eight itself, and a flat one that crosses itself at a shallow angle, pass.
+        Path::through(&once).unwrap().check(9.0).unwrap();
+        let flat = Path::figure_eight(&FigureEight {
+            width: 1.2,
+            height: 0.2,
+            ..FigureEight::default()
+        })
+        .unwrap();
+        flat.check(1e9).unwrap();
+    }
+
+    #[test]
+    fn a_path_of_too_many_points_is_refused_before_it_is_resampled() {
+        let many: Vec<(f64, f64)> = (0..MAX_POINTS + 1)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / (MAX_POINTS + 1) as f64;
+                (0.5 + 0.1 * a.cos(), 0.2 * a.sin())
+            })
+            .collect();
+        let err = Path::through(&many).unwrap_err();
+        assert_eq!(
+            err,
+            PathError::TooManyPoints {
+                max: MAX_POINTS,
+                got: MAX_POINTS + 1
+            }
+        );
+        // The most it takes is resampled with fewer spline points per segment.
+        Path::through(&many[..MAX_POINTS]).unwrap();
+    }
     use std::f64::consts::TAU;
 
     /// A small circle of geodesic radius r around `c`, as (θ, φ) points.

@@ -307,7 +307,6 @@ impl Plant {
     pub fn advance(&mut self, t: f64, h: f64, u: f64) -> Advance {
         self.delay.hold(t, u);
         let end = t + h;
-        let dt_max = h / f64::from(self.substeps);
         let mut knots = self.delay.switches_in(t, end);
         knots.push(end);
         let turn_rate = self.wind.params.direction_rate;
@@ -315,8 +314,13 @@ impl Plant {
         for knot in knots {
             let length = knot - start;
             let u_piece = self.delay.delayed_on(start, knot);
-            // The small allowance keeps a piece of exactly h/substeps at one sub-step.
-            let n = ((length / dt_max) * (1.0 - 1e-12)).ceil().max(1.0) as u32;
+            // The small allowance keeps a piece of exactly h/substeps at one sub-step. As a
+            // fraction of h (not over h/substeps, which underflows to 0 for a tiny h) and
+            // at most `substeps`: the work of a step is bounded whatever h is.
+            let substeps = f64::from(self.substeps);
+            let n = ((length / h * substeps) * (1.0 - 1e-12))
+                .ceil()
+                .clamp(1.0, substeps) as u32;
             let dt = length / f64::from(n);
             for i in 0..n {
                 let sub_start = start + f64::from(i) * dt;
@@ -438,6 +442,18 @@ mod tests {
             theta: 0.4,
             phi: 0.0,
             psi: 0.0,
+        }
+    }
+
+    /// A step of the least positive h (or any tiny one) takes at most `substeps`
+    /// sub-steps: h / substeps would underflow to 0 and ask for u32::MAX of them.
+    #[test]
+    fn a_tiny_step_is_bounded_work() {
+        for h in [5e-324, 1e-300, 1e-12] {
+            let mut plant = Plant::new(P, 0.18, 10, start(), 0.0, 0.0);
+            assert_eq!(plant.advance(0.0, h, 0.1), Advance::Flying);
+            let s = plant.state;
+            assert!((s.theta - 0.4).abs() < 1e-9 && s.phi.abs() < 1e-9, "{s:?}");
         }
     }
 
