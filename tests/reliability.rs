@@ -169,3 +169,134 @@ fn a_measurement_on_the_wind_axis_gives_a_warning_and_neutral_steering() {
     );
     assert_eq!(u, 0.0);
 }
+
+/// The FMU's state after `steps` steps of 30 ms, serialized.
+fn genuine_state(fmu: &Fmu, steps: usize) -> (Vec<u8>, f64) {
+    let mut inst = initialized(fmu, &[]).expect("initialized");
+    for k in 0..steps {
+        inst.do_step(0.03 * k as f64, 0.03).expect("a genuine step");
+    }
+    (serialize(&inst), 0.03 * steps as f64)
+}
+
+fn serialize(inst: &Instance) -> Vec<u8> {
+    use fmi2_cosim::ffi::*;
+    let (api, c) = inst.raw();
+    let mut state: fmi2FMUstate = std::ptr::null_mut();
+    let mut size = 0usize;
+    unsafe {
+        assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
+        assert_eq!(
+            (api.fmi2SerializedFMUstateSize)(c, state, &mut size),
+            fmi2OK
+        );
+        let mut bytes = vec![0u8; size];
+        let buffer = bytes.as_mut_ptr() as *mut fmi2Byte;
+        assert_eq!((api.fmi2SerializeFMUstate)(c, state, buffer, size), fmi2OK);
+        assert_eq!((api.fmi2FreeFMUstate)(c, &mut state), fmi2OK);
+        bytes
+    }
+}
+
+/// Deserializes `bytes` and sets the instance to them; whether both were accepted.
+fn restore(inst: &Instance, bytes: &[u8]) -> bool {
+    use fmi2_cosim::ffi::*;
+    let (api, c) = inst.raw();
+    let mut state: fmi2FMUstate = std::ptr::null_mut();
+    unsafe {
+        let bytes_ptr = bytes.as_ptr() as *const fmi2Byte;
+        if (api.fmi2DeSerializeFMUstate)(c, bytes_ptr, bytes.len(), &mut state) != fmi2OK {
+            return false;
+        }
+        let set = (api.fmi2SetFMUstate)(c, state) == fmi2OK;
+        let _ = (api.fmi2FreeFMUstate)(c, &mut state);
+        set
+    }
+}
+
+/// Structure-aware state hunting: a genuine serialized state with one 8-byte slot
+/// overwritten by a hostile value (NaN, infinities, huge, tiny, negative, counts of 2^40,
+/// random bits) and its checksum recomputed, so that only the content checks can refuse
+/// it. Each is refused, or set and then stepped 10 times, each step an error, a discard,
+/// or finite outputs: never non-finite outputs with an OK status, never a hang.
+#[test]
+fn mutated_states_are_refused_or_step_to_finite_outputs() {
+    use kite_core::random::Stream;
+    for (name, cases) in [
+        ("kite_plant", 400),
+        ("kite_plant_dynamic", 300),
+        ("kite_controller", 300),
+    ] {
+        let (refused, stepped) = within(Duration::from_secs(60), move || {
+            let fmu = fmu(name);
+            let outputs: Vec<u32> = fmu
+                .model_description
+                .model_variables
+                .variables
+                .iter()
+                .filter(|v| {
+                    v.causality == "output"
+                        && v.var_type() == Some(harness::model_description::VarType::Real)
+                })
+                .map(|v| v.value_reference)
+                .collect();
+            let (genuine, time) = genuine_state(&fmu, 40);
+            let payload = genuine.len() - 8;
+            let mut rng = Stream::new(11, 0);
+            let (mut refused, mut stepped) = (0, 0);
+            for case in 0..cases {
+                let hostile: u64 = match case % 10 {
+                    0 => f64::NAN.to_bits(),
+                    1 => f64::INFINITY.to_bits(),
+                    2 => f64::NEG_INFINITY.to_bits(),
+                    3 => 1e300f64.to_bits(),
+                    4 => (-1e300f64).to_bits(),
+                    5 => (-25.0f64).to_bits(),
+                    6 => 1e-300f64.to_bits(),
+                    7 => 1u64 << 40,
+                    8 => u64::MAX,
+                    _ => {
+                        (rng.uniform() * 2f64.powi(53)) as u64
+                            ^ ((rng.uniform() * 2f64.powi(53)) as u64) << 11
+                    }
+                };
+                let at = (rng.uniform() * (payload - 8) as f64) as usize;
+                let mut bytes = genuine.clone();
+                bytes[at..at + 8].copy_from_slice(&hostile.to_le_bytes());
+                let checksum =
+                    fmi2_cosim::codec::fnv1a64(fmi2_cosim::codec::FNV_OFFSET, &bytes[..payload]);
+                bytes[payload..].copy_from_slice(&checksum.to_le_bytes());
+                let mut inst =
+                    Instance::new(&fmu, "hunted", true, Echo::Nothing).expect("instantiate");
+                if !restore(&inst, &bytes) {
+                    refused += 1;
+                    continue;
+                }
+                stepped += 1;
+                for k in 0..10 {
+                    if name == "kite_controller" {
+                        let _ = inst.set_real(&[vr(&fmu, "theta"), vr(&fmu, "phi")], &[0.5, 0.05]);
+                    }
+                    match inst.do_step(time + 0.03 * k as f64, 0.03) {
+                        Ok(StepStatus::Ok | StepStatus::Warning) => {
+                            let mut values = vec![0.0; outputs.len()];
+                            inst.get_real(&outputs, &mut values)
+                                .expect("outputs after an OK step");
+                            assert!(
+                                values.iter().all(|x| x.is_finite()),
+                                "{name}, case {case}: 0x{hostile:016x} at byte {at}: non-finite outputs {values:?}"
+                            );
+                        }
+                        _ => break,
+                    }
+                }
+            }
+            (refused, stepped)
+        });
+        println!("{name}: {refused} mutated states refused, {stepped} accepted and stepped");
+        assert!(
+            refused > 0 && stepped > 0,
+            "{name}: {refused} refused, {stepped} stepped"
+        );
+    }
+}

@@ -344,6 +344,18 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
+    /// The first Real output that is not finite, if any.
+    fn non_finite_output(&self) -> Option<(&'static str, f64)> {
+        M::INFO.variables.iter().find_map(|decl| {
+            match (decl.causality, decl.kind, self.values.get(decl.vr)) {
+                (Causality::Output, Kind::Real, Some(Value::Real(x))) if !x.is_finite() => {
+                    Some((decl.name, *x))
+                }
+                _ => None,
+            }
+        })
+    }
+
     pub(crate) fn do_step(&mut self, t: f64, h: f64) -> Result<Status, String> {
         if !t.is_finite() {
             return Err(format!("currentCommunicationPoint = {t} is not finite"));
@@ -374,6 +386,14 @@ impl<M: Model> Instance<M> {
         let outcome = model
             .do_step(&mut self.values, t, h)
             .map_err(|e| e.to_string())?;
+        // The last guard of every model: a step that completes has finite outputs.
+        if !matches!(outcome, StepOutcome::Discard { .. }) {
+            if let Some((name, x)) = self.non_finite_output() {
+                return Err(format!(
+                    "the step left the output {name} = {x}: the model's state is not sound"
+                ));
+            }
+        }
         match outcome {
             StepOutcome::Complete => {
                 self.core.time = t + h;

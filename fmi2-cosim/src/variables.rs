@@ -72,6 +72,21 @@ pub struct VarDecl {
 }
 
 impl VarDecl {
+    /// `x` if it is finite and within the declared `[min, max]`: for a model's own copy
+    /// of a parameter read back from a saved state, which the layer's check of the
+    /// variables does not see.
+    pub fn declared(&self, x: f64) -> Result<f64, crate::CodecError> {
+        let within = self.min.is_none_or(|min| x >= min) && self.max.is_none_or(|max| x <= max);
+        if x.is_finite() && within {
+            Ok(x)
+        } else {
+            Err(crate::CodecError::Invalid(format!(
+                "{} = {x} is outside its declared range",
+                self.name
+            )))
+        }
+    }
+
     const fn new(vr: u32, name: &'static str, kind: Kind, variability: Variability) -> Self {
         VarDecl {
             vr,

@@ -536,9 +536,42 @@ impl Model for KiteController {
         else {
             return Err(invalid("controller parameters"));
         };
-        let l_lms = usize::try_from(r.get_u64()?).map_err(|_| invalid("l_lms"))?;
-        let prediction_extra =
-            usize::try_from(r.get_u64()?).map_err(|_| invalid("prediction_extra"))?;
+        // The model's copies of its parameters, as the table declares them (q_position
+        // is no parameter: the observer's fixed tuning).
+        let declared = |var: fmi2_cosim::RealVar, x: f64| VARIABLES[var.0 as usize].declared(x);
+        for (var, x) in [
+            (TS, ts),
+            (TAU_HAT, tau_hat),
+            (L, l),
+            (E, e),
+            (G, g),
+            (W_HAT, w_hat),
+            (K_P, k_p),
+            (M, m),
+            (DELTA, delta),
+            (V_MIN, v_min),
+            (V_MAX, v_max),
+            (U_MAX, u_max),
+            (F_C, f_c),
+            (MU, mu),
+            (OBSERVER_SIGMA, sigma),
+            (OBSERVER_Q_HEADING, q_heading),
+            (OBSERVER_Q_WIND, q_wind),
+            (DELAY_MIN, delay_min),
+            (DELAY_MAX, delay_max),
+        ] {
+            declared(var, x)?;
+        }
+        if q_position != ObserverTuning::default().q_position {
+            return Err(invalid("the observer's position noise"));
+        }
+        let count = |var: fmi2_cosim::IntegerVar, n: u64| {
+            let decl = &VARIABLES[var.0 as usize];
+            decl.declared(n as f64)?;
+            usize::try_from(n).map_err(|_| invalid(decl.name))
+        };
+        let l_lms = count(L_LMS, r.get_u64()?)?;
+        let prediction_extra = count(PREDICTION_EXTRA, r.get_u64()?)?;
         let (
             lms_warm_start,
             delay_compensation,

@@ -232,43 +232,60 @@ impl Model for KitePlantDynamic {
         else {
             return Err(invalid("inertial plant state"));
         };
-        if numbers.iter().any(|x| !x.is_finite())
-            || !(0.0..=5.0).contains(&tau)
-            || mass <= 0.0
-            || l <= 0.0
-        {
-            return Err(invalid("inertial plant parameters"));
+        if numbers.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("inertial plant state"));
+        }
+        // The model's copies of its parameters, as the table declares them.
+        for (var, x) in [
+            (L, l),
+            (MASS, mass),
+            (AREA, area),
+            (C_L, c_l),
+            (E, e),
+            (G, g),
+            (RHO, rho),
+            (GRAVITY, gravity),
+            (W, w),
+            (SHEAR_EXPONENT, shear_exponent),
+            (REFERENCE_HEIGHT, reference_height),
+            (TAU, tau),
+        ] {
+            VARIABLES[var.0 as usize].declared(x)?;
         }
         let substeps = r.get_u32()?;
         if !(1..=10_000).contains(&substeps) {
             return Err(invalid("sub-steps outside [1, 10000]"));
         }
         let delay = InputDelay::from_saved(tau, initial, &r.get_f64_vec()?).map_err(invalid)?;
-        Ok(KitePlantDynamic {
-            plant: DynamicPlant {
-                params: DynamicParams {
-                    l,
-                    mass,
-                    area,
-                    c_l,
-                    e,
-                    g,
-                    rho,
-                    gravity,
-                    w,
-                    shear_exponent,
-                    reference_height,
-                },
-                substeps,
-                state: DynamicState {
-                    theta,
-                    phi,
-                    theta_dot,
-                    phi_dot,
-                },
-                delay,
-                time,
+        let plant = DynamicPlant {
+            params: DynamicParams {
+                l,
+                mass,
+                area,
+                c_l,
+                e,
+                g,
+                rho,
+                gravity,
+                w,
+                shear_exponent,
+                reference_height,
             },
+            substeps,
+            state: DynamicState {
+                theta,
+                phi,
+                theta_dot,
+                phi_dot,
+            },
+            delay,
+            time,
+        };
+        plant
+            .check()
+            .map_err(|e| CodecError::Invalid(format!("inertial plant state: {e}")))?;
+        Ok(KitePlantDynamic {
+            plant,
             crashed: r.get_bool()?,
         })
     }

@@ -346,11 +346,13 @@ impl Model for KitePlant {
 
     fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
         let invalid = |what: &str| CodecError::Invalid(what.to_string());
+        // The model's copies of its parameters, as the table declares them.
+        let declared = |var: fmi2_cosim::RealVar, x: f64| VARIABLES[var.0 as usize].declared(x);
         let params = KiteParams {
-            l: r.get_finite()?,
-            e: r.get_finite()?,
-            g: r.get_finite()?,
-            w: r.get_finite()?,
+            l: declared(L, r.get_f64()?)?,
+            e: declared(E, r.get_f64()?)?,
+            g: declared(G, r.get_f64()?)?,
+            w: declared(W, r.get_f64()?)?,
         };
         let substeps = r.get_u32()?;
         if !(1..=10_000).contains(&substeps) {
@@ -362,10 +364,7 @@ impl Model for KitePlant {
             psi: r.get_finite()?,
         };
         let time = r.get_finite()?;
-        let tau = r.get_finite()?;
-        if !(0.0..=5.0).contains(&tau) {
-            return Err(invalid("delay outside [0, 5] s"));
-        }
+        let tau = declared(TAU, r.get_f64()?)?;
         let initial = r.get_finite()?;
         let delay = InputDelay::from_saved(tau, initial, &r.get_f64_vec()?).map_err(invalid)?;
         let crashed = r.get_bool()?;
@@ -375,6 +374,26 @@ impl Model for KitePlant {
         else {
             return Err(invalid("disturbance state"));
         };
+        for (var, x) in [
+            (STEERING_LAG, lag),
+            (STEERING_OFFSET, offset),
+            (STEERING_ASYMMETRY, asymmetry),
+            (STEERING_SATURATION, saturation),
+            (GAIN_AIRSPEED_EXPONENT, airspeed_exponent),
+            (TURBULENCE_INTENSITY, turbulence_intensity),
+            (TURBULENCE_TIME_CONSTANT, turbulence_time_constant),
+            (GUST_AMPLITUDE, gust_amplitude),
+            (GUST_INTERVAL, gust_interval),
+            (GUST_DURATION, gust_duration),
+            (WIND_DIRECTION_RATE, direction_rate),
+            (NOISE_STD, noise_std),
+            (NOISE_BIAS_THETA, bias_theta),
+            (NOISE_BIAS_PHI, bias_phi),
+            (ENCODER_RESOLUTION, resolution),
+            (MEASUREMENT_LATENCY, latency),
+        ] {
+            declared(var, x)?;
+        }
         let mut stream =
             || -> Result<Stream, CodecError> { Ok(Stream::from_parts(r.get_u64()?, r.get_u64()?)) };
         let streams = [stream()?, stream()?, stream()?, stream()?];
@@ -411,28 +430,29 @@ impl Model for KitePlant {
                 .map(|c| (c[0], c[1], c[2]))
                 .collect(),
         };
-        Ok(KitePlant {
-            plant: Plant {
-                params,
-                substeps,
-                state,
-                delay,
-                time,
-                steering: SteeringParams {
-                    lag,
-                    offset,
-                    asymmetry,
-                    saturation,
-                    airspeed_exponent,
-                },
-                delta,
-                wind,
-                direction,
-                sensors,
-                measured: (theta_m, phi_m),
+        let plant = Plant {
+            params,
+            substeps,
+            state,
+            delay,
+            time,
+            steering: SteeringParams {
+                lag,
+                offset,
+                asymmetry,
+                saturation,
+                airspeed_exponent,
             },
-            crashed,
-        })
+            delta,
+            wind,
+            direction,
+            sensors,
+            measured: (theta_m, phi_m),
+        };
+        plant
+            .check()
+            .map_err(|e| CodecError::Invalid(format!("plant state: {e}")))?;
+        Ok(KitePlant { plant, crashed })
     }
 }
 

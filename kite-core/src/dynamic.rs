@@ -277,6 +277,40 @@ pub struct DynamicPlant {
 }
 
 impl DynamicPlant {
+    /// Checks a restored state's invariants: every number finite, L, mass, area, C_L, E,
+    /// g, ρ and z_ref > 0, gravity, w and the shear exponent >= 0.
+    pub fn check(&self) -> Result<(), String> {
+        let p = &self.params;
+        let s = &self.state;
+        for (name, x, ok) in [
+            ("L", p.l, p.l > 0.0),
+            ("mass", p.mass, p.mass > 0.0),
+            ("area", p.area, p.area > 0.0),
+            ("c_l", p.c_l, p.c_l > 0.0),
+            ("E", p.e, p.e > 0.0),
+            ("g", p.g, p.g > 0.0),
+            ("rho", p.rho, p.rho > 0.0),
+            ("gravity", p.gravity, p.gravity >= 0.0),
+            ("w", p.w, p.w >= 0.0),
+            ("shear_exponent", p.shear_exponent, p.shear_exponent >= 0.0),
+            (
+                "reference_height",
+                p.reference_height,
+                p.reference_height > 0.0,
+            ),
+            ("theta", s.theta, true),
+            ("phi", s.phi, true),
+            ("theta_dot", s.theta_dot, true),
+            ("phi_dot", s.phi_dot, true),
+            ("time", self.time, true),
+        ] {
+            if !(x.is_finite() && ok) {
+                return Err(format!("{name} = {x} is outside its range"));
+            }
+        }
+        Ok(())
+    }
+
     /// A kite at (θ, φ) flying with velocity angle ψ (Eq. 3's γ ≈ ψ) at the kinematic
     /// speed `w E cos θ`, whose input was `u_initial` before `t0`.
     pub fn new(

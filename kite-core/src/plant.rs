@@ -303,6 +303,90 @@ impl Plant {
         (state, delta)
     }
 
+    /// Checks the invariants the constructor establishes (and [`Plant::advance`] keeps),
+    /// for a restored state: every number finite, the parameters physical (L, E, g > 0,
+    /// w >= 0, time constants and durations > 0, noise, resolution, latency, lag >= 0,
+    /// asymmetry in (-1, 1)), the next gust no earlier than one gust before `time` and
+    /// no later than 1000 mean intervals after it, the sensor history not after `time`.
+    pub fn check(&self) -> Result<(), String> {
+        let finite = |name: &str, x: f64| {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} = {x} is not finite"))
+            }
+        };
+        let within = |name: &str, x: f64, ok: bool| {
+            if x.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(format!("{name} = {x} is outside its range"))
+            }
+        };
+        let p = &self.params;
+        within("L", p.l, p.l > 0.0)?;
+        within("E", p.e, p.e > 0.0)?;
+        within("g", p.g, p.g > 0.0)?;
+        within("w", p.w, p.w >= 0.0)?;
+        let s = &self.state;
+        for (name, x) in [("theta", s.theta), ("phi", s.phi), ("psi", s.psi)] {
+            finite(name, x)?;
+        }
+        finite("time", self.time)?;
+        finite("delta", self.delta)?;
+        finite("direction", self.direction)?;
+        finite("theta_m", self.measured.0)?;
+        finite("phi_m", self.measured.1)?;
+        let st = &self.steering;
+        within("steering_lag", st.lag, st.lag >= 0.0)?;
+        finite("steering_offset", st.offset)?;
+        within("steering_asymmetry", st.asymmetry, st.asymmetry.abs() < 1.0)?;
+        within("steering_saturation", st.saturation, st.saturation >= 0.0)?;
+        finite("gain_airspeed_exponent", st.airspeed_exponent)?;
+        let w = &self.wind;
+        let wp = &w.params;
+        within(
+            "turbulence_intensity",
+            wp.turbulence_intensity,
+            wp.turbulence_intensity >= 0.0,
+        )?;
+        within(
+            "turbulence_time_constant",
+            wp.turbulence_time_constant,
+            wp.turbulence_time_constant > 0.0,
+        )?;
+        within(
+            "gust_amplitude",
+            wp.gust_amplitude,
+            wp.gust_amplitude >= 0.0,
+        )?;
+        within("gust_interval", wp.gust_interval, wp.gust_interval > 0.0)?;
+        within("gust_duration", wp.gust_duration, wp.gust_duration > 0.0)?;
+        finite("wind_direction_rate", wp.direction_rate)?;
+        finite("turbulence", w.turbulence)?;
+        if wp.gust_amplitude > 0.0 {
+            let earliest = self.time - 2.0 * wp.gust_duration;
+            let latest = self.time + 1000.0 * (wp.gust_interval + wp.gust_duration);
+            within(
+                "the next gust's start",
+                w.gust_start,
+                (earliest..=latest).contains(&w.gust_start),
+            )?;
+        }
+        let sp = &self.sensors.params;
+        within("noise_std", sp.noise_std, sp.noise_std >= 0.0)?;
+        finite("noise_bias_theta", sp.bias_theta)?;
+        finite("noise_bias_phi", sp.bias_phi)?;
+        within("encoder_resolution", sp.resolution, sp.resolution >= 0.0)?;
+        within("measurement_latency", sp.latency, sp.latency >= 0.0)?;
+        for (t, theta, phi) in &self.sensors.history {
+            within("a sensor history time", *t, *t <= self.time + 1e-9)?;
+            finite("a sensor history theta", *theta)?;
+            finite("a sensor history phi", *phi)?;
+        }
+        Ok(())
+    }
+
     /// Holds `u` over `[t, t + h)` and integrates to `t + h`, or to the crash.
     pub fn advance(&mut self, t: f64, h: f64, u: f64) -> Advance {
         self.delay.hold(t, u);
