@@ -200,6 +200,22 @@ isolated! {
 }
 
 isolated! {
+    /// An empty or all-white-space instance name is refused (FMI 2.0 requires a non-blank one).
+    fn blank_instance_name_returns_null() {
+        let fmu = load();
+        let guid = fmu.model_description.guid.clone();
+        for blank in ["", "   ", "\t\n"] {
+            let err = Instance::with_arguments(&fmu, blank, &guid, fmi2CoSimulation, false, Echo::Nothing)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("fmi2Instantiate returned NULL"), "{err}");
+            assert!(err.contains("instanceName") && err.contains("blank"), "{blank:?}: {err}");
+        }
+        assert!(Instance::with_arguments(&fmu, " p", &guid, fmi2CoSimulation, false, Echo::Nothing).is_ok());
+    }
+}
+
+isolated! {
     /// An unknown value reference, and a value reference of another type.
     fn unknown_value_reference_is_an_error() {
         let fmu = load();

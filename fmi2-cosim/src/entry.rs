@@ -127,7 +127,7 @@ pub fn get_version() -> *const c_char {
 }
 
 /// `fmi2Instantiate`. Returns NULL, after logging why where a logger was given, for a
-/// wrong GUID, a model-exchange request, or missing arguments.
+/// wrong GUID, a model-exchange request, a blank instance name, or missing arguments.
 pub unsafe fn instantiate<M: Model>(
     instance_name: fmi2String,
     fmu_type: fmi2Type,
@@ -149,7 +149,16 @@ pub unsafe fn instantiate<M: Model>(
             logging_on != fmi2False,
         );
         let check = || -> Result<(), String> {
-            name?;
+            let name = name?;
+            // FMI 2.0, 2.1.5: "this string must be non-empty (in other words must have at
+            // least one character that is no white space)".
+            if name.trim().is_empty() {
+                return Err(format!(
+                    "instanceName = \"{}\" is blank: FMI 2.0 requires at least one character \
+                     that is not white space",
+                    name.escape_debug()
+                ));
+            }
             if fmu_type != fmi2CoSimulation {
                 return Err(format!(
                     "fmuType = {fmu_type}: {} is a co-simulation FMU only (fmi2CoSimulation = 1)",

@@ -187,3 +187,45 @@ fn the_model_description_lists_outputs_and_initial_unknowns_from_the_table() {
         "the GUID follows the description"
     );
 }
+
+#[test]
+fn a_blank_instance_name_is_refused_with_a_log_line() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    for blank in [c"", c" ", c" \t\n"] {
+        let c = unsafe {
+            e::instantiate::<Bomb>(
+                blank.as_ptr(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                null(),
+                &functions,
+                fmi2False,
+                fmi2False,
+            )
+        };
+        assert!(c.is_null(), "{blank:?} was accepted");
+        let line = last(&log);
+        assert!(
+            line.contains("fmi2Instantiate")
+                && line.contains("instanceName")
+                && line.contains("blank"),
+            "{line}"
+        );
+    }
+    // One character that is not white space is enough.
+    let c = unsafe {
+        e::instantiate::<Bomb>(
+            c" b ".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        )
+    };
+    assert!(!c.is_null(), "{}", last(&log));
+    unsafe { e::free_instance::<Bomb>(c) };
+}
