@@ -332,6 +332,44 @@ isolated! {
     }
 }
 
+/// Setup (no stop time) and initialization at start time `t0`.
+fn initialized_at(fmu: &Fmu, t0: f64) -> Instance {
+    let mut inst = instance(fmu);
+    inst.setup_experiment(t0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    inst
+}
+
+isolated! {
+    /// The communication-point tolerance does not grow with time: at 1e15 s, where f64
+    /// resolves 0.125 s, a master computing t0 + k*h passes although it is one resolution
+    /// step off the FMU's clock every few steps; errors of 2 s or 3e5 s are refused, and at
+    /// 1000 s an error of 0.1 us is (1 ns there).
+    fn communication_point_tolerance_is_bounded_at_large_times() {
+        let fmu = load();
+        let (t0, h) = (1e15, 0.3);
+        let inst = initialized_at(&fmu, t0);
+        let mut fmu_clock = t0;
+        let mut off_the_clock = 0;
+        for k in 0..20 {
+            let t = t0 + k as f64 * h;
+            off_the_clock += usize::from(t != fmu_clock);
+            assert_eq!(do_step(&inst, t, h), fmi2OK, "step {k} at {t}: {:?}", inst.log());
+            fmu_clock = t + h;
+        }
+        assert!(off_the_clock >= 5, "the master was off the FMU's clock {off_the_clock} times");
+        for error in [2.0, 3e5] {
+            let inst = initialized_at(&fmu, t0);
+            assert_eq!(do_step(&inst, t0 + error, h), fmi2Error, "an error of {error} s");
+            assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time", "to within 1e0 s"]);
+        }
+        let inst = initialized_at(&fmu, 1000.0);
+        assert_eq!(do_step(&inst, 1000.0 + 1e-7, 0.03), fmi2Error);
+        assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time 1000", "to within 1e-9 s"]);
+    }
+}
+
 isolated! {
     /// Calls outside the states the FMI 2.0 state machine allows them in.
     fn illegal_call_sequences_are_errors() {

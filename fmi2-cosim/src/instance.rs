@@ -70,11 +70,26 @@ pub mod allowed {
     pub const STATUS: StateMask = OK | FAILED | TERM;
 }
 
-/// Time points closer than this (relative, at least 1 ns absolute) are the same point:
-/// masters compute communication points as `t0 + k*h` or by summing steps, which differ
-/// in the last bits.
-pub fn time_tolerance(t: f64) -> f64 {
-    1e-9 * t.abs().max(1.0)
+/// Time points closer than this are the same point, for times of magnitude up to `scale`:
+/// 1 ns, or 8 units in the last place (ulps) of `scale`, whichever is larger.
+///
+/// Masters compute communication points as `t0 + k*h` or by summing steps, which differ
+/// in the last bits: `t0 + k*h` and the FMU's `t + h` differ by five roundings of half an
+/// ulp each (of `k*h`, which may be twice `max(|t0|, |t|)`, or of a time), about 4 ulps of
+/// `max(|t0|, |t|)` at most. A bound relative to `t` let an error of 1e6 s pass at
+/// 1e15 s; this one is 1 s there, where f64 resolves 0.125 s, and 1 ns up to 2^20 s
+/// (12 days), where 8 ulps are less than that.
+pub fn time_tolerance(scale: f64) -> f64 {
+    const FLOOR_S: f64 = 1e-9;
+    const ULPS: f64 = 8.0;
+    FLOOR_S.max(ULPS * ulp(scale))
+}
+
+/// The distance from `|x|` to the next larger f64 (NaN for a non-finite `x`, which
+/// `time_tolerance` then ignores).
+fn ulp(x: f64) -> f64 {
+    let x = x.abs();
+    f64::from_bits(x.to_bits() + 1) - x
 }
 
 /// A tag distinct for each model, checked after the registry on every call.
@@ -354,13 +369,16 @@ impl<M: Model> Instance<M> {
             ));
         }
         let now = self.core.time;
-        if (t - now).abs() > time_tolerance(now) {
+        let start = self.core.start_time.abs();
+        let tolerance = time_tolerance(now.abs().max(start));
+        if (t - now).abs() > tolerance {
             return Err(format!(
-                "currentCommunicationPoint = {t} is not the FMU's current time {now}"
+                "currentCommunicationPoint = {t} is not the FMU's current time {now} \
+                 (to within {tolerance:e} s)"
             ));
         }
         if let Some(stop) = self.core.stop_time {
-            if t + h > stop + time_tolerance(stop) {
+            if t + h > stop + time_tolerance(stop.abs().max(start)) {
                 return Err(format!(
                     "a step from {t} by {h} ends at {} after the stop time {stop}",
                     t + h
@@ -571,4 +589,58 @@ pub(crate) unsafe fn c_str_arg(s: *const c_char, what: &str) -> Result<String, S
         return Err(format!("argument {what} is NULL"));
     }
     Ok(CStr::from_ptr(s).to_string_lossy().into_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_time_tolerance_is_1_ns_or_8_ulps() {
+        assert_eq!(time_tolerance(0.0), 1e-9);
+        assert_eq!(time_tolerance(1000.0), 1e-9);
+        // 2^20 s: an ulp is 2^-32 s, 8 of them 2^-29 s.
+        assert_eq!(time_tolerance(1_048_576.0), 2f64.powi(-29));
+        // 1e15 lies in [2^49, 2^50): an ulp is 2^-3 s = 0.125 s.
+        assert_eq!(time_tolerance(1e15), 1.0);
+        assert_eq!(time_tolerance(-1e15), 1.0);
+        assert_eq!(time_tolerance(f64::INFINITY), 1e-9);
+    }
+
+    /// A master computing `t0 + k*h` in f64 lands on the FMU's `t + h` (the previous point
+    /// plus the step) within a few ulps, at every magnitude; errors of seconds at 1e15 s do not.
+    #[test]
+    fn a_master_computing_t0_plus_k_h_is_within_the_tolerance() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst_ulps: f64 = 0.0;
+        for case in 0..100_000 {
+            let sign = if uniform() < 0.5 { -1.0 } else { 1.0 };
+            let t0 = if case % 4 == 0 {
+                0.0
+            } else {
+                sign * 10f64.powf(-3.0 + 18.0 * uniform())
+            };
+            let h = 10f64.powf(-6.0 + 9.0 * uniform());
+            let k = 1.0 + (10f64.powf(7.0 * uniform())).floor();
+            let master = t0 + k * h;
+            let fmu = (t0 + (k - 1.0) * h) + h;
+            let scale = fmu.abs().max(t0.abs());
+            let error = (master - fmu).abs();
+            assert!(
+                error <= time_tolerance(scale),
+                "t0 = {t0}, h = {h}, k = {k}: {master} against {fmu}"
+            );
+            worst_ulps = worst_ulps.max(error / ulp(scale));
+        }
+        assert!(worst_ulps <= 4.0, "{worst_ulps} ulps");
+        for error in [2.0, 3e5] {
+            assert!(error > time_tolerance(1e15));
+        }
+    }
 }
