@@ -452,9 +452,34 @@ isolated! {
         assert_eq!(unsafe { (api.fmi2EnterInitializationMode)(c) }, fmi2OK);
         assert_eq!(unsafe { (api.fmi2ExitInitializationMode)(c) }, fmi2OK);
         assert!(inst.log().iter().any(|r| r.category == "logEvents" && r.message.contains("initialized")), "{:?}", inst.log());
-        let unknown = [c"logNothing".as_ptr()];
-        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 1, unknown.as_ptr()) }, fmi2Error);
-        assert_logged(&inst, &["unknown log category \"logNothing\""]);
+    }
+}
+
+isolated! {
+    /// An unknown log category is ignored with fmi2Warning and a log line; the known ones
+    /// of the same call apply, and the instance stays usable.
+    fn unknown_log_category_is_a_warning() {
+        let fmu = load();
+        let inst = Instance::new(&fmu, "events", false, Echo::Nothing).unwrap();
+        let (api, c) = inst.raw();
+        let categories = [c"logNothing".as_ptr(), c"logEvents".as_ptr()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 2, categories.as_ptr()) }, fmi2Warning);
+        let log = inst.log();
+        let warning = log.iter().find(|r| r.status == Status::Warning).unwrap_or_else(|| panic!("no warning: {log:?}"));
+        assert_eq!(warning.category, "logStatusWarning");
+        assert!(warning.message.contains("fmi2SetDebugLogging: unknown log category \"logNothing\" ignored"), "{warning:?}");
+        assert!(!log.iter().any(|r| r.status >= Status::Error), "{log:?}");
+        assert_eq!(unsafe { (api.fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) }, fmi2OK);
+        assert_eq!(unsafe { (api.fmi2EnterInitializationMode)(c) }, fmi2OK);
+        assert_eq!(unsafe { (api.fmi2ExitInitializationMode)(c) }, fmi2OK);
+        assert!(inst.log().iter().any(|r| r.category == "logEvents" && r.message.contains("initialized")), "logEvents applied: {:?}", inst.log());
+        assert_eq!(do_step(&inst, 0.0, 0.03), fmi2OK);
+        let unknown = [c"logStatusError".as_ptr(), c"".as_ptr()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2False, 2, unknown.as_ptr()) }, fmi2Warning);
+        assert_eq!(do_step(&inst, 0.03, 0.03), fmi2OK);
+        // A NULL category is a bad pointer: still an error.
+        let null_category = [null()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 1, null_category.as_ptr()) }, fmi2Error);
     }
 }
 

@@ -17,7 +17,7 @@ use crate::instance::{allowed, c_str_arg, Instance, MachineState, Snapshot, Stat
 use crate::model::Model;
 use crate::values::Value;
 use crate::variables::{validate_table, Kind};
-use crate::xml;
+use crate::xml::{self, LOG_CATEGORIES};
 use std::any::Any;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -225,8 +225,27 @@ pub unsafe fn set_debug_logging<M: Model>(
             for (i, p) in pointers.iter().enumerate() {
                 names.push(unsafe { c_str_arg(*p, &format!("categories[{i}]")) }?);
             }
-            inst.set_debug_logging(logging_on != fmi2False, &names)?;
-            Ok(Status::Ok)
+            let unknown = inst.set_debug_logging(logging_on != fmi2False, &names);
+            if unknown.is_empty() {
+                return Ok(Status::Ok);
+            }
+            // FMI 2.0 (2.1.5) says only that "the allowed values of categories are defined
+            // by the modeling environment that generated the FMU", not what an unknown one
+            // does. fmi2Error would end the instance ("The simulation cannot be continued
+            // with this FMU instance", 2.1.3) for a mistake that harms nothing; fmi2Warning
+            // is "things are not quite right, but the computation can continue".
+            let quoted: Vec<String> = unknown.iter().map(|name| format!("\"{name}\"")).collect();
+            let known: Vec<&str> = LOG_CATEGORIES.iter().map(|(name, _)| *name).collect();
+            let plural = if unknown.len() == 1 { "y" } else { "ies" };
+            inst.log(
+                Status::Warning,
+                &format!(
+                    "fmi2SetDebugLogging: unknown log categor{plural} {} ignored (known: {})",
+                    quoted.join(", "),
+                    known.join(", ")
+                ),
+            );
+            Ok(Status::Warning)
         },
     )
 }

@@ -250,26 +250,21 @@ impl<M: Model> Instance<M> {
         self.core.state = MachineState::Error;
     }
 
-    pub(crate) fn set_debug_logging(&mut self, on: bool, names: &[String]) -> Result<(), String> {
+    /// Switches the named categories (all of them for none) on or off. Names that are not
+    /// categories of this FMU change nothing; they are returned, for the caller to warn.
+    pub(crate) fn set_debug_logging<'a>(&mut self, on: bool, names: &'a [String]) -> Vec<&'a str> {
         if names.is_empty() {
             self.categories = [on; LOG_CATEGORIES.len()];
-            return Ok(());
+            return Vec::new();
         }
-        let mut indices = Vec::with_capacity(names.len());
+        let mut unknown = Vec::new();
         for name in names {
-            let index = category_index(name).ok_or_else(|| {
-                let known: Vec<&str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
-                format!(
-                    "unknown log category \"{name}\" (known: {})",
-                    known.join(", ")
-                )
-            })?;
-            indices.push(index);
+            match category_index(name) {
+                Some(index) => self.categories[index] = on,
+                None => unknown.push(name.as_str()),
+            }
         }
-        for index in indices {
-            self.categories[index] = on;
-        }
-        Ok(())
+        unknown
     }
 
     pub(crate) fn reset(&mut self) {

@@ -229,3 +229,48 @@ fn a_blank_instance_name_is_refused_with_a_log_line() {
     assert!(!c.is_null(), "{}", last(&log));
     unsafe { e::free_instance::<Bomb>(c) };
 }
+
+#[test]
+fn an_unknown_log_category_is_a_warning_and_the_instance_goes_on() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"b".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        let categories = [
+            c"logBogus".as_ptr(),
+            c"logEvents".as_ptr(),
+            c"logX".as_ptr(),
+        ];
+        assert_eq!(
+            e::set_debug_logging::<Bomb>(c, fmi2True, 3, categories.as_ptr()),
+            fmi2Warning
+        );
+        let line = last(&log);
+        assert!(
+            line.contains("unknown log categories \"logBogus\", \"logX\" ignored")
+                && line.contains("known: logEvents, "),
+            "{line}"
+        );
+        assert_eq!(
+            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+            fmi2OK
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        assert!(
+            last(&log).contains("initialized"),
+            "logEvents, named with the unknown ones, is on"
+        );
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2OK);
+        e::free_instance::<Bomb>(c);
+    }
+}
