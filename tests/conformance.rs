@@ -832,6 +832,55 @@ fn sample_controller(inst: &mut Instance, fmu: &Fmu, k0: usize, n: usize) -> Vec
         .collect()
 }
 
+/// The pointer `fmi2GetString` returns for `vr`, and the text it points at.
+fn get_string_pointer(inst: &Instance, vr: u32) -> (fmi2String, String) {
+    let (api, c) = inst.raw();
+    let mut out: fmi2String = null();
+    assert_eq!(unsafe { (api.fmi2GetString)(c, &vr, 1, &mut out) }, fmi2OK);
+    assert!(!out.is_null());
+    (
+        out,
+        unsafe { CStr::from_ptr(out) }
+            .to_string_lossy()
+            .into_owned(),
+    )
+}
+
+isolated! {
+    /// A pointer from fmi2GetString stays valid across fmi2SetFMUstate when the text is the
+    /// same (FMI 2.0 only promises it until the next call; the layer keeps it until the
+    /// text changes): the controller's path_file, read before a state is restored.
+    fn string_pointer_survives_restoring_a_state_with_the_same_text() {
+        let fmu = controller();
+        let dir = kitefmu_tests::scratch();
+        let file = dir.path().join("eight.csv");
+        let mut text = String::from("theta,phi\n");
+        for (theta, phi) in kitefmu_tests::flight::sinusoidal_eight(72) {
+            text.push_str(&format!("{theta},{phi}\n"));
+        }
+        std::fs::write(&file, text).unwrap();
+        let path = file.to_str().unwrap().to_string();
+        let path_file = vr(&fmu, "path_file");
+        let mut inst = instance(&fmu);
+        inst.set_string(path_file, &path).unwrap();
+        inst.setup_experiment(0.0, None).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        let (pointer, text) = get_string_pointer(&inst, path_file);
+        assert_eq!(text, path);
+        let (api, c) = inst.raw();
+        let mut state: fmi2FMUstate = null_mut();
+        assert_eq!(unsafe { (api.fmi2GetFMUstate)(c, &mut state) }, fmi2OK);
+        sample_controller(&mut inst, &fmu, 0, 10);
+        let (api, c) = inst.raw();
+        assert_eq!(unsafe { (api.fmi2SetFMUstate)(c, state) }, fmi2OK);
+        assert_eq!(get_string_pointer(&inst, path_file), (pointer, path.clone()), "the same buffer");
+        assert_eq!(unsafe { CStr::from_ptr(pointer) }.to_str().unwrap(), path);
+        let (api, c) = inst.raw();
+        assert_eq!(unsafe { (api.fmi2FreeFMUstate)(c, &mut state) }, fmi2OK);
+    }
+}
+
 isolated! {
     /// The controller: a step that is not a whole number of samples is an error that says
     /// so; a step of two samples is one.

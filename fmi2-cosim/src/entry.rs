@@ -398,7 +398,8 @@ getter!(
         _ => fmi2False,
     }
 );
-// The pointers stay valid until the variable changes or the instance is freed.
+// The pointers stay valid until the variable's text changes (fmi2SetString, fmi2SetFMUstate,
+// fmi2Reset or the model) or the instance is freed: see `same_text` in values.rs.
 getter!(
     get_string,
     "fmi2GetString",

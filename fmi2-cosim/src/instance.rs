@@ -270,7 +270,7 @@ impl<M: Model> Instance<M> {
     pub(crate) fn reset(&mut self) {
         self.categories = initial_categories(self.logging_on_at_instantiation);
         self.core = Core::fresh();
-        self.values = Values::from_start(M::INFO.variables);
+        self.values.assign(&Values::from_start(M::INFO.variables));
         self.model = None;
     }
 
@@ -421,7 +421,7 @@ impl<M: Model> Instance<M> {
 
     pub(crate) fn restore(&mut self, snapshot: &Snapshot<M>) {
         self.core = snapshot.core.clone();
-        self.values = snapshot.values.clone();
+        self.values.assign(&snapshot.values);
         self.model = snapshot.model.clone();
     }
 

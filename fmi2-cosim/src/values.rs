@@ -13,6 +13,15 @@ pub enum Value {
     String(CString),
 }
 
+/// Whether both are strings with the same text. Such a string keeps its buffer when it is
+/// replaced, so a pointer from `fmi2GetString` stays valid until the text changes. FMI 2.0
+/// (2.1.7) promises it only until the next call ("might be deallocated by the next call to
+/// any of the fmi2 interface functions"); a master that keeps it across `fmi2SetFMUstate`
+/// should still not read freed memory. Numbers are always replaced (0.0 == -0.0).
+fn same_text(old: &Value, new: &Value) -> bool {
+    matches!((old, new), (Value::String(a), Value::String(b)) if a == b)
+}
+
 /// The values of all variables of one instance. A model reads its parameters and inputs
 /// and writes its outputs here through the typed handles of its table.
 #[derive(Clone, Debug, PartialEq)]
@@ -52,7 +61,23 @@ impl Values {
     /// Replaces the value at a raw value reference (the caller checked kind and range).
     pub(crate) fn put(&mut self, vr: u32, value: Value) {
         if let Some(slot) = self.values.get_mut(vr as usize) {
-            *slot = value;
+            if !same_text(slot, &value) {
+                *slot = value;
+            }
+        }
+    }
+
+    /// Takes every value of `other` (of the same table), as `fmi2SetFMUstate` and
+    /// `fmi2Reset` do.
+    pub(crate) fn assign(&mut self, other: &Values) {
+        if self.values.len() != other.values.len() {
+            self.values.clone_from(&other.values);
+            return;
+        }
+        for (slot, value) in self.values.iter_mut().zip(&other.values) {
+            if !same_text(slot, value) {
+                slot.clone_from(value);
+            }
         }
     }
 
@@ -147,5 +172,38 @@ impl Values {
             values.push(value);
         }
         Ok(Values { values })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TABLE: &[VarDecl] = &[
+        VarDecl::real(0, "x").input().start(0.0),
+        VarDecl::string(1, "label").parameter().start_string("kite"),
+    ];
+
+    fn text_pointer(values: &Values) -> *const std::ffi::c_char {
+        match values.get(1) {
+            Some(Value::String(s)) => s.as_ptr(),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn assign_keeps_a_string_buffer_with_the_same_text_and_replaces_the_rest() {
+        let mut values = Values::from_start(TABLE);
+        let kite = text_pointer(&values);
+        let mut other = Values::from_start(TABLE);
+        other.put(0, Value::Real(-0.0));
+        values.assign(&other);
+        assert_eq!(text_pointer(&values), kite);
+        // -0.0 == 0.0, but a number is always replaced: the sign survives.
+        assert!(values.real(RealVar(0)).is_sign_negative());
+        other.put(1, Value::String(c"glider".to_owned()));
+        values.assign(&other);
+        assert_eq!(values.string(StringVar(1)), "glider");
+        assert_ne!(text_pointer(&values), kite);
     }
 }

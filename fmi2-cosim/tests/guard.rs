@@ -274,3 +274,54 @@ fn an_unknown_log_category_is_a_warning_and_the_instance_goes_on() {
         e::free_instance::<Bomb>(c);
     }
 }
+
+/// The pointer `fmi2GetString` returned, and the text it points at.
+unsafe fn label(c: fmi2Component) -> (fmi2String, String) {
+    let vr = LABEL.0;
+    let mut out: fmi2String = null();
+    assert_eq!(e::get_string::<Bomb>(c, &vr, 1, &mut out), fmi2OK);
+    (out, CStr::from_ptr(out).to_string_lossy().into_owned())
+}
+
+#[test]
+fn a_string_pointer_outlives_a_restore_or_reset_that_keeps_its_text() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"b".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        let mut state: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(e::get_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        let (kite, text) = label(c);
+        assert_eq!(text, "kite");
+        // Restoring a state with the same text keeps the buffer: the pointer still reads it.
+        assert_eq!(e::set_fmu_state::<Bomb>(c, state), fmi2OK);
+        assert_eq!(label(c), (kite, "kite".to_string()));
+        assert_eq!(CStr::from_ptr(kite), c"kite");
+        // So does setting the same text, and a reset to the start value "kite".
+        let same = c"kite";
+        let vr = LABEL.0;
+        assert_eq!(e::set_string::<Bomb>(c, &vr, 1, &same.as_ptr()), fmi2OK);
+        assert_eq!(label(c).0, kite);
+        assert_eq!(e::reset::<Bomb>(c), fmi2OK);
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(label(c).0, kite);
+        // Another text is another value; restoring the state brings "kite" back.
+        let other = c"glider";
+        assert_eq!(e::set_string::<Bomb>(c, &vr, 1, &other.as_ptr()), fmi2OK);
+        assert_eq!(label(c).1, "glider");
+        assert_eq!(e::set_fmu_state::<Bomb>(c, state), fmi2OK);
+        assert_eq!(label(c).1, "kite");
+        assert_eq!(e::free_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        e::free_instance::<Bomb>(c);
+    }
+}
