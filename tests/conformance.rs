@@ -200,6 +200,22 @@ isolated! {
 }
 
 isolated! {
+    /// An empty or all-white-space instance name is refused (FMI 2.0 requires a non-blank one).
+    fn blank_instance_name_returns_null() {
+        let fmu = load();
+        let guid = fmu.model_description.guid.clone();
+        for blank in ["", "   ", "\t\n"] {
+            let err = Instance::with_arguments(&fmu, blank, &guid, fmi2CoSimulation, false, Echo::Nothing)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("fmi2Instantiate returned NULL"), "{err}");
+            assert!(err.contains("instanceName") && err.contains("blank"), "{blank:?}: {err}");
+        }
+        assert!(Instance::with_arguments(&fmu, " p", &guid, fmi2CoSimulation, false, Echo::Nothing).is_ok());
+    }
+}
+
+isolated! {
     /// An unknown value reference, and a value reference of another type.
     fn unknown_value_reference_is_an_error() {
         let fmu = load();
@@ -316,6 +332,44 @@ isolated! {
     }
 }
 
+/// Setup (no stop time) and initialization at start time `t0`.
+fn initialized_at(fmu: &Fmu, t0: f64) -> Instance {
+    let mut inst = instance(fmu);
+    inst.setup_experiment(t0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    inst
+}
+
+isolated! {
+    /// The communication-point tolerance does not grow with time: at 1e15 s, where f64
+    /// resolves 0.125 s, a master computing t0 + k*h passes although it is one resolution
+    /// step off the FMU's clock every few steps; errors of 2 s or 3e5 s are refused, and at
+    /// 1000 s an error of 0.1 us is (1 ns there).
+    fn communication_point_tolerance_is_bounded_at_large_times() {
+        let fmu = load();
+        let (t0, h) = (1e15, 0.3);
+        let inst = initialized_at(&fmu, t0);
+        let mut fmu_clock = t0;
+        let mut off_the_clock = 0;
+        for k in 0..20 {
+            let t = t0 + k as f64 * h;
+            off_the_clock += usize::from(t != fmu_clock);
+            assert_eq!(do_step(&inst, t, h), fmi2OK, "step {k} at {t}: {:?}", inst.log());
+            fmu_clock = t + h;
+        }
+        assert!(off_the_clock >= 5, "the master was off the FMU's clock {off_the_clock} times");
+        for error in [2.0, 3e5] {
+            let inst = initialized_at(&fmu, t0);
+            assert_eq!(do_step(&inst, t0 + error, h), fmi2Error, "an error of {error} s");
+            assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time", "to within 1e0 s"]);
+        }
+        let inst = initialized_at(&fmu, 1000.0);
+        assert_eq!(do_step(&inst, 1000.0 + 1e-7, 0.03), fmi2Error);
+        assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time 1000", "to within 1e-9 s"]);
+    }
+}
+
 isolated! {
     /// Calls outside the states the FMI 2.0 state machine allows them in.
     fn illegal_call_sequences_are_errors() {
@@ -398,9 +452,34 @@ isolated! {
         assert_eq!(unsafe { (api.fmi2EnterInitializationMode)(c) }, fmi2OK);
         assert_eq!(unsafe { (api.fmi2ExitInitializationMode)(c) }, fmi2OK);
         assert!(inst.log().iter().any(|r| r.category == "logEvents" && r.message.contains("initialized")), "{:?}", inst.log());
-        let unknown = [c"logNothing".as_ptr()];
-        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 1, unknown.as_ptr()) }, fmi2Error);
-        assert_logged(&inst, &["unknown log category \"logNothing\""]);
+    }
+}
+
+isolated! {
+    /// An unknown log category is ignored with fmi2Warning and a log line; the known ones
+    /// of the same call apply, and the instance stays usable.
+    fn unknown_log_category_is_a_warning() {
+        let fmu = load();
+        let inst = Instance::new(&fmu, "events", false, Echo::Nothing).unwrap();
+        let (api, c) = inst.raw();
+        let categories = [c"logNothing".as_ptr(), c"logEvents".as_ptr()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 2, categories.as_ptr()) }, fmi2Warning);
+        let log = inst.log();
+        let warning = log.iter().find(|r| r.status == Status::Warning).unwrap_or_else(|| panic!("no warning: {log:?}"));
+        assert_eq!(warning.category, "logStatusWarning");
+        assert!(warning.message.contains("fmi2SetDebugLogging: unknown log category \"logNothing\" ignored"), "{warning:?}");
+        assert!(!log.iter().any(|r| r.status >= Status::Error), "{log:?}");
+        assert_eq!(unsafe { (api.fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) }, fmi2OK);
+        assert_eq!(unsafe { (api.fmi2EnterInitializationMode)(c) }, fmi2OK);
+        assert_eq!(unsafe { (api.fmi2ExitInitializationMode)(c) }, fmi2OK);
+        assert!(inst.log().iter().any(|r| r.category == "logEvents" && r.message.contains("initialized")), "logEvents applied: {:?}", inst.log());
+        assert_eq!(do_step(&inst, 0.0, 0.03), fmi2OK);
+        let unknown = [c"logStatusError".as_ptr(), c"".as_ptr()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2False, 2, unknown.as_ptr()) }, fmi2Warning);
+        assert_eq!(do_step(&inst, 0.03, 0.03), fmi2OK);
+        // A NULL category is a bad pointer: still an error.
+        let null_category = [null()];
+        assert_eq!(unsafe { (api.fmi2SetDebugLogging)(c, fmi2True, 1, null_category.as_ptr()) }, fmi2Error);
     }
 }
 
@@ -751,6 +830,55 @@ fn sample_controller(inst: &mut Instance, fmu: &Fmu, k0: usize, n: usize) -> Vec
             out[0].to_bits()
         })
         .collect()
+}
+
+/// The pointer `fmi2GetString` returns for `vr`, and the text it points at.
+fn get_string_pointer(inst: &Instance, vr: u32) -> (fmi2String, String) {
+    let (api, c) = inst.raw();
+    let mut out: fmi2String = null();
+    assert_eq!(unsafe { (api.fmi2GetString)(c, &vr, 1, &mut out) }, fmi2OK);
+    assert!(!out.is_null());
+    (
+        out,
+        unsafe { CStr::from_ptr(out) }
+            .to_string_lossy()
+            .into_owned(),
+    )
+}
+
+isolated! {
+    /// A pointer from fmi2GetString stays valid across fmi2SetFMUstate when the text is the
+    /// same (FMI 2.0 only promises it until the next call; the layer keeps it until the
+    /// text changes): the controller's path_file, read before a state is restored.
+    fn string_pointer_survives_restoring_a_state_with_the_same_text() {
+        let fmu = controller();
+        let dir = kitefmu_tests::scratch();
+        let file = dir.path().join("eight.csv");
+        let mut text = String::from("theta,phi\n");
+        for (theta, phi) in kitefmu_tests::flight::sinusoidal_eight(72) {
+            text.push_str(&format!("{theta},{phi}\n"));
+        }
+        std::fs::write(&file, text).unwrap();
+        let path = file.to_str().unwrap().to_string();
+        let path_file = vr(&fmu, "path_file");
+        let mut inst = instance(&fmu);
+        inst.set_string(path_file, &path).unwrap();
+        inst.setup_experiment(0.0, None).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        let (pointer, text) = get_string_pointer(&inst, path_file);
+        assert_eq!(text, path);
+        let (api, c) = inst.raw();
+        let mut state: fmi2FMUstate = null_mut();
+        assert_eq!(unsafe { (api.fmi2GetFMUstate)(c, &mut state) }, fmi2OK);
+        sample_controller(&mut inst, &fmu, 0, 10);
+        let (api, c) = inst.raw();
+        assert_eq!(unsafe { (api.fmi2SetFMUstate)(c, state) }, fmi2OK);
+        assert_eq!(get_string_pointer(&inst, path_file), (pointer, path.clone()), "the same buffer");
+        assert_eq!(unsafe { CStr::from_ptr(pointer) }.to_str().unwrap(), path);
+        let (api, c) = inst.raw();
+        assert_eq!(unsafe { (api.fmi2FreeFMUstate)(c, &mut state) }, fmi2OK);
+    }
 }
 
 isolated! {

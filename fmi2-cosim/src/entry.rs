@@ -17,7 +17,7 @@ use crate::instance::{allowed, c_str_arg, Instance, MachineState, Snapshot, Stat
 use crate::model::Model;
 use crate::values::Value;
 use crate::variables::{validate_table, Kind};
-use crate::xml;
+use crate::xml::{self, LOG_CATEGORIES};
 use std::any::Any;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -127,7 +127,7 @@ pub fn get_version() -> *const c_char {
 }
 
 /// `fmi2Instantiate`. Returns NULL, after logging why where a logger was given, for a
-/// wrong GUID, a model-exchange request, or missing arguments.
+/// wrong GUID, a model-exchange request, a blank instance name, or missing arguments.
 pub unsafe fn instantiate<M: Model>(
     instance_name: fmi2String,
     fmu_type: fmi2Type,
@@ -149,7 +149,16 @@ pub unsafe fn instantiate<M: Model>(
             logging_on != fmi2False,
         );
         let check = || -> Result<(), String> {
-            name?;
+            let name = name?;
+            // FMI 2.0, 2.1.5: "this string must be non-empty (in other words must have at
+            // least one character that is no white space)".
+            if name.trim().is_empty() {
+                return Err(format!(
+                    "instanceName = \"{}\" is blank: FMI 2.0 requires at least one character \
+                     that is not white space",
+                    name.escape_debug()
+                ));
+            }
             if fmu_type != fmi2CoSimulation {
                 return Err(format!(
                     "fmuType = {fmu_type}: {} is a co-simulation FMU only (fmi2CoSimulation = 1)",
@@ -216,8 +225,27 @@ pub unsafe fn set_debug_logging<M: Model>(
             for (i, p) in pointers.iter().enumerate() {
                 names.push(unsafe { c_str_arg(*p, &format!("categories[{i}]")) }?);
             }
-            inst.set_debug_logging(logging_on != fmi2False, &names)?;
-            Ok(Status::Ok)
+            let unknown = inst.set_debug_logging(logging_on != fmi2False, &names);
+            if unknown.is_empty() {
+                return Ok(Status::Ok);
+            }
+            // FMI 2.0 (2.1.5) says only that "the allowed values of categories are defined
+            // by the modeling environment that generated the FMU", not what an unknown one
+            // does. fmi2Error would end the instance ("The simulation cannot be continued
+            // with this FMU instance", 2.1.3) for a mistake that harms nothing; fmi2Warning
+            // is "things are not quite right, but the computation can continue".
+            let quoted: Vec<String> = unknown.iter().map(|name| format!("\"{name}\"")).collect();
+            let known: Vec<&str> = LOG_CATEGORIES.iter().map(|(name, _)| *name).collect();
+            let plural = if unknown.len() == 1 { "y" } else { "ies" };
+            inst.log(
+                Status::Warning,
+                &format!(
+                    "fmi2SetDebugLogging: unknown log categor{plural} {} ignored (known: {})",
+                    quoted.join(", "),
+                    known.join(", ")
+                ),
+            );
+            Ok(Status::Warning)
         },
     )
 }
@@ -370,7 +398,8 @@ getter!(
         _ => fmi2False,
     }
 );
-// The pointers stay valid until the variable changes or the instance is freed.
+// The pointers stay valid until the variable's text changes (fmi2SetString, fmi2SetFMUstate,
+// fmi2Reset or the model) or the instance is freed: see `same_text` in values.rs.
 getter!(
     get_string,
     "fmi2GetString",

@@ -187,3 +187,141 @@ fn the_model_description_lists_outputs_and_initial_unknowns_from_the_table() {
         "the GUID follows the description"
     );
 }
+
+#[test]
+fn a_blank_instance_name_is_refused_with_a_log_line() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    for blank in [c"", c" ", c" \t\n"] {
+        let c = unsafe {
+            e::instantiate::<Bomb>(
+                blank.as_ptr(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                null(),
+                &functions,
+                fmi2False,
+                fmi2False,
+            )
+        };
+        assert!(c.is_null(), "{blank:?} was accepted");
+        let line = last(&log);
+        assert!(
+            line.contains("fmi2Instantiate")
+                && line.contains("instanceName")
+                && line.contains("blank"),
+            "{line}"
+        );
+    }
+    // One character that is not white space is enough.
+    let c = unsafe {
+        e::instantiate::<Bomb>(
+            c" b ".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        )
+    };
+    assert!(!c.is_null(), "{}", last(&log));
+    unsafe { e::free_instance::<Bomb>(c) };
+}
+
+#[test]
+fn an_unknown_log_category_is_a_warning_and_the_instance_goes_on() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"b".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        let categories = [
+            c"logBogus".as_ptr(),
+            c"logEvents".as_ptr(),
+            c"logX".as_ptr(),
+        ];
+        assert_eq!(
+            e::set_debug_logging::<Bomb>(c, fmi2True, 3, categories.as_ptr()),
+            fmi2Warning
+        );
+        let line = last(&log);
+        assert!(
+            line.contains("unknown log categories \"logBogus\", \"logX\" ignored")
+                && line.contains("known: logEvents, "),
+            "{line}"
+        );
+        assert_eq!(
+            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+            fmi2OK
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        assert!(
+            last(&log).contains("initialized"),
+            "logEvents, named with the unknown ones, is on"
+        );
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2OK);
+        e::free_instance::<Bomb>(c);
+    }
+}
+
+/// The pointer `fmi2GetString` returned, and the text it points at.
+unsafe fn label(c: fmi2Component) -> (fmi2String, String) {
+    let vr = LABEL.0;
+    let mut out: fmi2String = null();
+    assert_eq!(e::get_string::<Bomb>(c, &vr, 1, &mut out), fmi2OK);
+    (out, CStr::from_ptr(out).to_string_lossy().into_owned())
+}
+
+#[test]
+fn a_string_pointer_outlives_a_restore_or_reset_that_keeps_its_text() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        let c = e::instantiate::<Bomb>(
+            c"b".as_ptr(),
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            &functions,
+            fmi2False,
+            fmi2False,
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        let mut state: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(e::get_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        let (kite, text) = label(c);
+        assert_eq!(text, "kite");
+        // Restoring a state with the same text keeps the buffer: the pointer still reads it.
+        assert_eq!(e::set_fmu_state::<Bomb>(c, state), fmi2OK);
+        assert_eq!(label(c), (kite, "kite".to_string()));
+        assert_eq!(CStr::from_ptr(kite), c"kite");
+        // So does setting the same text, and a reset to the start value "kite".
+        let same = c"kite";
+        let vr = LABEL.0;
+        assert_eq!(e::set_string::<Bomb>(c, &vr, 1, &same.as_ptr()), fmi2OK);
+        assert_eq!(label(c).0, kite);
+        assert_eq!(e::reset::<Bomb>(c), fmi2OK);
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(label(c).0, kite);
+        // Another text is another value; restoring the state brings "kite" back.
+        let other = c"glider";
+        assert_eq!(e::set_string::<Bomb>(c, &vr, 1, &other.as_ptr()), fmi2OK);
+        assert_eq!(label(c).1, "glider");
+        assert_eq!(e::set_fmu_state::<Bomb>(c, state), fmi2OK);
+        assert_eq!(label(c).1, "kite");
+        assert_eq!(e::free_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        e::free_instance::<Bomb>(c);
+    }
+}
