@@ -607,6 +607,13 @@ struct Scripted {
 
 impl Scripted {
     fn start(every_hello: bool) -> Scripted {
+        Self::with_stale_states(every_hello, false)
+    }
+
+    /// With `stale`, three States of an earlier session (seq 5000 on, an hour on its
+    /// clock) arrive after the port's input was cleared, just before the HelloAck, as
+    /// from a USB serial chip that kept them while the port was closed.
+    fn with_stale_states(every_hello: bool, stale: bool) -> Scripted {
         use std::sync::atomic::{AtomicBool, Ordering};
         use std::sync::{Arc, Mutex};
         let (mut master, slave, path) = silent_pty();
@@ -632,6 +639,9 @@ impl Scripted {
                             match frame {
                                 Ok(Message::Hello { seq: hello }) => {
                                     hellos += 1;
+                                    if stale && hellos == 1 {
+                                        write_stale(&mut master);
+                                    }
                                     if every_hello || hellos == 1 {
                                         let ack = Message::HelloAck {
                                             seq: hello,
@@ -868,13 +878,19 @@ fn a_late_device_is_seen_late() {
     let mut t = step(&mut inst, &fmu, 0.0, 10, 0.1);
     sim.set_fault(fault("latency=0.3")).unwrap();
     let late = Instant::now();
-    let mut worst_age: f64 = 0.0;
+    // The age of states that keep arriving (the device's clock moved since the step
+    // before), not of the gap before the first late one.
+    let (mut worst_age, mut last_device_time): (f64, f64) = (0.0, 0.0);
     let (message, _) = loop {
         match inst.do_step(t, TS) {
             Ok(_) => {
-                let mut age = [0.0];
-                inst.get_real(&[vr(&fmu, "state_age")], &mut age).unwrap();
-                worst_age = worst_age.max(age[0]);
+                let mut x = [0.0, 0.0];
+                inst.get_real(&[vr(&fmu, "state_age"), vr(&fmu, "device_time")], &mut x)
+                    .unwrap();
+                if x[1] > last_device_time && last_device_time > 0.0 {
+                    worst_age = worst_age.max(x[0]);
+                }
+                last_device_time = x[1];
             }
             Err(_) => break (last_error(&inst), late.elapsed()),
         }
@@ -936,4 +952,92 @@ fn a_hello_ack_for_another_hello_is_named_as_such() {
             && !message.contains("encoder"),
         "{message}"
     );
+}
+
+/// States of an earlier session on the line at open (a USB serial chip keeps what the
+/// device sent while the port was closed) are no baseline: the session starts at the
+/// HelloAck, and the live states after it are taken.
+#[test]
+fn states_from_before_the_session_are_no_baseline() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let device = Scripted::with_stale_states(true, true);
+    let mut inst = in_initialization(&fmu, &device.path);
+    inst.exit_initialization_mode().expect("handshake");
+    step(&mut inst, &fmu, 0.0, 10, 0.1);
+    let (mut theta, mut ok, mut bad) = ([0.0], [false], [0]);
+    inst.get_real(&[vr(&fmu, "theta")], &mut theta).unwrap();
+    inst.get_boolean(&[vr(&fmu, "link_ok")], &mut ok).unwrap();
+    inst.get_integer(&[vr(&fmu, "bad_frames")], &mut bad)
+        .unwrap();
+    assert_eq!(theta[0], 0.5, "the live state's theta, not the stale 0.9");
+    assert!(ok[0]);
+    assert_eq!(bad[0], 0, "nothing refused");
+}
+
+/// A master that steps as fast as it can without real-time pacing sends thousands of
+/// commands per second: a device that stops applying them still ends the link after
+/// link_timeout.
+#[test]
+fn a_deaf_device_under_a_fast_master_ends_the_link() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = in_initialization(&fmu, &link(&sim));
+    inst.set_boolean(&[vr(&fmu, "real_time")], &[false])
+        .unwrap();
+    inst.exit_initialization_mode().expect("handshake");
+    let t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    sim.set_fault(fault("deaf")).unwrap();
+    let deaf = Instant::now();
+    let (mut t, mut steps) = (t, 0);
+    while inst.do_step(t, 0.001).is_ok() {
+        t += 0.001;
+        steps += 1;
+        assert!(
+            deaf.elapsed() < Duration::from_secs(3),
+            "no error after {steps} steps"
+        );
+    }
+    let message = last_error(&inst);
+    println!(
+        "fast master: fmi2Error after {steps} steps, {:?}",
+        deaf.elapsed()
+    );
+    assert!(
+        message.contains("applied none of the commands"),
+        "{message}"
+    );
+    assert!(steps > 500, "{steps} steps: not a fast master");
+}
+
+/// An encoder fault that outlasts link_timeout ends the link and says so.
+#[test]
+fn a_lasting_encoder_fault_is_named_when_the_link_is_lost() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|_| {});
+    let mut inst = connected(&fmu, &sim);
+    let t = step(&mut inst, &fmu, 0.0, 10, 0.1);
+    sim.set_fault(fault("encoder-fault")).unwrap();
+    let (message, _) = until_error(&mut inst, t, Instant::now(), Duration::from_secs(2));
+    assert!(message.contains("encoder fault"), "{message}");
+}
+
+/// Three States of an earlier session: seq 5000 on, an hour on the device's clock.
+fn write_stale(port: &mut TTYPort) {
+    for k in 0..3 {
+        let old = kite_protocol::State {
+            seq: 5000 + k,
+            command_seq: 900,
+            angle_1: 0.9,
+            angle_2: -0.4,
+            motor_position: 0.5,
+            u_applied: 0.5,
+            status: kite_protocol::Status::default(),
+            bad_frames: 0,
+            device_time_us: 3_600_000_000 + 10_000 * u64::from(k),
+        };
+        let _ = std::io::Write::write_all(port, &kite_protocol::encode(&Message::State(old)));
+    }
 }

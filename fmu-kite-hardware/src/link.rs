@@ -46,13 +46,25 @@ const DRAIN_TIMEOUT: Duration = Duration::from_millis(100);
 /// Each open's Hello has its own sequence number, so an answer to an earlier session's
 /// Hello is never taken for this one's.
 static NEXT_HELLO: AtomicU32 = AtomicU32::new(1);
-/// The commands whose send times are kept, to age the device's echo of them (at one
-/// command per 30 ms step, or per 50 ms in long steps, several seconds).
-const SENT_KEPT: usize = 256;
-/// How fast the device's clock may drift against the host's [s/s]: a crystal's 100 ppm.
-const CLOCK_DRIFT: f64 = 1e-4;
-/// How far the device's clock may run ahead of the host's between two states [s].
-const CLOCK_JUMP: f64 = 1.0;
+/// Commands not yet applied whose send times are kept, to age the device's echo: one per
+/// [`SENT_GRANULARITY`] at most, so that they cover the longest `link_timeout` (60 s)
+/// whatever the master's rate. Applied ones are dropped; an unapplied one never is.
+const SENT_KEPT: usize = 16_384;
+/// Commands sent closer together than this share the first one's entry (its send time
+/// ages them: at most this much younger than they are).
+const SENT_GRANULARITY: Duration = Duration::from_millis(5);
+/// How fast the device's clock may run slow against the host's [s/s]: 0.5 %, a ceramic
+/// resonator's tolerance (a clock that runs fast needs no allowance). A state that
+/// arrives later than before is seen late until the offset has crept that far (60 s for
+/// 0.3 s).
+const CLOCK_DRIFT: f64 = 5e-3;
+/// How far the device's clock may run ahead of the host's between two states [s]: more
+/// would make the states after it look older than they are.
+const CLOCK_JUMP: f64 = 0.1;
+/// Calibrated angles this far outside the sphere's ranges (θ in [0, π], φ in [-π, π])
+/// are still plausible [rad]: a kite parked downwind with zeroed encoders reads θ
+/// slightly below 0 with noise and a small offset error.
+const ANGLE_MARGIN: f64 = 0.1;
 
 /// The encoder calibration: `theta = theta_sign (angle_1 - theta_offset)`, likewise φ.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,6 +137,13 @@ pub enum LinkError {
     },
     #[error("the device at \"{port}\" sends states but did not answer the Hello within {timeout_s} s: its firmware does not do the handshake of protocol version {VERSION}")]
     NoHelloAck { port: String, timeout_s: f64 },
+    #[error("every state the device at \"{port}\" sent within {timeout_s} s was refused ({count} of them), the last because {why}: check the encoder calibration (theta_offset, theta_sign, phi_offset, phi_sign) and the firmware")]
+    Refused {
+        port: String,
+        timeout_s: f64,
+        count: u64,
+        why: String,
+    },
     #[error("the link to \"{port}\" failed: {detail}")]
     Failed { port: String, detail: String },
 }
@@ -184,8 +203,10 @@ pub struct Shared {
     /// Frames that failed to decode (COBS, CRC, version, type, length, field), and states
     /// refused (implausible, repeated, older than the last).
     pub bad_frames: u64,
-    /// Why the last state was refused.
+    /// Why the last state was refused, if no state was taken since.
     pub refused: Option<String>,
+    /// States refused since the handshake began its session (or, before, since the open).
+    pub refused_count: u64,
     /// The device's clock against the host's.
     pub clock: DeviceClock,
     /// The newest command sent: its sequence number.
@@ -301,6 +322,7 @@ impl Link {
         let hello_seq = NEXT_HELLO.fetch_add(1, Ordering::Relaxed);
         let mut write_error = None;
         let mut next_hello = Instant::now();
+        let mut session_started = false;
         let mut shared = lock(&self.shared);
         loop {
             if let Some(found) = shared.foreign_version {
@@ -310,6 +332,18 @@ impl Link {
                 });
             }
             if shared.hello_ack.is_some_and(|(seq, _)| seq == hello_seq) {
+                if !session_started {
+                    // The device's session starts at the HelloAck: what came before (states
+                    // a USB serial chip kept while the port was closed, a previous session's)
+                    // is no baseline for seq, clock or freshness.
+                    session_started = true;
+                    shared.newest = None;
+                    shared.newest_trusted = None;
+                    shared.clock = DeviceClock::default();
+                    shared.refused = None;
+                    shared.refused_count = 0;
+                    shared.bad_frames = 0;
+                }
                 if shared.newest_trusted.is_some() {
                     return Ok(());
                 }
@@ -335,6 +369,14 @@ impl Link {
                     return Err(e);
                 }
                 let port = self.port_name.clone();
+                if let (Some(why), true) = (&shared.refused, shared.newest_trusted.is_none()) {
+                    return Err(LinkError::Refused {
+                        port,
+                        timeout_s,
+                        count: shared.refused_count,
+                        why: why.clone(),
+                    });
+                }
                 return Err(match shared.hello_ack {
                     Some((got, _)) if got != hello_seq => LinkError::HelloMismatch {
                         port,
@@ -355,7 +397,12 @@ impl Link {
                     },
                 });
             }
-            let wake = deadline.min(next_hello).max(now);
+            // Once answered, no more Hellos are due: wait for the first state or the deadline.
+            let wake = if session_started {
+                deadline
+            } else {
+                deadline.min(next_hello).max(now)
+            };
             shared = self
                 .shared
                 .1
@@ -391,14 +438,22 @@ impl Link {
             *next = next.wrapping_add(1).max(1);
             seq
         };
+        let applied = {
+            let mut shared = lock(&self.shared);
+            shared.last_sent = Some(seq);
+            shared.newest.map_or(0, |r| r.state.command_seq)
+        };
         {
+            let now = Instant::now();
             let mut sent = self.sent.lock().unwrap_or_else(PoisonError::into_inner);
-            if sent.len() == SENT_KEPT {
-                sent.pop_front();
+            forget_applied(&mut sent, applied);
+            let recent = sent
+                .back()
+                .is_some_and(|(_, at)| now.saturating_duration_since(*at) < SENT_GRANULARITY);
+            if !recent && sent.len() < SENT_KEPT {
+                sent.push_back((seq, now));
             }
-            sent.push_back((seq, Instant::now()));
         }
-        lock(&self.shared).last_sent = Some(seq);
         let host_time_us = u64::try_from(self.started.elapsed().as_micros()).unwrap_or(u64::MAX);
         self.write(&Message::Command(Command {
             seq,
@@ -427,7 +482,8 @@ impl Link {
     /// has applied the last one sent).
     pub fn command_age(&self, seen: &Shared, now: Instant) -> f64 {
         let applied = seen.newest.map_or(0, |r| r.state.command_seq);
-        let sent = self.sent.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut sent = self.sent.lock().unwrap_or_else(PoisonError::into_inner);
+        forget_applied(&mut sent, applied);
         oldest_unapplied(&sent, applied)
             .map_or(0.0, |at| now.saturating_duration_since(at).as_secs_f64())
     }
@@ -441,10 +497,17 @@ impl Link {
         }
         let age = self.state_age(seen, now);
         if age > link_timeout {
-            let why = seen
-                .refused
-                .as_ref()
-                .map_or(String::new(), |r| format!("; the last state refused: {r}"));
+            let faulted = seen.newest.is_some_and(|r| {
+                r.state.status.encoder_fault
+                    && seen
+                        .newest_trusted
+                        .is_none_or(|t| t.state.seq != r.state.seq)
+            });
+            let why = match (&seen.refused, faulted) {
+                (Some(r), _) => format!("; the last state refused: {r}"),
+                (None, true) => "; the device reports an encoder fault".into(),
+                (None, false) => String::new(),
+            };
             return Some(format!(
                 "no trusted state for {age:.3} s, past link_timeout = {link_timeout} s{why}"
             ));
@@ -592,6 +655,16 @@ fn state_age(seen: &Shared, now: f64) -> f64 {
     by_clock.max(received)
 }
 
+/// Drops the commands the device has applied (`applied` and older) from the front.
+fn forget_applied(sent: &mut VecDeque<(u32, Instant)>, applied: u32) {
+    while sent
+        .front()
+        .is_some_and(|(seq, _)| applied != 0 && !seq_is_newer(*seq, applied))
+    {
+        sent.pop_front();
+    }
+}
+
 /// When the oldest command the device has not applied was sent: the first of `sent`
 /// newer than `applied` (every one when `applied` is 0, none yet).
 fn oldest_unapplied(sent: &VecDeque<(u32, Instant)>, applied: u32) -> Option<Instant> {
@@ -612,8 +685,10 @@ fn refusal(
     }
     if !state.status.encoder_fault {
         let (theta, phi) = calibration.angles(state);
-        let pi = std::f64::consts::PI;
-        if !((0.0..=pi).contains(&theta) && (-pi..=pi).contains(&phi)) {
+        let (pi, margin) = (std::f64::consts::PI, ANGLE_MARGIN);
+        if !((-margin..=pi + margin).contains(&theta)
+            && (-pi - margin..=pi + margin).contains(&phi))
+        {
             return Some(format!(
                 "calibrated angles theta = {theta}, phi = {phi} rad are off the sphere"
             ));
@@ -633,6 +708,13 @@ fn refusal(
     }
     if let Some(last) = shared.newest {
         if !seq_is_newer(state.seq, last.state.seq) {
+            if state.seq != last.state.seq && state.device_time_us < last.state.device_time_us {
+                return Some(format!(
+                    "its sequence number and clock went back (state {} at {} us after state {} \
+                     at {} us): the device restarted, which needs a new handshake",
+                    state.seq, state.device_time_us, last.state.seq, last.state.device_time_us
+                ));
+            }
             return Some(format!(
                 "state {} repeats or precedes state {} (a replayed or frozen device)",
                 state.seq, last.state.seq
@@ -661,9 +743,11 @@ fn take_frame(
         Ok(Message::State(state)) => {
             if let Some(why) = refusal(shared, &state, received, calibration) {
                 shared.bad_frames += 1;
+                shared.refused_count += 1;
                 shared.refused = Some(why);
                 return;
             }
+            shared.refused = None;
             let (theta, phi) = calibration.angles(&state);
             let taken = Received {
                 state,
@@ -826,8 +910,9 @@ mod tests {
         assert!((state_age(&shared, host + 0.1) - 0.1).abs() < 1e-6);
         // Then a state 0.3 s in transit: received now, but 0.3 s old.
         take(&mut shared, t0, 1.3 + 0.002, state(101, 2.0, false));
+        // (The offset crept 0.5 % of the 0.31 s since the last state.)
         let age = state_age(&shared, 1.3 + 0.002);
-        assert!((age - 0.3).abs() < 1e-3, "{age}");
+        assert!((age - 0.3).abs() < 0.005, "{age}");
     }
 
     #[test]
@@ -846,11 +931,38 @@ mod tests {
     }
 
     #[test]
+    fn applied_commands_are_forgotten_and_unapplied_ones_kept() {
+        let t0 = Instant::now();
+        let mut sent: VecDeque<(u32, Instant)> = (1..=5).map(|seq| (seq, t0)).collect();
+        forget_applied(&mut sent, 0);
+        assert_eq!(sent.len(), 5, "nothing applied yet");
+        forget_applied(&mut sent, 3);
+        assert_eq!(sent.iter().map(|s| s.0).collect::<Vec<_>>(), [4, 5]);
+        // Across the wrap of the 32-bit counter.
+        let mut sent: VecDeque<(u32, Instant)> = [u32::MAX - 1, u32::MAX, 1, 2]
+            .iter()
+            .map(|&s| (s, t0))
+            .collect();
+        forget_applied(&mut sent, u32::MAX);
+        assert_eq!(sent.iter().map(|s| s.0).collect::<Vec<_>>(), [1, 2]);
+    }
+
+    #[test]
+    fn a_restarted_device_is_named_as_such() {
+        let t0 = Instant::now();
+        let mut shared = Shared::default();
+        take(&mut shared, t0, 0.0, state(5000, 50.0, false));
+        take(&mut shared, t0, 0.01, state(1, 0.01, false));
+        assert!(shared.refused.unwrap().contains("restarted"));
+    }
+
+    #[test]
     fn the_clock_offset_creeps_at_the_drift_and_drops_at_once() {
         let mut clock = DeviceClock::default();
         clock.observe(10.0, 1.0);
         assert_eq!(clock.host_time(10.0), Some(1.0));
-        // 1000 s later a state with 0.05 s more transit: the offset crept by 0.1 s.
+        // 1000 s later a state with 0.05 s more transit: the offset crept (by 5 s) past
+        // it, so the state's transit is the new least.
         clock.observe(1010.0, 1001.05);
         assert!((clock.host_time(1010.0).unwrap() - 1001.05).abs() < 1e-9);
         clock.observe(1020.0, 1011.0);

@@ -637,9 +637,14 @@ impl DeviceSim {
                 encoder_fault: active.encoder_fault,
             }
         };
-        let state = self.device.state(t, &measurement);
+        let mut state = self.device.state(t, &measurement);
+        if active.implausible {
+            // The device clamps its motor position: a broken one does not.
+            state.motor_position = 1e30;
+        }
         self.states += 1;
         let message = Message::State(state);
+        self.last_state = Some(kite_protocol::encode(&message));
         if !(active.drop > 0.0 && self.drop.uniform() < active.drop) {
             let bytes = if active.corrupt > 0.0 && self.corrupt.uniform() < active.corrupt {
                 let index = (self.corrupt.uniform() * 64.0) as usize;
@@ -648,7 +653,6 @@ impl DeviceSim {
             } else {
                 kite_protocol::encode(&message)
             };
-            self.last_state = Some(bytes.clone());
             self.outgoing.push_back((t + active.latency, bytes));
         }
     }
