@@ -195,6 +195,50 @@ mod tests {
         }
     }
 
+    /// The crash report names where the kite went: z = 0 for the ground, θ = π/2 for
+    /// the zenith, even when a long sub-step passes one on the way to the other.
+    #[test]
+    fn a_crash_is_reported_where_it_happened() {
+        let mut p = params();
+        p.gravity = 9.81;
+        let mut crashes = 0;
+        for (w, h, u) in [
+            (3.0, 5.0, 1.0),
+            (7.0, 5.0, -1.0),
+            (7.0, 0.1, 1.0),
+            (15.0, 5.0, 0.3),
+        ] {
+            p.w = w;
+            let start = KiteState {
+                theta: 1.4,
+                phi: 0.0,
+                psi: 0.0,
+            };
+            let mut kite = DynamicPlant::new(p.clone(), 0.18, 20, &start, 0.0, 0.0);
+            for k in 0..(60.0 / h) as usize {
+                if let crate::plant::Advance::Crashed { exit, .. } =
+                    kite.advance(k as f64 * h, h, u)
+                {
+                    let (theta, phi) = (kite.state.theta, kite.state.phi);
+                    let z = theta.sin() * phi.cos();
+                    match exit {
+                        crate::model::DomainExit::Ground => {
+                            assert!(z.abs() < 1e-6 || theta.abs() < 1e-6, "ground at z/L = {z}")
+                        }
+                        crate::model::DomainExit::Zenith => assert!(
+                            (theta - std::f64::consts::FRAC_PI_2).abs() < 1e-6,
+                            "zenith at theta = {theta}"
+                        ),
+                        crate::model::DomainExit::NotFinite => panic!("a finite flight"),
+                    }
+                    crashes += 1;
+                    break;
+                }
+            }
+        }
+        assert_eq!(crashes, 4, "every one of these flights crashes");
+    }
+
     #[test]
     fn without_gravity_steady_crosswind_flight_has_the_kinematic_speed() {
         // Start across the wind at θ = 0.3 flying along +φ at the kinematic speed, let the
@@ -384,9 +428,16 @@ impl DynamicPlant {
                     }
                     self.state = self.params.rk4_step(&self.state, roll, outside);
                     self.time = start + f64::from(i) * dt + outside;
+                    // The reason is the crash state's: a long sub-step can end below the
+                    // ground after passing the zenith first.
+                    let crashed_at = KiteState {
+                        theta: self.state.theta,
+                        phi: self.state.phi,
+                        psi: 0.0,
+                    };
                     return Advance::Crashed {
                         time: self.time,
-                        exit,
+                        exit: crate::model::domain_exit(&crashed_at).unwrap_or(exit),
                     };
                 }
                 self.state = next;
