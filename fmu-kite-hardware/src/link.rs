@@ -896,6 +896,103 @@ mod tests {
         assert_eq!(shared.newest.map(|r| r.state.seq), Some(14));
     }
 
+    /// One field of a state replaced by a hostile value.
+    #[derive(Clone, Debug)]
+    enum Mutation {
+        Seq(u32),
+        CommandSeq(u32),
+        Angle1(f32),
+        Angle2(f32),
+        Motor(f32),
+        Applied(f32),
+        Status(u8),
+        DeviceTime(u64),
+    }
+
+    fn hostile_f32() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            any::<u32>().prop_map(f32::from_bits),
+            Just(f32::NAN),
+            Just(f32::INFINITY),
+            Just(3e38f32),
+            -4.0f32..4.0,
+        ]
+    }
+
+    fn mutation() -> impl Strategy<Value = Mutation> {
+        prop_oneof![
+            any::<u32>().prop_map(Mutation::Seq),
+            any::<u32>().prop_map(Mutation::CommandSeq),
+            hostile_f32().prop_map(Mutation::Angle1),
+            hostile_f32().prop_map(Mutation::Angle2),
+            hostile_f32().prop_map(Mutation::Motor),
+            hostile_f32().prop_map(Mutation::Applied),
+            (0u8..8).prop_map(Mutation::Status),
+            prop_oneof![any::<u64>(), 0u64..20_000_000].prop_map(Mutation::DeviceTime),
+        ]
+    }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        /// A stream of genuine states (each the newest's successor, 10 ms on) with hostile
+        /// ones among them (one field of a successor replaced). Whatever is taken is
+        /// plausible and newer than what it replaced by the device's counters; whatever is
+        /// refused is one bad frame and changes nothing; a genuine successor is always taken.
+        #[test]
+        fn hostile_states_are_refused_and_never_stop_genuine_ones(
+            stream in proptest::collection::vec(proptest::option::of(mutation()), 1..40),
+            last_sent in proptest::option::of(0u32..50),
+        ) {
+            let t0 = Instant::now();
+            let mut shared = Shared { last_sent, ..Shared::default() };
+            take(&mut shared, t0, 0.0, state(1, 10.0, false));
+            for (k, mutation) in stream.into_iter().enumerate() {
+                let host = 0.01 * (k + 1) as f64;
+                let before = shared.clone();
+                let last = before.newest.expect("a first state");
+                let newest = last.state;
+                let mut s = state(newest.seq.wrapping_add(1), newest.device_time_us as f64 * 1e-6 + 0.01, false);
+                let genuine = mutation.is_none();
+                match mutation {
+                    None => {}
+                    Some(Mutation::Seq(x)) => s.seq = x,
+                    Some(Mutation::CommandSeq(x)) => s.command_seq = x,
+                    Some(Mutation::Angle1(x)) => s.angle_1 = x,
+                    Some(Mutation::Angle2(x)) => s.angle_2 = x,
+                    Some(Mutation::Motor(x)) => s.motor_position = x,
+                    Some(Mutation::Applied(x)) => s.u_applied = x,
+                    Some(Mutation::Status(x)) => {
+                        s.status = Status { armed: x & 1 != 0, failsafe: x & 2 != 0, encoder_fault: x & 4 != 0 }
+                    }
+                    Some(Mutation::DeviceTime(x)) => s.device_time_us = x,
+                }
+                take(&mut shared, t0, host, s);
+                let taken = shared.newest.map(|r| r.state) != Some(newest);
+                prop_assert!(taken || !genuine, "a genuine successor refused: {:?}", shared.refused);
+                if taken {
+                    let now = shared.newest.unwrap();
+                    prop_assert_eq!((now.state.seq, now.state.device_time_us), (s.seq, s.device_time_us));
+                    prop_assert!(seq_is_newer(s.seq, newest.seq));
+                    let ahead = (s.device_time_us as f64 - newest.device_time_us as f64) * 1e-6;
+                    prop_assert!(ahead > 0.0 && ahead <= host - last.received + CLOCK_JUMP + 1e-9, "clock moved {}", ahead);
+                    prop_assert!(s.implausible().is_none());
+                    prop_assert!(!last_sent.is_some_and(|sent| seq_is_newer(s.command_seq, sent)));
+                    let trusted = shared.newest_trusted.unwrap();
+                    prop_assert!(trusted.theta.is_finite() && trusted.phi.is_finite());
+                    prop_assert!(trusted.theta.abs() <= std::f64::consts::PI + ANGLE_MARGIN);
+                    prop_assert!(trusted.phi.abs() <= std::f64::consts::PI + ANGLE_MARGIN);
+                    prop_assert_eq!(shared.bad_frames, before.bad_frames);
+                } else {
+                    prop_assert_eq!(shared.bad_frames, before.bad_frames + 1);
+                    prop_assert_eq!(shared.newest_trusted, before.newest_trusted);
+                    prop_assert!(shared.refused.is_some());
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_state_that_arrives_late_is_aged_by_the_device_clock() {
         let t0 = Instant::now();
