@@ -214,7 +214,7 @@ mod tests {
                 phi: 0.0,
                 psi: 0.0,
             };
-            let mut kite = DynamicPlant::new(p.clone(), 0.18, 20, &start, 0.0, 0.0);
+            let mut kite = DynamicPlant::new(p, 0.18, 20, &start, 0.0, 0.0);
             for k in 0..(60.0 / h) as usize {
                 if let crate::plant::Advance::Crashed { exit, .. } =
                     kite.advance(k as f64 * h, h, u)
