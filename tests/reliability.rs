@@ -76,6 +76,57 @@ fn a_step_of_the_least_positive_size_returns_at_once_on_both_plants() {
     }
 }
 
+/// A long step is cut into sub-steps of at most the plant's longest (a 30 s step in 10
+/// sub-steps of 3 s reported a crash at a made-up time, 1e300 s one at 3.6e284 s with
+/// non-finite outputs): the crash of one 30 s step at u = 0.3 is where 1000 steps of 30 ms
+/// put it (to the coarser sub-steps' error), and a step beyond the bound of work is
+/// refused at once.
+#[test]
+fn a_long_step_crashes_where_short_ones_do_and_a_longer_one_is_refused() {
+    for (name, longest) in [("kite_plant", "10000 s"), ("kite_plant_dynamic", "5000 s")] {
+        let (short, long, refused) = within(Duration::from_secs(20), move || {
+            let fmu = fmu(name);
+            let crash = |inst: &mut Instance, h: f64| {
+                inst.set_real(&[vr(&fmu, "u")], &[0.3]).unwrap();
+                for k in 0..(30.0 / h).round() as usize {
+                    match inst.do_step(k as f64 * h, h) {
+                        Ok(StepStatus::Discard {
+                            last_successful_time,
+                            ..
+                        }) => {
+                            let mut out = [f64::NAN; 3];
+                            inst.get_real(
+                                &[vr(&fmu, "theta"), vr(&fmu, "phi"), vr(&fmu, "psi")],
+                                &mut out,
+                            )
+                            .unwrap();
+                            assert!(out.iter().all(|x| x.is_finite()), "{name}: {out:?}");
+                            return last_successful_time;
+                        }
+                        Ok(_) => {}
+                        Err(e) => panic!("{name}: {e}"),
+                    }
+                }
+                panic!("{name}: u = 0.3 for 30 s does not crash")
+            };
+            let short = crash(&mut initialized(&fmu, &[]).unwrap(), 0.03);
+            let long = crash(&mut initialized(&fmu, &[]).unwrap(), 30.0);
+            let mut inst = initialized(&fmu, &[]).unwrap();
+            assert!(inst.do_step(0.0, 1e300).is_err());
+            (short, long, last_error(&inst))
+        });
+        println!("{name}: crash at {short} s in short steps, {long} s in one");
+        assert!(
+            (short - long).abs() < 1e-3,
+            "{name}: crash at {short} s in short steps, {long} s in one"
+        );
+        assert!(
+            refused.contains(longest) && refused.contains("split it"),
+            "{name}: {refused}"
+        );
+    }
+}
+
 /// A step of 1e300 s (no stop time was set, so nothing else refuses it) would run the
 /// controller's observer through 3e301 samples: refused, with the bound.
 #[test]

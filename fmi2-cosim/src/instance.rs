@@ -399,13 +399,12 @@ impl<M: Model> Instance<M> {
         let outcome = model
             .do_step(&mut self.values, t, h)
             .map_err(|e| e.to_string())?;
-        // The last guard of every model: a step that completes has finite outputs.
-        if !matches!(outcome, StepOutcome::Discard { .. }) {
-            if let Some((name, x)) = self.non_finite_output() {
-                return Err(format!(
-                    "the step left the output {name} = {x}: the model's state is not sound"
-                ));
-            }
+        // The last guard of every model: a step leaves finite outputs, also one that is
+        // discarded (the master may read them: fmi2GetReal would say fmi2OK).
+        if let Some((name, x)) = self.non_finite_output() {
+            return Err(format!(
+                "the step left the output {name} = {x}: the model's state is not sound"
+            ));
         }
         match outcome {
             StepOutcome::Complete => {

@@ -43,6 +43,17 @@ impl Model for Bomb {
         if x > 0.5 {
             panic!("x = {x} is too much");
         }
+        // x = 0.3 and 0.4: a model that leaves a NaN output, completing or discarding.
+        if x == 0.3 || x == 0.4 {
+            values.set_real(Y, f64::NAN);
+            if x == 0.4 {
+                return Ok(StepOutcome::Discard {
+                    time: 0.05,
+                    reason: "crashed".into(),
+                });
+            }
+            return Ok(StepOutcome::Complete);
+        }
         values.set_real(Y, x);
         Ok(StepOutcome::Complete)
     }
@@ -128,6 +139,48 @@ fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
         assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2OK);
         assert_eq!(out, 0.25);
         e::free_instance::<Bomb>(c);
+    }
+}
+
+/// A step that leaves a non-finite output is an error, whether the model completed it or
+/// discarded it (after a discard the master may read the outputs, with fmi2OK).
+#[test]
+fn a_step_that_leaves_a_non_finite_output_is_an_error() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    for x in [0.3, 0.4] {
+        unsafe {
+            let c = e::instantiate::<Bomb>(
+                c"bomb".as_ptr(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                null(),
+                &functions,
+                fmi2False,
+                fmi2False,
+            );
+            assert_eq!(
+                e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+                fmi2OK
+            );
+            assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+            assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+            assert_eq!(e::set_real::<Bomb>(c, &X.0, 1, &x), fmi2OK);
+            assert_eq!(
+                e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True),
+                fmi2Error,
+                "x = {x}"
+            );
+            let line = last(&log);
+            assert!(
+                line.contains("y = NaN") && line.contains("not sound"),
+                "{line}"
+            );
+            let mut out = 0.0;
+            assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut out), fmi2Error);
+            e::free_instance::<Bomb>(c);
+        }
     }
 }
 

@@ -78,7 +78,9 @@ and the tether, rolled about v_a by the roll angle with sin(roll) = 2 m g u(t - 
 the kinematic model's law (Eq. 16) when the kite flies much faster than the wind. Wind
 profile w (z / z_ref)^alpha. Without gravity, steady crosswind flight has the kinematic
 model's speed w E cos(theta) to within a few percent. A crash (z &lt;= 0 or
-theta &gt;= pi/2) ends the step with fmi2Discard.</p>
+theta &gt;= pi/2) ends the step with fmi2Discard. RK4 sub-steps are at most
+<code>h / substeps</code> and 0.005 s (half the default kite's aerodynamic time constant); a
+step needing more than 1 000 000 of them (longer than 5 000 s) is refused.</p>
 "#;
 
 /// The inertial plant FMU's model.
@@ -183,6 +185,15 @@ impl Model for KitePlantDynamic {
             return Err(ModelError::new(
                 "the kite has crashed; reset the FMU to fly again",
             ));
+        }
+        if step > DynamicPlant::max_step() {
+            return Err(ModelError(format!(
+                "a step of {step:e} s is longer than the longest step, {} s ({} RK4 sub-steps \
+                 of at most {} s): split it",
+                DynamicPlant::max_step(),
+                kite_core::plant::MAX_SUBSTEPS_PER_STEP,
+                kite_core::dynamic::MAX_SUBSTEP
+            )));
         }
         let outcome = self.plant.advance(time, step, values.real(U));
         if let Advance::Crashed { time, exit } = outcome {

@@ -124,7 +124,8 @@ positive <code>u</code> increases gamma.</p>
 <code>u(t - tau)</code> comes from a buffer of these held inputs and, before
 <code>t0 + tau</code>, is the value <code>u</code> had when initialization ended. Each step is
 split at the times where the delayed input switches and integrated by classical RK4 with
-at most <code>h / substeps</code> per sub-step. When the kite touches the ground or reaches
+at most <code>h / substeps</code> and 0.01 s per sub-step; a step needing more than
+1 000 000 sub-steps (longer than 10 000 s) is refused. When the kite touches the ground or reaches
 <code>theta = pi/2</code>, the crash time is located by bisection, the step returns
 <code>fmi2Discard</code>, <code>crashed</code> becomes true and
 <code>fmi2GetBooleanStatus(fmi2Terminated)</code> reports true.</p>
@@ -272,6 +273,15 @@ impl Model for KitePlant {
             return Err(ModelError::new(
                 "the kite has crashed; reset the FMU to fly again",
             ));
+        }
+        if step > Plant::max_step() {
+            return Err(ModelError(format!(
+                "a step of {step:e} s is longer than the longest step, {} s ({} RK4 sub-steps \
+                 of at most {} s): split it",
+                Plant::max_step(),
+                kite_core::plant::MAX_SUBSTEPS_PER_STEP,
+                kite_core::plant::MAX_SUBSTEP
+            )));
         }
         let outcome = self.plant.advance(time, step, values.real(U));
         if let Advance::Crashed { time, exit } = outcome {

@@ -24,6 +24,12 @@
 use crate::model::KiteState;
 use crate::sphere::{self, Vec3};
 
+/// The longest RK4 sub-step of the inertial plant [s]: its aerodynamic time constant,
+/// `m / (ρ A C_L |v_a|)`, is about 10 ms for the default kite, and RK4 is stable below
+/// 2.8 of them (at half of one its relative error is near 3e-4 per sub-step); a step
+/// longer than `substeps` of these is cut finer.
+pub const MAX_SUBSTEP: f64 = 0.005;
+
 /// The inertial kite's parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DynamicParams {
@@ -239,6 +245,29 @@ mod tests {
         assert_eq!(crashes, 4, "every one of these flights crashes");
     }
 
+    /// Kites so light that RK4 blows up at the longest sub-step: each is a crash at a
+    /// finite state (the bisection finds where the blow-up leaves the domain).
+    #[test]
+    fn a_state_that_blows_up_crashes_at_a_finite_state() {
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.0,
+            psi: 1.0,
+        };
+        for mass in [1e-3, 1e-6, 1e-9, 1e-12] {
+            let p = DynamicParams { mass, ..params() };
+            let mut kite = DynamicPlant::new(p, 0.18, 1, &start, 0.0, 0.0);
+            let crashed = (0..100).any(|k| {
+                let advance = kite.advance(k as f64 * 0.03, 0.03, 0.1);
+                matches!(advance, crate::plant::Advance::Crashed { .. })
+            });
+            let s = kite.state;
+            assert!(crashed, "mass {mass}: no crash");
+            let finite = [s.theta, s.phi, s.theta_dot, s.phi_dot];
+            assert!(finite.iter().all(|x| x.is_finite()), "mass {mass}: {s:?}");
+        }
+    }
+
     #[test]
     fn without_gravity_steady_crosswind_flight_has_the_kinematic_speed() {
         // Start across the wind at θ = 0.3 flying along +φ at the kinematic speed, let the
@@ -383,6 +412,12 @@ impl DynamicPlant {
         }
     }
 
+    /// The longest step [s] [`DynamicPlant::advance`] takes in at most
+    /// [`crate::plant::MAX_SUBSTEPS_PER_STEP`] sub-steps of at most [`MAX_SUBSTEP`].
+    pub fn max_step() -> f64 {
+        MAX_SUBSTEP * crate::plant::MAX_SUBSTEPS_PER_STEP
+    }
+
     /// Holds `u` over `[t, t + h)` and integrates to `t + h`, or to the crash.
     pub fn advance(&mut self, t: f64, h: f64, u: f64) -> crate::plant::Advance {
         use crate::plant::Advance;
@@ -393,11 +428,7 @@ impl DynamicPlant {
         let mut start = t;
         for knot in knots {
             let roll = self.params.roll(self.delay.delayed_on(start, knot));
-            // A fraction of h, at most `substeps` (h / substeps underflows for a tiny h).
-            let substeps = f64::from(self.substeps);
-            let n = (((knot - start) / h * substeps) * (1.0 - 1e-12))
-                .ceil()
-                .clamp(1.0, substeps) as u32;
+            let n = crate::plant::substeps_for(knot - start, h, self.substeps, MAX_SUBSTEP);
             let dt = (knot - start) / f64::from(n);
             for i in 0..n {
                 let next = self.params.rk4_step(&self.state, roll, dt);
@@ -412,7 +443,7 @@ impl DynamicPlant {
                 if let Some(exit) = exit {
                     // Bisection for the crash time within the sub-step.
                     let (mut inside, mut outside) = (0.0, dt);
-                    for _ in 0..48 {
+                    for _ in 0..crate::plant::CRASH_BISECTIONS {
                         let mid = 0.5 * (inside + outside);
                         let s = self.params.rk4_step(&self.state, roll, mid);
                         let k = KiteState {

@@ -3,7 +3,7 @@
 //!
 //! Within a step the delayed input `u(t - τ)` is piecewise constant (see [`crate::delay`]).
 //! The step is split at every switching time, and each piece is integrated with fixed-step
-//! RK4 at no more than `h / substeps`, so the integrator never steps across a discontinuity
+//! RK4 at no more than `h / substeps` and [`MAX_SUBSTEP`], so the integrator never steps across a discontinuity
 //! of its right-hand side and keeps its fourth order.
 //!
 //! Imperfections ([`Disturbances`]): the wind of [`crate::wind`] (turbulence, gusts, a
@@ -22,7 +22,28 @@ use crate::sphere::{self, Vec3};
 use crate::wind::{Wind, WindParams};
 
 /// Bisection steps that locate a crash inside an RK4 sub-step (to `dt / 2^48`).
-const CRASH_BISECTIONS: u32 = 48;
+pub(crate) const CRASH_BISECTIONS: u32 = 48;
+
+/// The longest RK4 sub-step of the kinematic plant [s]: a step longer than `substeps` of
+/// these is cut finer (a 30 s step in 10 sub-steps of 3 s reported crashes at made-up
+/// times). The kite turns at a few rad/s; RK4's error at this length is below 1e-8 rad.
+pub const MAX_SUBSTEP: f64 = 0.01;
+
+/// The most RK4 sub-steps in one step of a plant: the bound of work per step (well under a
+/// second of CPU time). A step that would need more is refused ([`Plant::max_step`]).
+pub const MAX_SUBSTEPS_PER_STEP: f64 = 1e6;
+
+/// Sub-steps for a piece of length `length` of a step `h`: its share of `substeps`, as a
+/// fraction of `h` (not over `h / substeps`, which underflows to 0 for a tiny `h`), at
+/// least one and at least `length / max_substep`. The small allowance keeps a piece of
+/// exactly `h / substeps` at one sub-step.
+pub(crate) fn substeps_for(length: f64, h: f64, substeps: u32, max_substep: f64) -> u32 {
+    let share = ((length / h * f64::from(substeps)) * (1.0 - 1e-12))
+        .ceil()
+        .clamp(1.0, f64::from(substeps));
+    let fine = ((length / max_substep) * (1.0 - 1e-12)).ceil();
+    share.max(fine).min(MAX_SUBSTEPS_PER_STEP) as u32
+}
 
 /// The steering's imperfections (all zero: Eq. 1c).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -398,13 +419,7 @@ impl Plant {
         for knot in knots {
             let length = knot - start;
             let u_piece = self.delay.delayed_on(start, knot);
-            // The small allowance keeps a piece of exactly h/substeps at one sub-step. As a
-            // fraction of h (not over h/substeps, which underflows to 0 for a tiny h) and
-            // at most `substeps`: the work of a step is bounded whatever h is.
-            let substeps = f64::from(self.substeps);
-            let n = ((length / h * substeps) * (1.0 - 1e-12))
-                .ceil()
-                .clamp(1.0, substeps) as u32;
+            let n = substeps_for(length, h, self.substeps, MAX_SUBSTEP);
             let dt = length / f64::from(n);
             for i in 0..n {
                 let sub_start = start + f64::from(i) * dt;
@@ -462,6 +477,12 @@ impl Plant {
         }
         let (s, delta) = self.substep(p, &self.state, self.delta, u, outside);
         (outside, s, delta)
+    }
+
+    /// The longest step [s] [`Plant::advance`] takes in at most
+    /// [`MAX_SUBSTEPS_PER_STEP`] sub-steps of at most [`MAX_SUBSTEP`].
+    pub fn max_step() -> f64 {
+        MAX_SUBSTEP * MAX_SUBSTEPS_PER_STEP
     }
 
     /// The outputs at [`Plant::time`], in the ground frame.
