@@ -364,6 +364,10 @@ isolated! {
             assert_eq!(do_step(&inst, t0 + error, h), fmi2Error, "an error of {error} s");
             assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time", "to within 1e0 s"]);
         }
+        // A step too short to move the clock there is refused (it would stall the master).
+        let inst = initialized_at(&fmu, t0);
+        assert_eq!(do_step(&inst, t0, 0.03), fmi2Error);
+        assert_logged(&inst, &["fmi2DoStep", "does not move the clock", "resolves 1.25e-1 s"]);
         let inst = initialized_at(&fmu, 1000.0);
         assert_eq!(do_step(&inst, 1000.0 + 1e-7, 0.03), fmi2Error);
         assert_logged(&inst, &["fmi2DoStep", "is not the FMU's current time 1000", "to within 1e-9 s"]);

@@ -375,6 +375,14 @@ impl<M: Model> Instance<M> {
                 "communicationStepSize = {h} must be finite and > 0"
             ));
         }
+        if t + h == t {
+            // A master that waits for the clock to pass its stop time would loop for ever.
+            return Err(format!(
+                "communicationStepSize = {h:e} does not move the clock at t = {t} \
+                 (f64 resolves {:e} s there)",
+                ulp(t)
+            ));
+        }
         let now = self.core.time;
         let start = self.core.start_time.abs();
         let tolerance = time_tolerance(now.abs().max(start));
