@@ -577,25 +577,7 @@ isolated! {
     }
 }
 
-fn serialize(inst: &Instance) -> Vec<u8> {
-    let (api, c) = inst.raw();
-    let mut state: fmi2FMUstate = null_mut();
-    let mut size = 0usize;
-    unsafe {
-        assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
-        assert_eq!(
-            (api.fmi2SerializedFMUstateSize)(c, state, &mut size),
-            fmi2OK
-        );
-        let mut bytes = vec![0u8; size];
-        assert_eq!(
-            (api.fmi2SerializeFMUstate)(c, state, bytes.as_mut_ptr() as *mut fmi2Byte, size),
-            fmi2OK
-        );
-        assert_eq!((api.fmi2FreeFMUstate)(c, &mut state), fmi2OK);
-        bytes
-    }
-}
+use kitefmu_tests::serialize;
 
 fn deserialize_into(inst: &Instance, bytes: &[u8]) -> fmi2Status {
     let (api, c) = inst.raw();

@@ -230,24 +230,7 @@ fn genuine_state(fmu: &Fmu, steps: usize) -> (Vec<u8>, f64) {
     (serialize(&inst), 0.03 * steps as f64)
 }
 
-fn serialize(inst: &Instance) -> Vec<u8> {
-    use fmi2_cosim::ffi::*;
-    let (api, c) = inst.raw();
-    let mut state: fmi2FMUstate = std::ptr::null_mut();
-    let mut size = 0usize;
-    unsafe {
-        assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
-        assert_eq!(
-            (api.fmi2SerializedFMUstateSize)(c, state, &mut size),
-            fmi2OK
-        );
-        let mut bytes = vec![0u8; size];
-        let buffer = bytes.as_mut_ptr() as *mut fmi2Byte;
-        assert_eq!((api.fmi2SerializeFMUstate)(c, state, buffer, size), fmi2OK);
-        assert_eq!((api.fmi2FreeFMUstate)(c, &mut state), fmi2OK);
-        bytes
-    }
-}
+use kitefmu_tests::serialize;
 
 /// Deserializes `bytes` and sets the instance to them; whether both were accepted.
 fn restore(inst: &Instance, bytes: &[u8]) -> bool {

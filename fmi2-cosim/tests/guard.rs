@@ -88,6 +88,37 @@ fn callbacks(log: &Mutex<Vec<String>>) -> fmi2CallbackFunctions {
     }
 }
 
+/// An instance of the bomb model named `name` (the GUID is the model's).
+unsafe fn instantiate(
+    name: *const std::ffi::c_char,
+    functions: &fmi2CallbackFunctions,
+) -> fmi2Component {
+    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
+    unsafe {
+        e::instantiate::<Bomb>(
+            name,
+            fmi2CoSimulation,
+            guid.as_ptr(),
+            null(),
+            functions,
+            fmi2False,
+            fmi2False,
+        )
+    }
+}
+
+/// Sets up from t = 0 and initializes `c`: ready to step.
+unsafe fn initialize(c: fmi2Component) {
+    unsafe {
+        assert_eq!(
+            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+            fmi2OK
+        );
+        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+    }
+}
+
 fn last(log: &Mutex<Vec<String>>) -> String {
     log.lock().unwrap().last().cloned().unwrap_or_default()
 }
@@ -96,24 +127,10 @@ fn last(log: &Mutex<Vec<String>>) -> String {
 fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     unsafe {
-        let c = e::instantiate::<Bomb>(
-            c"bomb".as_ptr(),
-            fmi2CoSimulation,
-            guid.as_ptr(),
-            null(),
-            &functions,
-            fmi2False,
-            fmi2False,
-        );
+        let c = instantiate(c"bomb".as_ptr(), &functions);
         assert!(!c.is_null());
-        assert_eq!(
-            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
-            fmi2OK
-        );
-        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
-        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        initialize(c);
         let (x, y) = (X.0, Y.0);
         assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.9), fmi2OK);
         assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2Error);
@@ -128,12 +145,7 @@ fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
         assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2Error);
         assert!(last(&log).contains("illegal call sequence"));
         assert_eq!(e::reset::<Bomb>(c), fmi2OK);
-        assert_eq!(
-            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
-            fmi2OK
-        );
-        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
-        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        initialize(c);
         assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.25), fmi2OK);
         assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2OK);
         assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2OK);
@@ -148,24 +160,10 @@ fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
 fn a_step_that_leaves_a_non_finite_output_is_an_error() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     for x in [0.3, 0.4] {
         unsafe {
-            let c = e::instantiate::<Bomb>(
-                c"bomb".as_ptr(),
-                fmi2CoSimulation,
-                guid.as_ptr(),
-                null(),
-                &functions,
-                fmi2False,
-                fmi2False,
-            );
-            assert_eq!(
-                e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
-                fmi2OK
-            );
-            assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
-            assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+            let c = instantiate(c"bomb".as_ptr(), &functions);
+            initialize(c);
             assert_eq!(e::set_real::<Bomb>(c, &X.0, 1, &x), fmi2OK);
             assert_eq!(
                 e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True),
@@ -188,17 +186,8 @@ fn a_step_that_leaves_a_non_finite_output_is_an_error() {
 fn booleans_must_be_zero_or_one_and_strings_round_trip() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     unsafe {
-        let c = e::instantiate::<Bomb>(
-            c"b".as_ptr(),
-            fmi2CoSimulation,
-            guid.as_ptr(),
-            null(),
-            &functions,
-            fmi2False,
-            fmi2False,
-        );
+        let c = instantiate(c"b".as_ptr(), &functions);
         let flag = FLAG.0;
         assert_eq!(e::set_boolean::<Bomb>(c, &flag, 1, &5), fmi2Error);
         assert!(last(&log).contains("Boolean value 5"), "{}", last(&log));
@@ -245,19 +234,8 @@ fn the_model_description_lists_outputs_and_initial_unknowns_from_the_table() {
 fn a_blank_instance_name_is_refused_with_a_log_line() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     for blank in [c"", c" ", c" \t\n"] {
-        let c = unsafe {
-            e::instantiate::<Bomb>(
-                blank.as_ptr(),
-                fmi2CoSimulation,
-                guid.as_ptr(),
-                null(),
-                &functions,
-                fmi2False,
-                fmi2False,
-            )
-        };
+        let c = unsafe { instantiate(blank.as_ptr(), &functions) };
         assert!(c.is_null(), "{blank:?} was accepted");
         let line = last(&log);
         assert!(
@@ -268,17 +246,7 @@ fn a_blank_instance_name_is_refused_with_a_log_line() {
         );
     }
     // One character that is not white space is enough.
-    let c = unsafe {
-        e::instantiate::<Bomb>(
-            c" b ".as_ptr(),
-            fmi2CoSimulation,
-            guid.as_ptr(),
-            null(),
-            &functions,
-            fmi2False,
-            fmi2False,
-        )
-    };
+    let c = unsafe { instantiate(c" b ".as_ptr(), &functions) };
     assert!(!c.is_null(), "{}", last(&log));
     unsafe { e::free_instance::<Bomb>(c) };
 }
@@ -287,17 +255,8 @@ fn a_blank_instance_name_is_refused_with_a_log_line() {
 fn an_unknown_log_category_is_a_warning_and_the_instance_goes_on() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     unsafe {
-        let c = e::instantiate::<Bomb>(
-            c"b".as_ptr(),
-            fmi2CoSimulation,
-            guid.as_ptr(),
-            null(),
-            &functions,
-            fmi2False,
-            fmi2False,
-        );
+        let c = instantiate(c"b".as_ptr(), &functions);
         let categories = [
             c"logBogus".as_ptr(),
             c"logEvents".as_ptr(),
@@ -313,12 +272,7 @@ fn an_unknown_log_category_is_a_warning_and_the_instance_goes_on() {
                 && line.contains("known: logEvents, "),
             "{line}"
         );
-        assert_eq!(
-            e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
-            fmi2OK
-        );
-        assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
-        assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2OK);
+        initialize(c);
         assert!(
             last(&log).contains("initialized"),
             "logEvents, named with the unknown ones, is on"
@@ -340,17 +294,8 @@ unsafe fn label(c: fmi2Component) -> (fmi2String, String) {
 fn a_string_pointer_outlives_a_restore_or_reset_that_keeps_its_text() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
-    let guid = CString::new(xml::guid(&Bomb::INFO)).unwrap();
     unsafe {
-        let c = e::instantiate::<Bomb>(
-            c"b".as_ptr(),
-            fmi2CoSimulation,
-            guid.as_ptr(),
-            null(),
-            &functions,
-            fmi2False,
-            fmi2False,
-        );
+        let c = instantiate(c"b".as_ptr(), &functions);
         assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
         let mut state: fmi2FMUstate = std::ptr::null_mut();
         assert_eq!(e::get_fmu_state::<Bomb>(c, &mut state), fmi2OK);

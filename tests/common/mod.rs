@@ -91,3 +91,23 @@ pub fn run_python(script: &str, args: &[&std::ffi::OsStr]) -> String {
     );
     stdout
 }
+
+/// The instance's current FMU state, serialized through the C API.
+pub fn serialize(inst: &harness::instance::Instance) -> Vec<u8> {
+    use fmi2_cosim::ffi::*;
+    let (api, c) = inst.raw();
+    let mut state: fmi2FMUstate = std::ptr::null_mut();
+    let mut size = 0usize;
+    unsafe {
+        assert_eq!((api.fmi2GetFMUstate)(c, &mut state), fmi2OK);
+        assert_eq!(
+            (api.fmi2SerializedFMUstateSize)(c, state, &mut size),
+            fmi2OK
+        );
+        let mut bytes = vec![0u8; size];
+        let buffer = bytes.as_mut_ptr() as *mut fmi2Byte;
+        assert_eq!((api.fmi2SerializeFMUstate)(c, state, buffer, size), fmi2OK);
+        assert_eq!((api.fmi2FreeFMUstate)(c, &mut state), fmi2OK);
+        bytes
+    }
+}
