@@ -36,7 +36,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Build every FMU crate in release mode and write target/fmu/<modelIdentifier>.fmu.
+    /// Build every FMU crate in release mode and write target/fmu/<modelIdentifier>.fmu,
+    /// then pack every harness/systems/<system>.ssd into target/ssp/<system>.ssp.
     Package {
         /// Also rewrite modelDescription/<modelIdentifier>.xml from the built FMUs.
         #[arg(long)]
@@ -45,7 +46,7 @@ enum Command {
         #[arg(long)]
         verbose: bool,
     },
-    /// Simulate an SSP system and write a CSV of every output.
+    /// Simulate an SSP system (.ssd or .ssp) and write a CSV of every output.
     Simulate(SimulateArgs),
     /// Fly a system at wall-clock pace (default harness/systems/fly.ssd: the controller and
     /// the hardware adapter) and report the loop's timing; Ctrl-C ends it with neutral
@@ -182,7 +183,8 @@ struct SimulateArgs {
     /// Stop time [s] (default: the system's DefaultExperiment, else the first FMU's).
     #[arg(long)]
     stop: Option<f64>,
-    /// Communication step [s] (default: the smallest stepSize of the FMUs).
+    /// Communication step [s] (default: the system's fixed step, else the smallest
+    /// stepSize of the FMUs).
     #[arg(long)]
     step: Option<f64>,
     /// The CSV to write (default: <system name>.csv).
@@ -432,12 +434,16 @@ fn package(write_model_descriptions: bool, verbose: bool) -> harness::Result<()>
     let mut options = PackageOptions::for_this_workspace();
     options.write_model_descriptions = write_model_descriptions;
     options.verbose = verbose;
-    for fmu in package_workspace(&options)? {
+    let packages = package_workspace(&options)?;
+    for fmu in &packages.fmus {
         eprintln!(
             "packaged {} -> {}",
             fmu.model_identifier,
             fmu.path.display()
         );
+    }
+    for system in &packages.systems {
+        eprintln!("packed {}", system.display());
     }
     Ok(())
 }

@@ -479,7 +479,11 @@ impl Simulation {
             .or(self.system.stop_time)
             .or_else(|| self.default_stop())
             .unwrap_or(start + 10.0);
-        let step = options.step.or_else(|| self.default_step()).unwrap_or(0.01);
+        let step = options
+            .step
+            .or(self.system.step)
+            .or_else(|| self.default_step())
+            .unwrap_or(0.01);
         let grid = time_grid(start, stop, step)?;
         let mut slots = self.instantiate(options, start, stop)?;
         let columns = record_columns(&slots, options.record.as_deref())?;

@@ -1,5 +1,6 @@
 //! `harness package`: builds every FMU crate of the workspace in release mode and writes
-//! `target/fmu/<modelIdentifier>.fmu`.
+//! `target/fmu/<modelIdentifier>.fmu`, then packs every shipped system
+//! `harness/systems/<system>.ssd` with its FMUs into `target/ssp/<system>.ssp`.
 //!
 //! An FMU crate is a workspace package with a `cdylib` target and
 //! `[package.metadata.fmu] model-identifier = "..."`. Its `modelDescription.xml` and
@@ -61,6 +62,15 @@ pub struct Packaged {
     pub path: PathBuf,
 }
 
+/// What `harness package` wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Packages {
+    /// `target/fmu/<modelIdentifier>.fmu`, in workspace order.
+    pub fmus: Vec<Packaged>,
+    /// `target/ssp/<system>.ssp`, one per shipped system file, by name.
+    pub systems: Vec<PathBuf>,
+}
+
 fn run(command: &mut Command, what: &str, verbose: bool) -> Result<Vec<u8>> {
     let output = command
         .output()
@@ -118,8 +128,8 @@ pub fn discover(options: &PackageOptions) -> Result<(Vec<FmuCrate>, PathBuf)> {
     Ok((crates, target))
 }
 
-/// Builds and packages every FMU crate.
-pub fn package_workspace(options: &PackageOptions) -> Result<Vec<Packaged>> {
+/// Builds and packages every FMU crate, then packs the shipped systems.
+pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
     let (crates, target) = discover(options)?;
     if crates.is_empty() {
         return Err(Error::Package("no FMU crates in the workspace".into()));
@@ -159,7 +169,33 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Vec<Packaged>> {
             path,
         });
     }
-    Ok(packaged)
+    let systems = pack_systems(
+        &options.workspace.join("harness").join("systems"),
+        &target.join("ssp"),
+    )?;
+    Ok(Packages {
+        fmus: packaged,
+        systems,
+    })
+}
+
+/// Packs every `<system>.ssd` in `systems` into `<out_dir>/<system>.ssp`.
+pub fn pack_systems(systems: &Path, out_dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(systems).map_err(|e| Error::io(systems, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "ssd"))
+        .collect();
+    files.sort();
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+    let mut written = Vec::new();
+    for ssd in files {
+        let stem = ssd.file_stem().unwrap_or_default();
+        let out = out_dir.join(stem).with_extension("ssp");
+        crate::ssp::pack(&ssd, &out)?;
+        written.push(out);
+    }
+    Ok(written)
 }
 
 /// The model description and documentation a built FMU library carries.

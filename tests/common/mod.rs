@@ -23,8 +23,29 @@ pub fn fmu_dir() -> &'static Path {
     DIR.get_or_init(|| {
         let packaged = package_workspace(&PackageOptions::for_this_workspace())
             .unwrap_or_else(|e| panic!("packaging the FMUs failed: {e}"));
-        packaged[0].path.parent().expect("target/fmu").to_path_buf()
+        packaged.fmus[0]
+            .path
+            .parent()
+            .expect("target/fmu")
+            .to_path_buf()
     })
+}
+
+/// `target/ssp`: the shipped systems packed with their FMUs (packaged with them).
+pub fn ssp_dir() -> PathBuf {
+    fmu_dir().parent().expect("target").join("ssp")
+}
+
+/// The shipped system files, `harness/systems/*.ssd`, by name.
+pub fn shipped_systems() -> Vec<PathBuf> {
+    let dir = workspace().join("harness/systems");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("harness/systems")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "ssd"))
+        .collect();
+    files.sort();
+    files
 }
 
 /// `target/fmu/kite_plant.fmu`, packaged.

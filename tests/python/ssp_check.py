@@ -1,0 +1,63 @@
+"""SSP files in other tools.
+
+Usage:
+  ssp_check.py validate FILE...     each .ssd (or the SystemStructure.ssd of each .ssp)
+                                    against fmpy's SSP 1.0 schemas
+  ssp_check.py libcosim SSP STOP    libcosim opens SSP as it is (its step from the file)
+                                    and runs it to STOP [s]; prints the time it reached
+"""
+
+import os
+import sys
+import zipfile
+
+
+def validate(paths):
+    from lxml import etree
+    import fmpy.ssp.ssd as ssd
+
+    schemas = os.path.join(os.path.dirname(ssd.__file__), "schema")
+    schema = etree.XMLSchema(file=os.path.join(schemas, "SystemStructureDescription.xsd"))
+    failed = 0
+    for path in paths:
+        if path.endswith(".ssp"):
+            with zipfile.ZipFile(path) as archive:
+                root = etree.fromstring(archive.read("SystemStructure.ssd"))
+            # fmpy's own reader validates too, and resolves the archive's resources.
+            ssd.read_ssd(path, validate=True)
+        else:
+            root = etree.parse(path).getroot()
+        if schema.validate(root):
+            print(f"valid: {path}")
+        else:
+            failed += 1
+            for entry in schema.error_log:
+                print(f"invalid: {path}: line {entry.line}: {entry.message}")
+    return 1 if failed else 0
+
+
+def libcosim(path, stop):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(ssp_path=path)
+    if not execution.simulate_until(target_time=round(float(stop) * 1e9)):
+        print(f"libcosim: simulate_until failed for {path}")
+        return 1
+    status = execution.status()
+    print(f"reached {status.current_time * 1e-9:.6f} s, error code {status.error_code}")
+    return 0 if status.error_code == 0 else 1
+
+
+def main(argv):
+    if len(argv) >= 3 and argv[1] == "validate":
+        return validate(argv[2:])
+    if len(argv) == 4 and argv[1] == "libcosim":
+        return libcosim(argv[2], argv[3])
+    print(__doc__, file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
