@@ -1,6 +1,6 @@
 //! The shipped systems in other SSP tools (the interop issue): schema-valid system files,
 //! `.ssp` archives that the harness runs as it runs the `.ssd`, and that libcosim opens
-//! and runs as they are, its step from the file.
+//! and runs as they are, its step from the file; FMU libraries that load on old Linuxes.
 
 use harness::{RunOptions, SystemDef};
 use kitefmu_tests::{run, run_python, scratch, shipped_systems, ssp_dir};
@@ -95,4 +95,64 @@ fn libcosim_runs_every_shipped_archive_as_it_is() {
             ssp.display()
         );
     }
+}
+
+/// The glibc symbol versions a shared library needs, from `objdump -T` (binutils).
+fn glibc_versions(library: &std::path::Path) -> Vec<(u32, u32)> {
+    let out = std::process::Command::new("objdump")
+        .arg("-T")
+        .arg(library)
+        .output()
+        .expect("objdump (binutils) runs");
+    assert!(out.status.success(), "objdump -T {}", library.display());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut versions: Vec<(u32, u32)> = text
+        .split(|c: char| c.is_whitespace() || c == '(' || c == ')')
+        .filter_map(|word| word.strip_prefix("GLIBC_"))
+        .filter_map(|v| {
+            let mut parts = v.split('.').map(|p| p.parse::<u32>().ok());
+            Some((parts.next()??, parts.next().flatten().unwrap_or(0)))
+        })
+        .collect();
+    versions.sort_unstable();
+    versions.dedup();
+    versions
+}
+
+/// Every packaged FMU's library needs no glibc newer than 2.17 (the manylinux2014
+/// baseline: Ubuntu 14.04, Debian 8, RHEL 7 and later): `harness package` links with
+/// cargo-zigbuild, which `tests/run.sh` installs from `tests/requirements.txt`.
+#[test]
+fn every_fmu_library_needs_at_most_glibc_2_17() {
+    let dir = scratch();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(kitefmu_tests::fmu_dir()).unwrap() {
+        let fmu = entry.unwrap().path();
+        if fmu.extension() != Some(OsStr::new("fmu")) {
+            continue;
+        }
+        let mut archive = zip::ZipArchive::new(std::fs::File::open(&fmu).unwrap()).unwrap();
+        let name = (0..archive.len())
+            .map(|i| archive.by_index(i).unwrap().name().to_string())
+            .find(|n| n.starts_with("binaries/linux64/") && n.ends_with(".so"))
+            .unwrap_or_else(|| panic!("{}: no linux64 library", fmu.display()));
+        let library = dir.path().join(name.rsplit('/').next().unwrap());
+        let mut out = std::fs::File::create(&library).unwrap();
+        std::io::copy(&mut archive.by_name(&name).unwrap(), &mut out).unwrap();
+        let versions = glibc_versions(&library);
+        assert!(
+            !versions.is_empty(),
+            "{name}: no glibc symbol versions read"
+        );
+        let newest = versions.last().unwrap();
+        assert!(
+            *newest <= (2, 17),
+            "{}: needs GLIBC_{}.{}",
+            fmu.display(),
+            newest.0,
+            newest.1
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 4, "the four FMUs");
 }

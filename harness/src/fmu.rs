@@ -8,8 +8,21 @@ use libloading::Library;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// The platform folder of `binaries/` this harness loads.
+/// The platform folder of `binaries/` this harness loads (FMI 2.0, 2.3).
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 pub const PLATFORM: &str = "linux64";
+/// The platform folder of `binaries/` this harness loads (FMI 2.0, 2.3).
+#[cfg(all(target_os = "windows", target_pointer_width = "64"))]
+pub const PLATFORM: &str = "win64";
+/// The platform folder of `binaries/` this harness loads (FMI 2.0, 2.3).
+#[cfg(all(target_os = "macos", target_pointer_width = "64"))]
+pub const PLATFORM: &str = "darwin64";
+
+/// The file name of an FMU's library in `binaries/<PLATFORM>/`: `<modelIdentifier>.so`,
+/// `.dll` or `.dylib`, without a `lib` prefix.
+pub fn library_file(model_identifier: &str) -> String {
+    format!("{model_identifier}{}", std::env::consts::DLL_SUFFIX)
+}
 
 macro_rules! api {
     ($($name:ident : $ty:ty),* $(,)?) => {
@@ -155,10 +168,11 @@ impl Fmu {
                 "no binaries/{PLATFORM} folder: not built for this platform"
             )));
         }
-        let library_path = platform_dir.join(format!("{model_identifier}.so"));
+        let library_path = platform_dir.join(library_file(&model_identifier));
         if !library_path.is_file() {
             return Err(fail(format!(
-                "no binaries/{PLATFORM}/{model_identifier}.so"
+                "no binaries/{PLATFORM}/{}",
+                library_file(&model_identifier)
             )));
         }
         // SAFETY: loading runs the library's initialisers; an FMU is trusted code.

@@ -45,6 +45,10 @@ enum Command {
         /// Print cargo's output.
         #[arg(long)]
         verbose: bool,
+        /// Link against this machine's glibc even where cargo-zigbuild is found (by default
+        /// the libraries need glibc 2.17 only).
+        #[arg(long)]
+        native: bool,
     },
     /// Simulate an SSP system (.ssd or .ssp) and write a CSV of every output.
     Simulate(SimulateArgs),
@@ -430,9 +434,10 @@ fn exit_code(report: &RunReport) -> ExitCode {
     }
 }
 
-fn package(write_model_descriptions: bool, verbose: bool) -> harness::Result<()> {
+fn package(write_model_descriptions: bool, verbose: bool, native: bool) -> harness::Result<()> {
     let mut options = PackageOptions::for_this_workspace();
     options.write_model_descriptions = write_model_descriptions;
+    options.native = native;
     options.verbose = verbose;
     let packages = package_workspace(&options)?;
     for fmu in &packages.fmus {
@@ -456,7 +461,7 @@ fn bench(
     flight_seconds: f64,
 ) -> harness::Result<()> {
     if !no_package {
-        package(false, false)?;
+        package(false, false, false)?;
     }
     if flight_seconds > 0.0 {
         // First, while the machine is otherwise idle: this measures wall-clock timing.
@@ -547,7 +552,7 @@ fn bench(
 fn run(cli: Cli) -> harness::Result<ExitCode> {
     match cli.command {
         None => {
-            package(false, false)?;
+            package(false, false, false)?;
             let output =
                 harness::package::default_workspace().join("target/results/closed_loop.csv");
             let args = SimulateArgs {
@@ -570,8 +575,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
         Some(Command::Package {
             write_model_descriptions,
             verbose,
+            native,
         }) => {
-            package(write_model_descriptions, verbose)?;
+            package(write_model_descriptions, verbose, native)?;
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Simulate(args)) => {

@@ -2,6 +2,12 @@
 //! `target/fmu/<modelIdentifier>.fmu`, then packs every shipped system
 //! `harness/systems/<system>.ssd` with its FMUs into `target/ssp/<system>.ssp`.
 //!
+//! Where `cargo-zigbuild` is found (on `PATH`, or in the workspace's `.venv`, where
+//! `tests/run.sh` installs it with `ziglang` from `tests/requirements.txt`), the libraries
+//! are linked against glibc 2.17, the manylinux2014 baseline, so that they load on any
+//! Linux of the last decade; without it, a plain `cargo build` links against this
+//! machine's glibc, and packaging says so.
+//!
 //! An FMU crate is a workspace package with a `cdylib` target and
 //! `[package.metadata.fmu] model-identifier = "..."`. Its `modelDescription.xml` and
 //! `documentation/index.html` are read from the built library itself
@@ -26,6 +32,28 @@ pub struct PackageOptions {
     pub write_model_descriptions: bool,
     /// Print cargo's output.
     pub verbose: bool,
+    /// Link against this machine's glibc even where `cargo-zigbuild` is found.
+    pub native: bool,
+}
+
+/// The glibc the portable libraries are linked against (the manylinux2014 baseline).
+pub const GLIBC_BASELINE: &str = "2.17";
+
+/// The Rust target of the portable build: `cargo zigbuild` reads the glibc version from
+/// its suffix.
+const PORTABLE_TARGET: &str = "x86_64-unknown-linux-gnu";
+
+/// `cargo-zigbuild`: on `PATH`, else in the workspace's `.venv/bin`.
+fn find_zigbuild(workspace: &Path) -> Option<PathBuf> {
+    let on_path = std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|dir| dir.join("cargo-zigbuild"))
+            .find(|p| p.is_file())
+    });
+    on_path.or_else(|| {
+        let venv = workspace.join(".venv/bin/cargo-zigbuild");
+        venv.is_file().then_some(venv)
+    })
 }
 
 impl PackageOptions {
@@ -36,6 +64,7 @@ impl PackageOptions {
             cargo: std::env::var_os("CARGO").map_or_else(|| PathBuf::from("cargo"), PathBuf::from),
             write_model_descriptions: false,
             verbose: false,
+            native: false,
         }
     }
 }
@@ -134,19 +163,59 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
     if crates.is_empty() {
         return Err(Error::Package("no FMU crates in the workspace".into()));
     }
-    let mut build = Command::new(&options.cargo);
-    build
-        .args(["build", "--release", "--quiet"])
-        .current_dir(&options.workspace);
-    for c in &crates {
-        build.args(["-p", &c.package]);
-    }
-    run(&mut build, "cargo build --release", options.verbose)?;
+    let zigbuild = (!options.native)
+        .then(|| find_zigbuild(&options.workspace))
+        .flatten();
+    let release = match &zigbuild {
+        Some(zigbuild) => {
+            let mut build = Command::new(zigbuild);
+            // cargo-zigbuild finds zig as `python3 -m ziglang` next to itself.
+            let bin = zigbuild.parent().unwrap_or(Path::new("."));
+            let path = std::env::var_os("PATH").unwrap_or_default();
+            let paths = std::iter::once(bin.to_path_buf()).chain(std::env::split_paths(&path));
+            build
+                .args(["zigbuild", "--release", "--quiet", "--target"])
+                .arg(format!("{PORTABLE_TARGET}.{GLIBC_BASELINE}"))
+                .env("CARGO", &options.cargo)
+                .env(
+                    "PATH",
+                    std::env::join_paths(paths).map_err(|e| Error::Package(e.to_string()))?,
+                )
+                .current_dir(&options.workspace);
+            for c in &crates {
+                build.args(["-p", &c.package]);
+            }
+            run(&mut build, "cargo zigbuild --release", options.verbose)?;
+            target.join(PORTABLE_TARGET).join("release")
+        }
+        None => {
+            let mut build = Command::new(&options.cargo);
+            build
+                .args(["build", "--release", "--quiet"])
+                .current_dir(&options.workspace);
+            for c in &crates {
+                build.args(["-p", &c.package]);
+            }
+            run(&mut build, "cargo build --release", options.verbose)?;
+            if !options.native {
+                eprintln!(
+                    "note: cargo-zigbuild not found (tests/run.sh installs it in .venv): the \
+                     FMUs need this machine's glibc, not {GLIBC_BASELINE}"
+                );
+            }
+            target.join("release")
+        }
+    };
     let out_dir = target.join("fmu");
     std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, e))?;
     let mut packaged = Vec::new();
     for c in &crates {
-        let library = target.join("release").join(format!("lib{}.so", c.lib_name));
+        let library = release.join(format!(
+            "{}{}{}",
+            std::env::consts::DLL_PREFIX,
+            c.lib_name,
+            std::env::consts::DLL_SUFFIX
+        ));
         let (description, documentation) = read_texts(&library)?;
         check_identifier(&description, &c.model_identifier, &library)?;
         if options.write_model_descriptions {
@@ -256,7 +325,11 @@ fn write_fmu(
         .last_modified_time(zip::DateTime::default());
     let entries: [(String, &[u8], u32); 3] = [
         ("modelDescription.xml".into(), description.as_bytes(), 0o644),
-        (format!("binaries/{PLATFORM}/{id}.so"), &binary, 0o755),
+        (
+            format!("binaries/{PLATFORM}/{}", crate::fmu::library_file(id)),
+            &binary,
+            0o755,
+        ),
         (
             "documentation/index.html".into(),
             documentation.as_bytes(),
