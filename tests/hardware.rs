@@ -1041,3 +1041,38 @@ fn write_stale(port: &mut TTYPort) {
         let _ = std::io::Write::write_all(port, &kite_protocol::encode(&Message::State(old)));
     }
 }
+
+/// A device late from the start (0.6 s both ways): its states look fresh by its own
+/// clock, since nothing shows their transit until a command's echo comes back. So the
+/// adapter sends its commands disarmed until a State echoes one: the echo is 1.2 s
+/// away, the link is lost at link_timeout (0.5 s) after the first command, and the
+/// device is never armed (its motor stays at neutral), before or after.
+#[test]
+fn a_device_late_from_the_start_is_never_armed() {
+    let _serial = one_at_a_time();
+    let fmu = hardware_fmu();
+    let (_dir, sim) = simulator(|o| o.faults.push(fault("latency=0.6")));
+    let mut inst = in_initialization(&fmu, &link(&sim));
+    inst.set_real(&[vr(&fmu, "handshake_timeout")], &[5.0])
+        .unwrap();
+    inst.exit_initialization_mode()
+        .expect("handshake, 1.2 s round trip");
+    inst.set_real(&[vr(&fmu, "u")], &[0.4]).unwrap();
+    let first = Instant::now();
+    let (message, after) = until_error(&mut inst, 0.0, first, Duration::from_secs(3));
+    println!("late from the start: {message} after {after:.3} s");
+    assert!(
+        message.contains("applied none of the commands"),
+        "{message}"
+    );
+    assert!(after < 0.5 + 0.1, "lost {after} s after the first command");
+    // Every command reaches the device 0.6 s after it left, the farewell 0.6 s after the
+    // error: watch until all have arrived.
+    let watch = Duration::from_millis(2000).saturating_sub(first.elapsed());
+    let armed = sim.wait_until(watch, |d| d.armed || d.u_applied != 0.0);
+    assert!(armed.is_err(), "the device armed: {armed:?}");
+    assert!(
+        sim.snapshot().last_command_seq.is_some(),
+        "the commands arrived"
+    );
+}

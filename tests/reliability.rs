@@ -58,6 +58,48 @@ fn last_error(inst: &Instance) -> String {
         .unwrap_or_else(|| panic!("no error logged: {:?}", inst.log()))
 }
 
+/// A lull of 100 % turbulence stops the wind; with a negative airspeed exponent the gain
+/// law gave an infinite gain and psi_dot = NaN with fmi2OK at initialization (418 of 3000
+/// seeds). The gain is held below a twentieth of the nominal airspeed: finite from the
+/// first outputs on, for every seed.
+#[test]
+fn a_lull_that_stops_the_wind_leaves_the_turn_rate_finite() {
+    let outputs = within(Duration::from_secs(30), || {
+        let fmu = fmu("kite_plant");
+        let (seed, turbulence, exponent, psi_dot) = (
+            vr(&fmu, "seed"),
+            vr(&fmu, "turbulence_intensity"),
+            vr(&fmu, "gain_airspeed_exponent"),
+            vr(&fmu, "psi_dot"),
+        );
+        let mut worst = 0.0f64;
+        for k in 0..60 {
+            let mut inst = Instance::new(&fmu, "lull", true, Echo::Nothing).expect("instantiate");
+            inst.setup_experiment(0.0, None).unwrap();
+            inst.set_integer(&[seed], &[k]).unwrap();
+            inst.set_real(&[turbulence, exponent], &[1.0, -3.0])
+                .unwrap();
+            inst.enter_initialization_mode().unwrap();
+            inst.exit_initialization_mode().expect("initialization");
+            for step in 0..=20 {
+                let mut x = [f64::NAN];
+                inst.get_real(&[psi_dot], &mut x).expect("psi_dot");
+                assert!(
+                    x[0].is_finite(),
+                    "seed {k}, step {step}: psi_dot = {}",
+                    x[0]
+                );
+                worst = worst.max(x[0].abs());
+                if step < 20 && inst.do_step(0.03 * step as f64, 0.03).is_err() {
+                    break;
+                }
+            }
+        }
+        worst
+    });
+    println!("largest |psi_dot| over 60 seeds: {outputs} rad/s");
+}
+
 /// `fmi2DoStep(0, 5e-324)`: h / substeps underflows to 0, which asked for u32::MAX
 /// sub-steps. Now a tiny step is at most `substeps` sub-steps.
 #[test]
@@ -252,7 +294,8 @@ fn restore(inst: &Instance, bytes: &[u8]) -> bool {
 /// overwritten by a hostile value (NaN, infinities, huge, tiny, negative, counts of 2^40,
 /// random bits) and its checksum recomputed, so that only the content checks can refuse
 /// it. Each is refused, or set and then stepped 10 times, each step an error, a discard,
-/// or finite outputs: never non-finite outputs with an OK status, never a hang.
+/// or finite outputs, and the restored outputs are finite before any step: never
+/// non-finite outputs with an OK status, never a hang.
 #[test]
 fn mutated_states_are_refused_or_step_to_finite_outputs() {
     use kite_core::random::Stream;
@@ -307,6 +350,14 @@ fn mutated_states_are_refused_or_step_to_finite_outputs() {
                     continue;
                 }
                 stepped += 1;
+                // What the restored state reports, before any step recomputes it.
+                let mut values = vec![0.0; outputs.len()];
+                if inst.get_real(&outputs, &mut values).is_ok() {
+                    assert!(
+                        values.iter().all(|x| x.is_finite()),
+                        "{name}, case {case}: 0x{hostile:016x} at byte {at}: restored outputs {values:?}"
+                    );
+                }
                 for k in 0..10 {
                     if name == "kite_controller" {
                         let _ = inst.set_real(&[vr(&fmu, "theta"), vr(&fmu, "phi")], &[0.5, 0.05]);

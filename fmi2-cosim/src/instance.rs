@@ -279,6 +279,13 @@ impl<M: Model> Instance<M> {
         if self.core.model_stale || self.model.is_none() {
             let model = M::initialize(&mut self.values, self.core.start_time)
                 .map_err(|e| format!("initialization failed: {e}"))?;
+            // The guard of every step holds from the first outputs on.
+            if let Some((name, x)) = self.non_finite_output() {
+                return Err(format!(
+                    "initialization left the output {name} = {x}: the model cannot start \
+                     from these parameters"
+                ));
+            }
             self.model = Some(model);
             self.core.model_stale = false;
         }
@@ -539,11 +546,33 @@ impl<M: Model> Instance<M> {
             last_successful_time: r.get_f64().map_err(codec)?,
             model_stale: r.get_bool().map_err(codec)?,
         };
+        // The clock as fmi2SetupExperiment and fmi2DoStep leave it: finite, the stop time
+        // not before the start time (a NaN time would pass every communication point).
+        let stop_ok = core
+            .stop_time
+            .is_none_or(|t| t.is_finite() && t >= start_time);
+        if !(time.is_finite()
+            && start_time.is_finite()
+            && core.last_successful_time.is_finite()
+            && stop_ok)
+        {
+            return Err(not_ours(format!(
+                "its clock is not sound (time {time}, start {start_time}, stop {:?}, last \
+                 successful {})",
+                core.stop_time, core.last_successful_time
+            )));
+        }
         let values = Values::load(&mut r, M::INFO.variables).map_err(codec)?;
         for decl in M::INFO.variables {
+            let Some(value) = values.get(decl.vr) else {
+                continue;
+            };
             if matches!(decl.causality, Causality::Parameter | Causality::Input) {
-                if let Some(value) = values.get(decl.vr) {
-                    check_range(decl, value).map_err(|e| not_ours(format!("variable {e}")))?;
+                check_range(decl, value).map_err(|e| not_ours(format!("variable {e}")))?;
+            } else if let Value::Real(x) = value {
+                // Outputs are finite after every step: a saved one is too.
+                if !x.is_finite() {
+                    return Err(not_ours(format!("its {} is {x}", decl.name)));
                 }
             }
         }

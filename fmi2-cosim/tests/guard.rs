@@ -35,7 +35,13 @@ impl Model for Bomb {
         documentation_html: "",
     };
     fn initialize(values: &mut Values, _: f64) -> Result<Self, ModelError> {
-        values.set_real(Y, 0.0);
+        // label = "nan": a model whose first outputs are not finite.
+        let y = if values.string(LABEL) == "nan" {
+            f64::NAN
+        } else {
+            0.0
+        };
+        values.set_real(Y, y);
         Ok(Bomb)
     }
     fn do_step(&mut self, values: &mut Values, _: f64, _: f64) -> Result<StepOutcome, ModelError> {
@@ -179,6 +185,104 @@ fn a_step_that_leaves_a_non_finite_output_is_an_error() {
             assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut out), fmi2Error);
             e::free_instance::<Bomb>(c);
         }
+    }
+}
+
+/// Initialization that leaves a non-finite output is an error, at the first read of the
+/// outputs in initialization mode as at fmi2ExitInitializationMode.
+#[test]
+fn an_initialization_that_leaves_a_non_finite_output_is_an_error() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    for read_first in [true, false] {
+        unsafe {
+            let c = instantiate(c"b".as_ptr(), &functions);
+            let nan = c"nan".as_ptr();
+            assert_eq!(e::set_string::<Bomb>(c, &LABEL.0, 1, &nan), fmi2OK);
+            assert_eq!(
+                e::setup_experiment::<Bomb>(c, fmi2False, 0.0, 0.0, fmi2False, 0.0),
+                fmi2OK
+            );
+            assert_eq!(e::enter_initialization_mode::<Bomb>(c), fmi2OK);
+            if read_first {
+                let mut y = 0.0;
+                assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut y), fmi2Error);
+            } else {
+                assert_eq!(e::exit_initialization_mode::<Bomb>(c), fmi2Error);
+            }
+            let line = last(&log);
+            assert!(
+                line.contains("initialization left the output y = NaN"),
+                "{line}"
+            );
+            e::free_instance::<Bomb>(c);
+        }
+    }
+}
+
+/// A serialized state whose clock or output is not finite (checksum recomputed, so only
+/// the content checks can refuse it) is refused: a NaN time would pass every
+/// communication point, a NaN output would be read with fmi2OK.
+#[test]
+fn a_restored_state_with_a_non_finite_clock_or_output_is_refused() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    unsafe {
+        let c = instantiate(c"b".as_ptr(), &functions);
+        initialize(c);
+        // Time 0.125 and output y = 0.375: exact in binary, found by their bytes.
+        assert_eq!(e::set_real::<Bomb>(c, &X.0, 1, &0.375), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.125, fmi2True), fmi2OK);
+        let mut state: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(e::get_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        let mut size = 0;
+        assert_eq!(
+            e::serialized_fmu_state_size::<Bomb>(c, state, &mut size),
+            fmi2OK
+        );
+        let mut genuine = vec![0u8; size];
+        let buffer = genuine.as_mut_ptr() as *mut fmi2Byte;
+        assert_eq!(
+            e::serialize_fmu_state::<Bomb>(c, state, buffer, size),
+            fmi2OK
+        );
+        // Into a fresh instance each time (a refusal is an fmi2Error: that instance is done).
+        let restores = |bytes: &[u8]| {
+            let fresh = instantiate(c"fresh".as_ptr(), &functions);
+            let mut restored: fmi2FMUstate = std::ptr::null_mut();
+            let ptr = bytes.as_ptr() as *const fmi2Byte;
+            let status = e::deserialize_fmu_state::<Bomb>(fresh, ptr, bytes.len(), &mut restored);
+            if status == fmi2OK {
+                assert_eq!(e::free_fmu_state::<Bomb>(fresh, &mut restored), fmi2OK);
+            }
+            e::free_instance::<Bomb>(fresh);
+            status
+        };
+        assert_eq!(restores(&genuine), fmi2OK, "the genuine state");
+        // The clock comes first; the output y after the input x of the same value.
+        let bytes_of = |x: f64| move |w: &[u8]| w == x.to_le_bytes();
+        let time = genuine.windows(8).position(bytes_of(0.125));
+        let output = genuine.windows(8).rposition(bytes_of(0.375));
+        for (what, at) in [("time", time), ("output", output)] {
+            let at = at.unwrap_or_else(|| panic!("the {what}'s bytes"));
+            for hostile in [f64::NAN, f64::INFINITY] {
+                let mut bytes = genuine.clone();
+                bytes[at..at + 8].copy_from_slice(&hostile.to_le_bytes());
+                let payload = bytes.len() - 8;
+                let checksum = codec::fnv1a64(codec::FNV_OFFSET, &bytes[..payload]);
+                bytes[payload..].copy_from_slice(&checksum.to_le_bytes());
+                assert_eq!(restores(&bytes), fmi2Error, "the {what} = {hostile}");
+                let line = last(&log);
+                assert!(
+                    line.contains("not sound")
+                        || line.contains("is NaN")
+                        || line.contains("is inf"),
+                    "{line}"
+                );
+            }
+        }
+        assert_eq!(e::free_fmu_state::<Bomb>(c, &mut state), fmi2OK);
+        e::free_instance::<Bomb>(c);
     }
 }
 

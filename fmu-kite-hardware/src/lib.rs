@@ -243,6 +243,12 @@ impl KiteHardware {
     }
 }
 
+/// Whether the device has applied a command of this session: its newest State reports one
+/// (the device forgets its last command at the session's Hello and reports 0 until then).
+fn echoed(seen: &Shared) -> bool {
+    seen.newest.is_some_and(|r| r.state.command_seq != 0)
+}
+
 impl Model for KiteHardware {
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_hardware",
@@ -291,8 +297,12 @@ impl Model for KiteHardware {
         if let Some(why) = link.lost(&link.snapshot(), Instant::now(), link_timeout) {
             return Err(self.lose(&why));
         }
+        // Until a State of this session echoes a command, nothing bounds the age of the
+        // states (their transit is unknown: a device late from the start looks fresh by its
+        // own clock), so the commands go out disarmed; after it, the echo check does.
         let (u, arm) = (values.real(U), values.boolean(ARM));
-        let mut sent = link.send(u, arm);
+        let armed = |seen: &Shared| arm && echoed(seen);
+        let mut sent = link.send(u, armed(&link.snapshot()));
         if self.settings.real_time {
             // A step longer than the device's watchdog must not trip it: the command is
             // repeated every RESEND_INTERVAL while the step waits. The link is checked at
@@ -311,7 +321,7 @@ impl Model for KiteHardware {
                     break;
                 }
                 if now >= next_send {
-                    sent = sent.and(link.send(u, arm));
+                    sent = sent.and(link.send(u, armed(&seen)));
                     next_send = now + RESEND_INTERVAL;
                 }
                 let margin =

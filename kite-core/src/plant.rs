@@ -45,6 +45,10 @@ pub(crate) fn substeps_for(length: f64, h: f64, substeps: u32, max_substep: f64)
     share.max(fine).min(MAX_SUBSTEPS_PER_STEP) as u32
 }
 
+/// The least airspeed ratio `w̄ / w̄_0` of the gain law [`SteeringParams::airspeed_exponent`]
+/// (below it the gain is held).
+pub const MIN_AIRSPEED_RATIO: f64 = 0.05;
+
 /// The steering's imperfections (all zero: Eq. 1c).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SteeringParams {
@@ -80,12 +84,15 @@ impl SteeringParams {
         }
     }
 
-    /// `g (w̄ / w̄_0)^n`.
+    /// `g (w̄ / w̄_0)^n`, the ratio held at [`MIN_AIRSPEED_RATIO`] or above: for a negative
+    /// `n` the law would give an infinite gain in a lull that stops the wind (turbulence
+    /// of 100 %), and a kite without airspeed does not steer at all.
     fn gain(&self, g: f64, w_bar: f64, w_bar_0: f64) -> f64 {
         if self.airspeed_exponent == 0.0 || w_bar_0 <= 0.0 {
             g
         } else {
-            g * (w_bar.max(0.0) / w_bar_0).powf(self.airspeed_exponent)
+            let ratio = (w_bar / w_bar_0).max(MIN_AIRSPEED_RATIO);
+            g * ratio.powf(self.airspeed_exponent)
         }
     }
 }
