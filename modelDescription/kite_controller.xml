@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{76122cd7-af89-76a2-8359-d7906aad4d0c}"
+  guid="{a2295710-1a18-7575-492f-25a37c50d1aa}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -70,7 +70,7 @@
       <Real start="0" unit="rad/s"/>
     </ScalarVariable>
     <!-- index 5 -->
-    <ScalarVariable name="Ts" valueReference="4" description="Sample period; a step must be a whole multiple of it" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="Ts" valueReference="4" description="Sample period: sample k runs at start time + k·Ts, in the communication step that holds it" causality="parameter" variability="fixed" initial="exact">
       <Real start="0.03" min="0.001" max="1" unit="s"/>
     </ScalarVariable>
     <!-- index 6 -->

@@ -868,16 +868,21 @@ isolated! {
 }
 
 isolated! {
-    /// The controller: a step that is not a whole number of samples is an error that says
-    /// so; a step of two samples is one.
-    fn controller_steps_must_be_whole_multiples_of_ts() {
+    /// The controller takes any step h > 0 (FMI 2.0: it declares
+    /// canHandleVariableCommunicationStepSize): a step of 1.5 Ts, steps holding no sample
+    /// (outputs held), a short last step.
+    fn controller_takes_any_communication_step() {
         let fmu = controller();
         let inst = initialized(&fmu);
-        assert_eq!(do_step(&inst, 0.0, 0.045), fmi2Error);
-        assert_logged(&inst, &["fmi2DoStep", "communicationStepSize = 0.045", "not a whole multiple of Ts = 0.03"]);
-        let inst = initialized(&fmu);
-        assert_eq!(do_step(&inst, 0.0, 0.06), fmi2OK);
-        assert_eq!(do_step(&inst, 0.06, 0.09), fmi2OK);
+        let mut t = 0.0;
+        for h in [0.045, 0.045, 0.06, 0.01, 0.013] {
+            assert_eq!(do_step(&inst, t, h), fmi2OK, "a step of {h} s from {t} s");
+            t += h;
+        }
+        // Samples ran at 0.03 | 0.06, 0.09 | 0.12, 0.15 | - | -; none in (0.173, 0.178]: u holds.
+        let u = get_real(&inst, vr(&fmu, "u"));
+        assert_eq!(do_step(&inst, t, 0.005), fmi2OK);
+        assert_eq!(get_real(&inst, vr(&fmu, "u")), u);
     }
 }
 

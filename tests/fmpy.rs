@@ -54,6 +54,51 @@ fn fmpy_validate_fmu_finds_no_problem_in_kite_hardware() {
     assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_hardware.fmu"));
 }
 
+/// fmpy's `simulate_fmu` on one packaged FMU with its start values, to `stop` in steps of
+/// `step`; the last time fmpy reached.
+fn fmpy_simulates_to(fmu: &str, stop: f64, step: f64) -> f64 {
+    let dir = scratch();
+    let out = dir.path().join("fmpy.csv");
+    let fmu = fmu_dir().join(format!("{fmu}.fmu"));
+    let (stop, step) = (stop.to_string(), step.to_string());
+    let stdout = run_python(
+        "simulate_plant.py",
+        &[
+            fmu.as_os_str(),
+            out.as_os_str(),
+            OsStr::new("--stop"),
+            OsStr::new(&stop),
+            OsStr::new("--step"),
+            OsStr::new(&step),
+        ],
+    );
+    let table = Table::read(&out).expect("fmpy's result");
+    for (row, values) in table.rows.iter().enumerate() {
+        assert!(
+            values.iter().all(|x| x.is_finite()),
+            "row {row} not finite:\n{stdout}"
+        );
+    }
+    let time = table.column("time").expect("time");
+    *time.last().expect("rows")
+}
+
+/// The stop times of the issue: 10 s in steps of 0.03 s (the default step; the last one is
+/// 0.01 s) and of 0.02 s (what the FMU Compliance Checker's `-h 0.02 -s 10` does), which
+/// the controller refused while it took only whole multiples of `Ts`.
+#[test]
+fn fmpy_simulates_every_fmu_to_a_stop_time_that_is_no_multiple_of_its_step() {
+    for fmu in ["kite_plant", "kite_plant_dynamic", "kite_controller"] {
+        for step in [0.03, 0.02, 0.07] {
+            let last = fmpy_simulates_to(fmu, 10.0, step);
+            assert!(
+                (last - 10.0).abs() < 1e-9,
+                "{fmu} in steps of {step} s ended at {last} s"
+            );
+        }
+    }
+}
+
 /// One open-loop run: stop time, input `u(t)`, parameters as `name=value`.
 struct Case {
     stop: f64,

@@ -548,6 +548,39 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
     }
 }
 
+/// fmpy's `simulate_fmu` runs the adapter to a stop time that is no multiple of its step
+/// (the last step is 0.02 s), with the link up to the end.
+#[test]
+fn fmpy_flies_the_adapter_to_a_stop_time_that_is_no_multiple_of_its_step() {
+    let _serial = one_at_a_time();
+    let dir = kitefmu_tests::scratch();
+    let (_sim_dir, sim) = simulator(|_| {});
+    let out = dir.path().join("fmpy.csv");
+    let args: Vec<std::ffi::OsString> = vec![
+        kitefmu_tests::fmu_dir().join("kite_hardware.fmu").into(),
+        out.clone().into(),
+        "--stop".into(),
+        "1.01".into(),
+        "--step".into(),
+        TS.to_string().into(),
+        format!("--start=port={}", link(&sim)).into(),
+    ];
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    kitefmu_tests::run_python("simulate_plant.py", &args);
+    let result = Table::read(&out).expect("fmpy's result");
+    let time = result.column("time").unwrap();
+    assert!(
+        (time[time.len() - 1] - 1.01).abs() < 1e-9,
+        "ended at {:?}",
+        time.last()
+    );
+    let link_ok = result.column("link_ok").unwrap();
+    assert!(
+        link_ok[1..].iter().all(|&ok| ok == 1.0),
+        "link dropped: {link_ok:?}"
+    );
+}
+
 #[test]
 fn an_unplugged_device_fails_the_step_at_once() {
     let _serial = one_at_a_time();

@@ -1,9 +1,10 @@
 //! The controller FMU (`kite_controller`): the variable table and its binding to
 //! [`kite_core::controller::Controller`]. Everything FMI is in `fmi2-cosim`.
 //!
-//! A discrete controller with sample period `Ts`: one `fmi2DoStep` of `h = n Ts` runs `n`
-//! samples on the inputs set before the step (the measurements at its start), and the
-//! outputs afterwards hold the last sample's `u_k` and internals. A Gauss-Seidel master
+//! A discrete controller with sample period `Ts`: sample `k` falls at `start + k Ts`, and
+//! one `fmi2DoStep` over `(t, t + h]` runs the samples inside it (`h = n Ts` runs `n`; a step
+//! holding none holds the outputs) on the inputs set before the step (the measurements at
+//! its start); the outputs afterwards hold the last sample's `u_k` and internals. A Gauss-Seidel master
 //! that steps the controller before the plant therefore adds no sample of loop delay.
 
 use fmi2_cosim::{
@@ -31,7 +32,7 @@ fmi2_cosim::variables! {
     pub PSI_DOT: RealVar = VarDecl::real(3, "psi_dot").input().start(0.0).unit("rad/s")
         .describe("Measured turn rate (used only with use_measured_heading)");
     pub TS: RealVar = VarDecl::real(4, "Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
-        .describe("Sample period; a step must be a whole multiple of it");
+        .describe("Sample period: sample k runs at start time + k·Ts, in the communication step that holds it");
     pub TAU_HAT: RealVar = VarDecl::real(5, "tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
         .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)");
     pub L: RealVar = VarDecl::real(6, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
@@ -177,6 +178,8 @@ local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</
 #[derive(Clone, Debug, PartialEq)]
 pub struct KiteController {
     controller: Controller,
+    /// The start time: sample `k` falls at `start_time + k·Ts` (`controller.k` of them ran).
+    start_time: f64,
     /// The delay in use, at an end of the searched range, was warned about (once each
     /// time it gets there).
     edge_warned: bool,
@@ -296,7 +299,7 @@ fn write_outputs(values: &mut Values, c: &ControlSample) {
 }
 
 impl Model for KiteController {
-    const STATE_VERSION: u32 = 4;
+    const STATE_VERSION: u32 = 5;
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_controller",
         model_name: "kite_controller",
@@ -312,7 +315,7 @@ impl Model for KiteController {
         documentation_html: DOCUMENTATION,
     };
 
-    fn initialize(values: &mut Values, _start_time: f64) -> Result<Self, ModelError> {
+    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError> {
         let controller = Controller::new(config(values), path(values)?)
             .map_err(|e| ModelError(e.to_string()))?;
         let delay = controller.n_d as f64 * controller.config.ts;
@@ -332,6 +335,7 @@ impl Model for KiteController {
         values.set_real(PATH_LENGTH, controller.path.length());
         Ok(KiteController {
             controller,
+            start_time,
             edge_warned: false,
             long_step_warned: false,
             ignored_warned: false,
@@ -341,32 +345,33 @@ impl Model for KiteController {
     fn do_step(
         &mut self,
         values: &mut Values,
-        _time: f64,
+        time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError> {
+        // The samples k·Ts that fall in (time, time + step]; none: the outputs hold.
         let ts = self.controller.config.ts;
-        let samples = (step / ts).round();
-        if samples < 1.0 || (samples * ts - step).abs() > 1e-9 * step.max(1.0) {
-            return Err(ModelError(format!(
-                "communicationStepSize = {step} s is not a whole multiple of Ts = {ts} s"
-            )));
+        let due = kite_core::sampling::samples_due(self.start_time, ts, time + step);
+        let samples = due.saturating_sub(self.controller.k);
+        if samples == 0 {
+            return Ok(StepOutcome::Complete);
         }
         // The observer runs its model through every sample of a step: bound the work.
         let most = kite_core::controller::MAX_STEP_SAMPLES;
-        if samples > most as f64 {
+        if samples > most as u64 {
             return Err(ModelError(format!(
-                "communicationStepSize = {step} s is more than {most} samples of Ts = {ts} s \
-                 (at most {} s per step)",
+                "communicationStepSize = {step} s holds {samples} samples of Ts = {ts} s, more \
+                 than the {most} one step may run (at most {} s per step)",
                 most as f64 * ts
             )));
         }
+        let samples = samples as usize;
         let measurement = Measurement {
             theta: values.real(THETA),
             phi: values.real(PHI),
             psi: values.real(PSI),
             psi_dot: values.real(PSI_DOT),
         };
-        let sample = self.controller.step_held(&measurement, samples as usize);
+        let sample = self.controller.step_held(&measurement, samples);
         if !sample.is_finite() {
             return Err(ModelError(format!(
                 "the controller's state became non-finite at the measurement theta = {}, \
@@ -396,7 +401,7 @@ impl Model for KiteController {
             ));
         }
         if let Some(search) = &self.controller.search {
-            if !search.can_score_steps_of(samples as usize) && !self.long_step_warned {
+            if !search.can_score_steps_of(samples) && !self.long_step_warned {
                 self.long_step_warned = true;
                 warnings.push(format!(
                     "communication steps of {step} s leave the delay search too few \
@@ -502,6 +507,7 @@ impl Model for KiteController {
         w.put_u64(c.samples_since_previous as u64);
         w.put_u64(c.n_d as u64);
         w.put_u64(c.lms_paused_until);
+        w.put_f64(self.start_time);
         w.put_bool(self.edge_warned);
         w.put_bool(self.long_step_warned);
         w.put_bool(self.ignored_warned);
@@ -680,6 +686,7 @@ impl Model for KiteController {
             .map_err(|_| invalid("samples since the previous measurement"))?;
         let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
         controller.lms_paused_until = r.get_u64()?;
+        let start_time = r.get_finite()?;
         let edge_warned = r.get_bool()?;
         let long_step_warned = r.get_bool()?;
         let ignored_warned = r.get_bool()?;
@@ -726,6 +733,7 @@ impl Model for KiteController {
         controller.n_d = n_d;
         Ok(KiteController {
             controller,
+            start_time,
             edge_warned,
             long_step_warned,
             ignored_warned,
@@ -1021,12 +1029,53 @@ mod tests {
         }
     }
 
+    /// Steps of Ts/3 with the inputs held: every third step holds a sample and gives the
+    /// outputs a step of Ts gives at that sample, bit for bit; the steps between hold them.
     #[test]
-    fn a_step_that_is_not_a_multiple_of_ts_is_an_error() {
-        let mut values = Values::from_start(VARIABLES);
-        let mut model = KiteController::initialize(&mut values, 0.0).unwrap();
-        let err = model.do_step(&mut values, 0.0, 0.045).unwrap_err();
-        assert!(err.0.contains("not a whole multiple of Ts = 0.03"), "{err}");
-        assert!(model.do_step(&mut values, 0.0, 0.09).is_ok());
+    fn steps_shorter_than_ts_run_the_samples_that_fall_in_them() {
+        let mut flight = Flight::new(0.18, |_| {});
+        flight.fly(1, 3.0);
+        let (mut by_ts, mut by_thirds) = (flight.model.clone(), flight.model.clone());
+        let (mut values_ts, mut values_thirds) = (flight.values.clone(), flight.values.clone());
+        let t0 = flight.time;
+        for k in 0..50 {
+            let t = t0 + 0.03 * k as f64;
+            by_ts.do_step(&mut values_ts, t, 0.03).unwrap();
+            for third in 0..3 {
+                let before = values_thirds.clone();
+                let t = t + 0.01 * third as f64;
+                by_thirds.do_step(&mut values_thirds, t, 0.01).unwrap();
+                if third < 2 {
+                    assert_eq!(values_thirds, before, "no sample in ({t}, {}]", t + 0.01);
+                }
+            }
+            assert_eq!(values_thirds, values_ts, "sample {k}");
+        }
+    }
+
+    /// A step of 1.5 Ts runs the one or two samples inside it; a last short step without a
+    /// sample is fine; u changes only in steps that hold a sample.
+    #[test]
+    fn steps_that_are_not_multiples_of_ts_run_the_samples_inside() {
+        let mut flight = Flight::new(0.18, |_| {});
+        flight.fly(1, 3.0);
+        let t0 = flight.time;
+        let (k0, mut expected) = (flight.model.controller.k, 0);
+        let mut t = t0;
+        // From 3 s: samples at 3.03 | 3.06 3.09 | 3.12 | 3.15 3.18 | none in (3.18, 3.19].
+        for (step, samples) in [(0.045, 1), (0.045, 2), (0.045, 1), (0.045, 2), (0.01, 0)] {
+            let u = flight.values.real(U);
+            flight.model.do_step(&mut flight.values, t, step).unwrap();
+            t += step;
+            expected += samples;
+            assert_eq!(
+                flight.model.controller.k - k0,
+                expected,
+                "after the step to {t}"
+            );
+            if samples == 0 {
+                assert_eq!(flight.values.real(U), u, "u held");
+            }
+        }
     }
 }

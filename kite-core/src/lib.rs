@@ -7,6 +7,7 @@
 //! - [`model`]: the three-state kinematic kite model, Eq. 1-3, and its geometry, Eq. 18.
 //! - [`delay`]: the input delay `u(t - tau)` of Eq. 1c, from a buffer of held inputs.
 //! - [`plant`]: the model and the delay integrated over a communication step (RK4).
+//! - [`sampling`]: which controller samples a communication step of any length holds.
 #![deny(missing_docs)]
 
 pub mod controller;
@@ -22,6 +23,7 @@ pub mod path;
 pub mod plant;
 pub mod predict;
 pub mod random;
+pub mod sampling;
 pub mod sensor;
 pub mod sphere;
 pub mod steering;
