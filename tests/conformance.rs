@@ -404,15 +404,40 @@ isolated! {
 }
 
 isolated! {
-    /// After an error the instance accepts only fmi2Reset and fmi2FreeInstance; a reset
+    /// After an error (FMI 2.0, 2.1.3 and the state table of 4.2.4): the getters answer
+    /// with the last values, fmi2SetFMUstate with a state saved before the error makes the
+    /// instance step again (bit for bit as an instance that never failed), and what the
+    /// standard forbids there (stepping, setting, terminating) stays an error; a reset
     /// instance flies again.
-    fn after_an_error_only_reset_and_free_are_accepted() {
+    fn after_an_error_getters_answer_and_a_saved_state_restores_the_instance() {
         let fmu = load();
         let mut inst = initialized(&fmu);
+        let theta = vr(&fmu, "theta");
+        let (api, c) = inst.raw();
+        for k in 0..10 {
+            assert_eq!(do_step(&inst, 0.03 * k as f64, 0.03), fmi2OK);
+        }
+        let mut saved = null_mut();
+        assert_eq!(unsafe { (api.fmi2GetFMUstate)(c, &mut saved) }, fmi2OK);
+        let at_save = get_real(&inst, theta);
         assert_eq!(get_real(&inst, 4242).0, fmi2Error);
-        assert_eq!(get_real(&inst, vr(&fmu, "theta")).0, fmi2Error);
-        assert_logged(&inst, &["illegal call sequence", "fmi2GetReal", "Error"]);
-        assert_eq!(do_step(&inst, 0.0, 0.03), fmi2Error);
+        assert_logged(&inst, &["fmi2GetReal", "unknown value reference 4242"]);
+        assert_eq!(get_real(&inst, theta), at_save, "the last values, for diagnosis");
+        assert_eq!(do_step(&inst, 0.3, 0.03), fmi2Error);
+        assert_logged(&inst, &["illegal call sequence", "fmi2DoStep", "Error"]);
+        assert_eq!(set_real(&inst, vr(&fmu, "u"), 0.1), fmi2Error);
+        assert_eq!(unsafe { (api.fmi2Terminate)(c) }, fmi2Error);
+        assert_eq!(unsafe { (api.fmi2SetFMUstate)(c, saved) }, fmi2OK);
+        let reference = initialized(&fmu);
+        for k in 0..20 {
+            assert_eq!(do_step(&reference, 0.03 * k as f64, 0.03), fmi2OK);
+        }
+        for k in 10..20 {
+            assert_eq!(do_step(&inst, 0.03 * k as f64, 0.03), fmi2OK);
+        }
+        assert_eq!(get_real(&inst, theta).1.to_bits(), get_real(&reference, theta).1.to_bits());
+        assert_eq!(unsafe { (api.fmi2FreeFMUstate)(c, &mut saved) }, fmi2OK);
+        assert_eq!(get_real(&inst, 4242).0, fmi2Error);
         inst.reset().unwrap();
         inst.setup_experiment(0.0, None).unwrap();
         inst.enter_initialization_mode().unwrap();

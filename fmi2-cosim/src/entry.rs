@@ -68,6 +68,7 @@ unsafe fn guard<M: Model>(
                 let text = panic_text(payload.as_ref());
                 // A payload whose Drop panics would unwind out of here: never drop it.
                 std::mem::forget(payload);
+                instance.keep_outputs_sound(true);
                 instance.fail(function, &format!("internal error (panic): {text}"));
                 fmi2Error
             }
@@ -306,11 +307,8 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: fmi2Component) -> fmi2Status
         allowed::EXIT_INITIALIZATION_MODE,
         |inst| {
             inst.ensure_model()?;
-            if let Some(model) = inst.model.as_mut() {
-                model
-                    .exit_initialization(&mut inst.values)
-                    .map_err(|e| format!("initialization failed: {e}"))?;
-            }
+            inst.guarded_call(|model, values| model.exit_initialization(values))
+                .map_err(|e| format!("initialization failed: {e}"))?;
             inst.core.time = inst.core.start_time;
             inst.core.state = MachineState::StepComplete;
             inst.log(Status::Ok, "fmi2ExitInitializationMode: initialized");
@@ -321,10 +319,8 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: fmi2Component) -> fmi2Status
 
 pub unsafe fn terminate<M: Model>(c: fmi2Component) -> fmi2Status {
     guard::<M>(c, "fmi2Terminate", allowed::TERMINATE, |inst| {
-        if let Some(model) = inst.model.as_mut() {
-            model
-                .terminate(&mut inst.values)
-                .map_err(|e| e.to_string())?;
+        if inst.model.is_some() {
+            inst.guarded_call(|model, values| model.terminate(values))?;
         }
         inst.core.state = MachineState::Terminated;
         Ok(Status::Ok)

@@ -39,8 +39,10 @@ impl MachineState {
 /// A set of machine states, as a bit mask.
 pub type StateMask = u8;
 
-/// Which states each function may be called in (FMI 2.0, section 4.2.4). After an error,
-/// only `fmi2Reset`, `fmi2FreeInstance` and `fmi2FreeFMUstate` (to release memory) remain.
+/// Which states each function may be called in (FMI 2.0, section 4.2.4). After an error
+/// the getters remain (for diagnosis: they return the last values), the FMU state
+/// functions (`fmi2SetFMUstate` with a state saved before the error lets the instance step
+/// again), `fmi2SetDebugLogging`, `fmi2Reset` and `fmi2FreeInstance`.
 pub mod allowed {
     use super::MachineState as S;
     use super::StateMask;
@@ -52,16 +54,16 @@ pub mod allowed {
     const ERR: StateMask = S::Error as StateMask;
     const ALIVE: StateMask = I | INIT | OK | FAILED | TERM;
 
-    pub const SET_DEBUG_LOGGING: StateMask = ALIVE;
+    pub const SET_DEBUG_LOGGING: StateMask = ALIVE | ERR;
     pub const FREE_INSTANCE: StateMask = ALIVE | ERR;
     pub const SETUP_EXPERIMENT: StateMask = I;
     pub const ENTER_INITIALIZATION_MODE: StateMask = I;
     pub const EXIT_INITIALIZATION_MODE: StateMask = INIT;
     pub const TERMINATE: StateMask = OK | FAILED;
     pub const RESET: StateMask = ALIVE | ERR;
-    pub const GET: StateMask = INIT | OK | FAILED | TERM;
+    pub const GET: StateMask = INIT | OK | FAILED | TERM | ERR;
     pub const SET: StateMask = I | INIT | OK;
-    pub const GET_SET_FMU_STATE: StateMask = ALIVE;
+    pub const GET_SET_FMU_STATE: StateMask = ALIVE | ERR;
     pub const FREE_FMU_STATE: StateMask = ALIVE | ERR;
     pub const DERIVATIVES: StateMask = ALIVE;
     pub const DO_STEP: StateMask = OK;
@@ -155,6 +157,8 @@ pub struct Instance<M: Model> {
     pub(crate) core: Core,
     pub(crate) values: Values,
     pub(crate) model: Option<M>,
+    /// The outputs before the model call in progress, for [`Instance::keep_outputs_sound`].
+    outputs_before: Vec<Value>,
 }
 
 fn category_index(name: &str) -> Option<usize> {
@@ -194,6 +198,7 @@ impl<M: Model> Instance<M> {
             core: Core::fresh(),
             values: Values::from_start(M::INFO.variables),
             model: None,
+            outputs_before: Vec::new(),
         }
     }
 
@@ -277,10 +282,14 @@ impl<M: Model> Instance<M> {
     /// Builds the model from the current values if a value changed since it was built.
     pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
         if self.core.model_stale || self.model.is_none() {
+            self.save_outputs();
             let model = M::initialize(&mut self.values, self.core.start_time)
-                .map_err(|e| format!("initialization failed: {e}"))?;
+                .map_err(|e| format!("initialization failed: {e}"));
+            self.keep_outputs_sound(model.is_err());
+            let model = model?;
             // The guard of every step holds from the first outputs on.
             if let Some((name, x)) = self.non_finite_output() {
+                self.keep_outputs_sound(true);
                 return Err(format!(
                     "initialization left the output {name} = {x}: the model cannot start \
                      from these parameters"
@@ -290,6 +299,61 @@ impl<M: Model> Instance<M> {
             self.core.model_stale = false;
         }
         self.model.as_mut().ok_or_else(|| "no model".to_string())
+    }
+
+    /// Runs one call of the built model with its outputs guarded. The last guard of every
+    /// model: a call leaves finite outputs, also a step that is discarded (the master may
+    /// read them: fmi2GetReal would say fmi2OK). Where the call fails or leaves one that is
+    /// not finite, the outputs go back to their values before it.
+    pub(crate) fn guarded_call<T>(
+        &mut self,
+        call: impl FnOnce(&mut M, &mut Values) -> Result<T, crate::ModelError>,
+    ) -> Result<T, String> {
+        self.save_outputs();
+        let model = self
+            .model
+            .as_mut()
+            .ok_or("no model: initialization did not end")?;
+        let result = call(model, &mut self.values).map_err(|e| e.to_string());
+        let non_finite = self.non_finite_output();
+        self.keep_outputs_sound(result.is_err() || non_finite.is_some());
+        let value = result?;
+        if let Some((name, x)) = non_finite {
+            return Err(format!(
+                "the model left the output {name} = {x}: its state is not sound; the outputs \
+                 keep their values from before the call"
+            ));
+        }
+        Ok(value)
+    }
+
+    /// Notes every output before a model call that may fail.
+    fn save_outputs(&mut self) {
+        self.outputs_before.clear();
+        for decl in M::INFO.variables {
+            if decl.causality == Causality::Output {
+                if let Some(value) = self.values.get(decl.vr) {
+                    self.outputs_before.push(value.clone());
+                }
+            }
+        }
+    }
+
+    /// After a model call: where it failed and left an output that is not finite, every
+    /// output goes back to its value before the call. The getters stay allowed in the
+    /// error state (for diagnosis) and never return a NaN with `fmi2OK`; what a failed
+    /// call wrote that is finite (a hardware adapter's `link_ok`, `state_age`) is kept.
+    pub(crate) fn keep_outputs_sound(&mut self, failed: bool) {
+        if !failed || self.non_finite_output().is_none() {
+            return;
+        }
+        let outputs = M::INFO
+            .variables
+            .iter()
+            .filter(|decl| decl.causality == Causality::Output);
+        for (decl, value) in outputs.zip(std::mem::take(&mut self.outputs_before)) {
+            self.values.put(decl.vr, value);
+        }
     }
 
     fn decl(&self, vr: fmi2ValueReference, kind: Kind) -> Result<&'static VarDecl, String> {
@@ -351,12 +415,8 @@ impl<M: Model> Instance<M> {
         }
         if before_end {
             self.core.model_stale = true;
-        } else if tunable_changed {
-            if let Some(model) = self.model.as_mut() {
-                model
-                    .update_parameters(&self.values)
-                    .map_err(|e| e.to_string())?;
-            }
+        } else if tunable_changed && self.model.is_some() {
+            self.guarded_call(|model, values| model.update_parameters(values))?;
         }
         Ok(())
     }
@@ -407,20 +467,7 @@ impl<M: Model> Instance<M> {
                 ));
             }
         }
-        let model = self
-            .model
-            .as_mut()
-            .ok_or("no model: initialization did not end")?;
-        let outcome = model
-            .do_step(&mut self.values, t, h)
-            .map_err(|e| e.to_string())?;
-        // The last guard of every model: a step leaves finite outputs, also one that is
-        // discarded (the master may read them: fmi2GetReal would say fmi2OK).
-        if let Some((name, x)) = self.non_finite_output() {
-            return Err(format!(
-                "the step left the output {name} = {x}: the model's state is not sound"
-            ));
-        }
+        let outcome = self.guarded_call(|model, values| model.do_step(values, t, h))?;
         match outcome {
             StepOutcome::Complete => {
                 self.core.time = t + h;

@@ -129,8 +129,10 @@ fn last(log: &Mutex<Vec<String>>) -> String {
     log.lock().unwrap().last().cloned().unwrap_or_default()
 }
 
+/// A panic is an error; in the error state the getters still answer (FMI 2.0: for
+/// diagnosis), with the values before the failed step, and stepping stays refused.
 #[test]
-fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
+fn a_panic_in_the_model_is_an_error_the_last_values_remain_and_reset_follows() {
     let log = Mutex::new(Vec::new());
     let functions = callbacks(&log);
     unsafe {
@@ -147,8 +149,10 @@ fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
                 && line.contains("x = 0.9 is too much"),
             "{line}"
         );
-        let mut out = 0.0;
-        assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2Error);
+        let mut out = f64::NAN;
+        assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2OK);
+        assert_eq!(out, 0.0, "y before the failed step");
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2Error);
         assert!(last(&log).contains("illegal call sequence"));
         assert_eq!(e::reset::<Bomb>(c), fmi2OK);
         initialize(c);
@@ -160,8 +164,44 @@ fn a_panic_in_the_model_is_an_error_and_only_reset_follows() {
     }
 }
 
+/// FMI 2.0: fmi2SetFMUstate is allowed in the error state; with a state saved before the
+/// error the instance steps again from there, as if the failed step had never been tried.
+#[test]
+fn a_state_saved_before_an_error_restores_the_instance() {
+    let log = Mutex::new(Vec::new());
+    let functions = callbacks(&log);
+    unsafe {
+        let c = instantiate(c"bomb".as_ptr(), &functions);
+        initialize(c);
+        let (x, y) = (X.0, Y.0);
+        assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.25), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.0, 0.1, fmi2True), fmi2OK);
+        let mut saved: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(e::get_fmu_state::<Bomb>(c, &mut saved), fmi2OK);
+        assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.9), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.1, 0.1, fmi2True), fmi2Error);
+        assert_eq!(
+            e::set_real::<Bomb>(c, &x, 1, &0.2),
+            fmi2Error,
+            "error state"
+        );
+        assert_eq!(e::set_fmu_state::<Bomb>(c, saved), fmi2OK);
+        // Back at t = 0.1 with x = 0.25 and y = 0.25: set, step, read as a fresh run would.
+        let mut out = f64::NAN;
+        assert_eq!(e::get_real::<Bomb>(c, &x, 1, &mut out), fmi2OK);
+        assert_eq!(out, 0.25);
+        assert_eq!(e::set_real::<Bomb>(c, &x, 1, &0.2), fmi2OK);
+        assert_eq!(e::do_step::<Bomb>(c, 0.1, 0.1, fmi2True), fmi2OK);
+        assert_eq!(e::get_real::<Bomb>(c, &y, 1, &mut out), fmi2OK);
+        assert_eq!(out, 0.2);
+        assert_eq!(e::free_fmu_state::<Bomb>(c, &mut saved), fmi2OK);
+        e::free_instance::<Bomb>(c);
+    }
+}
+
 /// A step that leaves a non-finite output is an error, whether the model completed it or
-/// discarded it (after a discard the master may read the outputs, with fmi2OK).
+/// discarded it (after a discard the master may read the outputs, with fmi2OK); the
+/// getters of the error state return the outputs before the step, never the NaN.
 #[test]
 fn a_step_that_leaves_a_non_finite_output_is_an_error() {
     let log = Mutex::new(Vec::new());
@@ -181,8 +221,9 @@ fn a_step_that_leaves_a_non_finite_output_is_an_error() {
                 line.contains("y = NaN") && line.contains("not sound"),
                 "{line}"
             );
-            let mut out = 0.0;
-            assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut out), fmi2Error);
+            let mut out = f64::NAN;
+            assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut out), fmi2OK);
+            assert_eq!(out, 0.0, "x = {x}: y before the step");
             e::free_instance::<Bomb>(c);
         }
     }
@@ -215,6 +256,10 @@ fn an_initialization_that_leaves_a_non_finite_output_is_an_error() {
                 line.contains("initialization left the output y = NaN"),
                 "{line}"
             );
+            // In the error state the getters answer with y as it was before (0: no start).
+            let mut y = f64::NAN;
+            assert_eq!(e::get_real::<Bomb>(c, &Y.0, 1, &mut y), fmi2OK);
+            assert_eq!(y, 0.0);
             e::free_instance::<Bomb>(c);
         }
     }

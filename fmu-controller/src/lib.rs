@@ -359,8 +359,8 @@ impl Model for KiteController {
         let most = kite_core::controller::MAX_STEP_SAMPLES;
         if samples > most as u64 {
             return Err(ModelError(format!(
-                "communicationStepSize = {step} s holds {samples} samples of Ts = {ts} s, more \
-                 than the {most} one step may run (at most {} s per step)",
+                "communicationStepSize = {step} s holds {samples} samples of Ts = {ts} s: more \
+                 than {most} samples, the most one step runs (at most {} s per step)",
                 most as f64 * ts
             )));
         }
