@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{a2295710-1a18-7575-492f-25a37c50d1aa}"
+  guid="{b45da455-6fd5-dec5-3130-d5c3b9d5b0e6}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -138,7 +138,7 @@
       <Boolean start="false"/>
     </ScalarVariable>
     <!-- index 22 -->
-    <ScalarVariable name="path_file" valueReference="21" description="CSV path file (header theta,phi; radians; flight order; closed; &gt;= 20 points), absolute or relative to the working directory; empty: the built-in figure-of-eight" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="path_file" valueReference="21" description="CSV path file (header theta,phi; radians; flight order; closed; &gt;= 20 points): absolute, or relative to the FMU&apos;s resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight" causality="parameter" variability="fixed" initial="exact">
       <String start=""/>
     </ScalarVariable>
     <!-- index 23 -->

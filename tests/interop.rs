@@ -156,3 +156,117 @@ fn every_fmu_library_needs_at_most_glibc_2_17() {
     }
     assert_eq!(checked, 4, "the four FMUs");
 }
+
+/// Writes `points` (θ, φ) as a path file.
+fn write_path(file: &std::path::Path, points: &[(f64, f64)]) {
+    let mut text = String::from("theta,phi\n");
+    for (theta, phi) in points {
+        text.push_str(&format!("{theta},{phi}\n"));
+    }
+    std::fs::write(file, text).unwrap();
+}
+
+/// The closed polygon's length on the unit sphere (great-circle arcs, Eq. 18's
+/// coordinates), computed here independently of the controller's path.
+fn polygon_length(points: &[(f64, f64)]) -> f64 {
+    let unit = |(theta, phi): (f64, f64)| {
+        [
+            theta.cos(),
+            theta.sin() * phi.sin(),
+            theta.sin() * phi.cos(),
+        ]
+    };
+    (0..points.len())
+        .map(|i| {
+            let (a, b) = (unit(points[i]), unit(points[(i + 1) % points.len()]));
+            let dot: f64 = (0..3).map(|k| a[k] * b[k]).sum();
+            dot.clamp(-1.0, 1.0).acos()
+        })
+        .sum()
+}
+
+/// The controller's `path_length` at initialization with `path_file` = `file`, through the
+/// harness's importer (which passes the unpacked FMU's resources folder).
+fn path_length(fmu: &std::path::Path, file: &str) -> Result<f64, String> {
+    use harness::fmu::Fmu;
+    use harness::instance::{Echo, Instance};
+    let fmu = Fmu::load(fmu).unwrap();
+    let var = |name: &str| {
+        fmu.model_description
+            .variable(name)
+            .unwrap()
+            .value_reference
+    };
+    let mut inst = Instance::new(&fmu, "controller", false, Echo::Nothing).unwrap();
+    inst.set_string(var("path_file"), file).unwrap();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    let mut length = [f64::NAN];
+    match inst.get_real(&[var("path_length")], &mut length) {
+        Ok(()) => Ok(length[0]),
+        Err(_) => Err(inst.problems().join("\n")),
+    }
+}
+
+/// A path file shipped in the controller's `resources/` (what `harness package --resource`
+/// does, here on a copy) is found by its relative name, by the harness and by fmpy from a
+/// working directory that holds another file of that name; one found nowhere is refused
+/// with where it was looked for.
+#[test]
+fn a_path_file_shipped_in_the_fmu_is_found_wherever_the_master_runs() {
+    let dir = scratch();
+    let (shipped, decoy) = (
+        kitefmu_tests::flight::gerono_eight(400),
+        kitefmu_tests::flight::sinusoidal_eight(400),
+    );
+    let file = dir.path().join("lap.csv");
+    write_path(&file, &shipped);
+    let fmu = dir.path().join("kite_controller.fmu");
+    let packaged = kitefmu_tests::fmu_dir().join("kite_controller.fmu");
+    harness::package::with_resources(&packaged, &fmu, std::slice::from_ref(&file)).unwrap();
+    let elsewhere = dir.path().join("elsewhere");
+    std::fs::create_dir(&elsewhere).unwrap();
+    write_path(&elsewhere.join("lap.csv"), &decoy);
+    let (expected, other) = (polygon_length(&shipped), polygon_length(&decoy));
+    assert!(
+        (expected - other).abs() > 0.1 * expected,
+        "{expected} {other}"
+    );
+
+    let ours = path_length(&fmu, "lap.csv").unwrap();
+    assert!(
+        (ours - expected).abs() < 1e-3 * expected,
+        "{ours} against {expected}"
+    );
+
+    // fmpy, run from the folder with the decoy: the shipped file comes first.
+    let out = dir.path().join("fmpy.csv");
+    let status = std::process::Command::new(kitefmu_tests::python())
+        .current_dir(&elsewhere)
+        .arg(kitefmu_tests::workspace().join("tests/python/simulate_plant.py"))
+        .args([fmu.as_os_str(), out.as_os_str()])
+        .args([
+            "--stop",
+            "0.03",
+            "--step",
+            "0.03",
+            "--start",
+            "path_file=lap.csv",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let table = harness::record::Table::read(&out).unwrap();
+    let fmpy = table.column("path_length").unwrap()[0];
+    assert_eq!(fmpy.to_bits(), ours.to_bits(), "fmpy read another file");
+
+    let refused = path_length(&fmu, "missing.csv").unwrap_err();
+    assert!(
+        refused.contains("missing.csv") && refused.contains("looked in the FMU's resources"),
+        "{refused}"
+    );
+}

@@ -133,7 +133,7 @@ pub unsafe fn instantiate<M: Model>(
     instance_name: fmi2String,
     fmu_type: fmi2Type,
     guid: fmi2String,
-    _resource_location: fmi2String,
+    resource_location: fmi2String,
     functions: *const fmi2CallbackFunctions,
     _visible: fmi2Boolean,
     logging_on: fmi2Boolean,
@@ -148,6 +148,9 @@ pub unsafe fn instantiate<M: Model>(
             xml::guid(&M::INFO),
             callbacks,
             logging_on != fmi2False,
+            unsafe { c_str_arg(resource_location, "fmuResourceLocation") }
+                .ok()
+                .and_then(|uri| crate::context::resources_folder(&uri)),
         );
         let check = || -> Result<(), String> {
             let name = name?;

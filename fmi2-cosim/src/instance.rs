@@ -157,6 +157,8 @@ pub struct Instance<M: Model> {
     pub(crate) core: Core,
     pub(crate) values: Values,
     pub(crate) model: Option<M>,
+    /// The FMU's `resources` folder, from `fmuResourceLocation`.
+    resources: Option<std::path::PathBuf>,
     /// The outputs before the model call in progress, for [`Instance::keep_outputs_sound`].
     outputs_before: Vec<Value>,
 }
@@ -187,6 +189,7 @@ impl<M: Model> Instance<M> {
         guid: String,
         callbacks: fmi2CallbackFunctions,
         logging_on: bool,
+        resources: Option<std::path::PathBuf>,
     ) -> Self {
         Instance {
             tag: instance_tag(M::INFO.model_identifier),
@@ -198,6 +201,7 @@ impl<M: Model> Instance<M> {
             core: Core::fresh(),
             values: Values::from_start(M::INFO.variables),
             model: None,
+            resources,
             outputs_before: Vec::new(),
         }
     }
@@ -283,7 +287,11 @@ impl<M: Model> Instance<M> {
     pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
         if self.core.model_stale || self.model.is_none() {
             self.save_outputs();
-            let model = M::initialize(&mut self.values, self.core.start_time)
+            let context = crate::Context {
+                start_time: self.core.start_time,
+                resources: self.resources.clone(),
+            };
+            let model = M::initialize(&mut self.values, &context)
                 .map_err(|e| format!("initialization failed: {e}"));
             self.keep_outputs_sound(model.is_err());
             let model = model?;

@@ -15,6 +15,7 @@
 compile_error!("FMUs must be built with panic = \"unwind\": see the workspace Cargo.toml");
 
 pub mod codec;
+pub mod context;
 pub mod entry;
 mod export;
 pub mod ffi;
@@ -26,6 +27,7 @@ pub mod variables;
 pub mod xml;
 
 pub use codec::{CodecError, StateReader, StateWriter};
+pub use context::Context;
 pub use model::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome};
 pub use values::{Value, Values};
 pub use variables::{

@@ -4,6 +4,7 @@
 //! communication interval, and saves and restores its state. The layer does the rest.
 
 use crate::codec::{CodecError, StateReader, StateWriter};
+use crate::context::Context;
 use crate::values::Values;
 use crate::variables::VarDecl;
 
@@ -63,10 +64,10 @@ pub trait Model: Clone + Sized + 'static {
     /// that states serialized by an older build are refused rather than misread.
     const STATE_VERSION: u32 = 1;
 
-    /// Builds the model from the parameters and inputs in `values` at `start_time` and writes
-    /// the initial outputs. Called whenever outputs are read during initialization mode after
-    /// a value changed, and once more when initialization ends.
-    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError>;
+    /// Builds the model from the parameters and inputs in `values` at the context's start
+    /// time and writes the initial outputs. Called whenever outputs are read during
+    /// initialization mode after a value changed, and once more when initialization ends.
+    fn initialize(values: &mut Values, context: &Context) -> Result<Self, ModelError>;
 
     /// Advances from `time` to `time + step` with the inputs in `values`, then writes the
     /// outputs at the new time.

@@ -34,7 +34,7 @@ impl Model for Bomb {
         can_get_and_set_fmu_state: true,
         documentation_html: "",
     };
-    fn initialize(values: &mut Values, _: f64) -> Result<Self, ModelError> {
+    fn initialize(values: &mut Values, _: &Context) -> Result<Self, ModelError> {
         // label = "nan": a model whose first outputs are not finite.
         let y = if values.string(LABEL) == "nan" {
             f64::NAN

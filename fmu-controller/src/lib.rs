@@ -66,7 +66,7 @@ fmi2_cosim::variables! {
     pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean(20, "use_measured_heading").parameter().start_boolean(false)
         .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
     pub PATH_FILE: StringVar = VarDecl::string(21, "path_file").parameter().start_string("")
-        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points), absolute or relative to the working directory; empty: the built-in figure-of-eight");
+        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight");
     pub PATH_THETA_C: RealVar = VarDecl::real(22, "path_theta_c").parameter().start(0.5).min(0.01).max(1.56).unit("rad")
         .describe("Built-in figure-of-eight: centre theta");
     pub PATH_PHI_C: RealVar = VarDecl::real(23, "path_phi_c").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
@@ -169,6 +169,13 @@ moving at a speed in <code>[v_min, v_max]</code>; gamma_des points along the geo
 <li><b>Steering</b> (Eq. 14-16): <code>u = K_P wrap(gamma_des - gamma_hat) / (L g)</code>,
 saturated at <code>u_max</code>, then a first-order Butterworth low-pass at <code>f_c</code>.</li>
 </ol>
+<p><b>Path file</b>: <code>path_file</code> names a CSV with the header
+<code>theta,phi</code> (radians, flight order, a closed loop of at least 20 points). A
+relative name is looked up first in this FMU's <code>resources/</code> folder (the
+<code>fmuResourceLocation</code> the master passes), so a path file shipped inside the
+<code>.fmu</code> (<code>harness package --resource kite_controller=FILE</code>, or any zip
+tool) is found in every tool, whatever its working directory; else in the working
+directory. Empty: the built-in figure-of-eight.</p>
 <p>Velocity angles are measured from the direction of increasing theta towards decreasing
 phi (Eq. 3 with the sign of Eq. 1b), so a positive <code>u</code> increases gamma. The
 local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</p>
@@ -230,7 +237,7 @@ fn config(values: &Values) -> ControllerConfig {
     }
 }
 
-fn path(values: &Values) -> Result<Path, ModelError> {
+fn path(values: &Values, context: &fmi2_cosim::Context) -> Result<Path, ModelError> {
     let file = values.string(PATH_FILE);
     if file.is_empty() {
         let shape = FigureEight {
@@ -241,15 +248,34 @@ fn path(values: &Values) -> Result<Path, ModelError> {
         };
         Path::figure_eight(&shape).map_err(|e| ModelError(format!("built-in path: {e}")))
     } else {
-        let text =
-            read_path_file(&file).map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))?;
-        Path::from_csv(&text).map_err(|e| ModelError(format!("path_file \"{file}\": {e}")))
+        // A relative path is looked up in the FMU's resources folder first (a path file
+        // shipped inside the .fmu), then in the working directory.
+        let found = context.resolve(&file);
+        let named = if found.as_os_str() == file.as_str() {
+            format!("path_file \"{file}\"")
+        } else {
+            format!("path_file \"{file}\" ({})", found.display())
+        };
+        let text = read_path_file(&found).map_err(|e| {
+            let looked = match (
+                &context.resources,
+                std::path::Path::new(&file).is_relative(),
+            ) {
+                (Some(resources), true) => format!(
+                    " (looked in the FMU's resources {} and the working directory)",
+                    resources.display()
+                ),
+                _ => String::new(),
+            };
+            ModelError(format!("{named}: {e}{looked}"))
+        })?;
+        Path::from_csv(&text).map_err(|e| ModelError(format!("{named}: {e}")))
     }
 }
 
 /// A path file's text: only a regular file (a FIFO would block the open, /dev/zero never
 /// end), of at most [`kite_core::path::MAX_FILE_BYTES`], read no further than that.
-fn read_path_file(file: &str) -> Result<String, String> {
+fn read_path_file(file: &std::path::Path) -> Result<String, String> {
     use std::io::Read;
     let limit = kite_core::path::MAX_FILE_BYTES;
     let metadata = std::fs::metadata(file).map_err(|e| e.to_string())?;
@@ -315,8 +341,8 @@ impl Model for KiteController {
         documentation_html: DOCUMENTATION,
     };
 
-    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError> {
-        let controller = Controller::new(config(values), path(values)?)
+    fn initialize(values: &mut Values, context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
+        let controller = Controller::new(config(values), path(values, context)?)
             .map_err(|e| ModelError(e.to_string()))?;
         let delay = controller.n_d as f64 * controller.config.ts;
         let idle = ControlSample {
@@ -335,7 +361,7 @@ impl Model for KiteController {
         values.set_real(PATH_LENGTH, controller.path.length());
         Ok(KiteController {
             controller,
-            start_time,
+            start_time: context.start_time,
             edge_warned: false,
             long_step_warned: false,
             ignored_warned: false,
@@ -786,7 +812,8 @@ mod tests {
             let start = path.engaged_state(0.0, p.e);
             let mut values = Values::from_start(VARIABLES);
             set(&mut values);
-            let model = KiteController::initialize(&mut values, 0.0).unwrap();
+            let model =
+                KiteController::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
             let disturbances = kite_core::plant::Disturbances {
                 steering: kite_core::plant::SteeringParams {
                     lag,

@@ -265,7 +265,7 @@ impl Model for KiteHardware {
         documentation_html: DOCUMENTATION,
     };
 
-    fn initialize(values: &mut Values, _start_time: f64) -> Result<Self, ModelError> {
+    fn initialize(values: &mut Values, _context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
         let settings = Settings::read(values)?;
         values.set_boolean(LINK_OK, false);
         Ok(KiteHardware {
@@ -422,14 +422,14 @@ mod tests {
     fn initialization_checks_the_settings_without_touching_the_port() {
         let mut values = Values::from_start(VARIABLES);
         values.set_string(PORT, "/dev/kitefmu-no-such-port");
-        let model = KiteHardware::initialize(&mut values, 0.0).unwrap();
+        let model = KiteHardware::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         assert!(model.link.is_none());
         values.set_integer(THETA_SIGN, 0);
-        let err = KiteHardware::initialize(&mut values, 0.0).unwrap_err();
+        let err = KiteHardware::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap_err();
         assert!(err.0.contains("theta_sign = 0"), "{err}");
         values.set_integer(THETA_SIGN, -1);
         values.set_real(STALE_AFTER, 2.0);
-        let err = KiteHardware::initialize(&mut values, 0.0).unwrap_err();
+        let err = KiteHardware::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap_err();
         assert!(err.0.contains("stale_after"), "{err}");
     }
 
@@ -439,7 +439,7 @@ mod tests {
         values.set_real(THETA_OFFSET, 0.25);
         values.set_integer(PHI_SIGN, -1);
         values.set_real(PHI_OFFSET, -0.5);
-        let model = KiteHardware::initialize(&mut values, 0.0).unwrap();
+        let model = KiteHardware::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         let c = model.settings.link.calibration;
         assert_eq!((c.theta, c.phi), ((0.25, 1.0), (-0.5, -1.0)));
     }

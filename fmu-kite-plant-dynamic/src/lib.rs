@@ -145,7 +145,7 @@ impl Model for KitePlantDynamic {
         documentation_html: DOCUMENTATION,
     };
 
-    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError> {
+    fn initialize(values: &mut Values, context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
         let start = KiteState {
             theta: values.real(THETA0),
             phi: values.real(PHI0),
@@ -164,7 +164,7 @@ impl Model for KitePlantDynamic {
             values.real(TAU),
             substeps,
             &start,
-            start_time,
+            context.start_time,
             values.real(U),
         );
         let model = KitePlantDynamic {
@@ -317,7 +317,8 @@ mod tests {
     #[test]
     fn saved_state_reloads_equal() {
         let mut values = Values::from_start(VARIABLES);
-        let mut model = KitePlantDynamic::initialize(&mut values, 0.0).unwrap();
+        let mut model =
+            KitePlantDynamic::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..20 {
             values.set_real(U, 0.01 * k as f64);
             model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();

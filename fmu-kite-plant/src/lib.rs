@@ -197,7 +197,7 @@ impl Model for KitePlant {
         documentation_html: DOCUMENTATION,
     };
 
-    fn initialize(values: &mut Values, start_time: f64) -> Result<Self, ModelError> {
+    fn initialize(values: &mut Values, context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
         let params = KiteParams {
             l: values.real(L),
             e: values.real(E),
@@ -251,7 +251,7 @@ impl Model for KitePlant {
             values.real(TAU),
             substeps,
             state,
-            start_time,
+            context.start_time,
             u0,
             &disturbances,
         );
@@ -496,7 +496,7 @@ mod tests {
             values.set_real(var, x);
         }
         values.set_integer(SEED, 77);
-        let mut model = KitePlant::initialize(&mut values, 0.0).unwrap();
+        let mut model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..40 {
             values.set_real(U, 0.01 * (k as f64 * 0.3).sin());
             model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
@@ -524,7 +524,7 @@ mod tests {
     #[test]
     fn saved_state_reloads_equal() {
         let mut values = Values::from_start(VARIABLES);
-        let mut model = KitePlant::initialize(&mut values, 0.0).unwrap();
+        let mut model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..20 {
             values.set_real(U, 0.01 * k as f64);
             model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();

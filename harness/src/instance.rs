@@ -161,8 +161,7 @@ impl Instance {
         let c_name =
             CString::new(name).map_err(|_| Error::Usage(format!("bad instance name {name:?}")))?;
         let guid = CString::new(guid).map_err(|_| Error::Usage("GUID with a NUL byte".into()))?;
-        let resources =
-            CString::new(format!("file://{}/resources", fmu.root.display())).unwrap_or_default();
+        let resources = CString::new(file_uri(&fmu.root.join("resources"))).unwrap_or_default();
         // SAFETY: every pointer is valid for the call; callbacks and sink outlive the instance.
         let component = unsafe {
             (fmu.api.fmi2Instantiate)(
@@ -384,5 +383,38 @@ impl Drop for Instance {
     fn drop(&mut self) {
         // SAFETY: the component is live and freed exactly once.
         unsafe { (self.api.fmi2FreeInstance)(self.component) };
+    }
+}
+
+/// A `file:` URI of an absolute path, every byte but the unreserved ones and `/` escaped
+/// (RFC 3986), as FMI 2.0 asks of `fmuResourceLocation` (`C:\x` becomes `file:///C:/x`).
+pub fn file_uri(path: &std::path::Path) -> String {
+    let text = path.to_string_lossy().replace('\\', "/");
+    let mut uri = String::from(if text.starts_with('/') {
+        "file://"
+    } else {
+        "file:///"
+    });
+    for &b in text.as_bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~/:".contains(&b) {
+            uri.push(b as char);
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri
+}
+
+#[cfg(test)]
+mod uri_tests {
+    #[test]
+    fn a_folder_with_spaces_and_percent_signs_survives_its_file_uri() {
+        let dir = tempfile::tempdir().unwrap();
+        let folder = dir.path().join("a b%c ü");
+        std::fs::create_dir(&folder).unwrap();
+        let uri = super::file_uri(&folder);
+        assert!(uri.starts_with("file:///") && !uri.contains(' '), "{uri}");
+        assert!(uri.ends_with("/a%20b%25c%20%C3%BC"), "{uri}");
+        assert_eq!(fmi2_cosim::context::resources_folder(&uri), Some(folder));
     }
 }

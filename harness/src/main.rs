@@ -49,6 +49,11 @@ enum Command {
         /// the libraries need glibc 2.17 only).
         #[arg(long)]
         native: bool,
+        /// Ship FILE in the FMU's resources/ folder (repeatable), e.g.
+        /// kite_controller=paths/lap.csv; the controller then finds path_file = lap.csv
+        /// there, in any tool and working directory.
+        #[arg(long, value_name = "ID=FILE")]
+        resource: Vec<String>,
     },
     /// Simulate an SSP system (.ssd or .ssp) and write a CSV of every output.
     Simulate(SimulateArgs),
@@ -434,8 +439,21 @@ fn exit_code(report: &RunReport) -> ExitCode {
     }
 }
 
-fn package(write_model_descriptions: bool, verbose: bool, native: bool) -> harness::Result<()> {
+fn package(
+    write_model_descriptions: bool,
+    verbose: bool,
+    native: bool,
+    resources: &[String],
+) -> harness::Result<()> {
     let mut options = PackageOptions::for_this_workspace();
+    for item in resources {
+        let (id, file) = item
+            .split_once('=')
+            .ok_or_else(|| harness::Error::Usage(format!("--resource {item}: expected ID=FILE")))?;
+        options
+            .resources
+            .push((id.to_string(), PathBuf::from(file)));
+    }
     options.write_model_descriptions = write_model_descriptions;
     options.native = native;
     options.verbose = verbose;
@@ -461,7 +479,7 @@ fn bench(
     flight_seconds: f64,
 ) -> harness::Result<()> {
     if !no_package {
-        package(false, false, false)?;
+        package(false, false, false, &[])?;
     }
     if flight_seconds > 0.0 {
         // First, while the machine is otherwise idle: this measures wall-clock timing.
@@ -552,7 +570,7 @@ fn bench(
 fn run(cli: Cli) -> harness::Result<ExitCode> {
     match cli.command {
         None => {
-            package(false, false, false)?;
+            package(false, false, false, &[])?;
             let output =
                 harness::package::default_workspace().join("target/results/closed_loop.csv");
             let args = SimulateArgs {
@@ -576,8 +594,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             write_model_descriptions,
             verbose,
             native,
+            resource,
         }) => {
-            package(write_model_descriptions, verbose, native)?;
+            package(write_model_descriptions, verbose, native, &resource)?;
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Simulate(args)) => {

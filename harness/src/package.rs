@@ -34,6 +34,8 @@ pub struct PackageOptions {
     pub verbose: bool,
     /// Link against this machine's glibc even where `cargo-zigbuild` is found.
     pub native: bool,
+    /// Files to ship in an FMU's `resources/` folder: (modelIdentifier, file).
+    pub resources: Vec<(String, PathBuf)>,
 }
 
 /// The glibc the portable libraries are linked against (the manylinux2014 baseline).
@@ -65,6 +67,7 @@ impl PackageOptions {
             write_model_descriptions: false,
             verbose: false,
             native: false,
+            resources: Vec::new(),
         }
     }
 }
@@ -206,6 +209,17 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
             target.join("release")
         }
     };
+    if let Some((id, _)) = options
+        .resources
+        .iter()
+        .find(|(id, _)| !crates.iter().any(|c| &c.model_identifier == id))
+    {
+        let known: Vec<&str> = crates.iter().map(|c| c.model_identifier.as_str()).collect();
+        return Err(Error::Usage(format!(
+            "--resource {id}=...: no FMU {id} in the workspace (there are {})",
+            known.join(", ")
+        )));
+    }
     let out_dir = target.join("fmu");
     std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, e))?;
     let mut packaged = Vec::new();
@@ -233,6 +247,15 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
             &documentation,
             &library,
         )?;
+        let files: Vec<PathBuf> = options
+            .resources
+            .iter()
+            .filter(|(id, _)| *id == c.model_identifier)
+            .map(|(_, file)| file.clone())
+            .collect();
+        if !files.is_empty() {
+            with_resources(&path, &path, &files)?;
+        }
         packaged.push(Packaged {
             model_identifier: c.model_identifier.clone(),
             path,
@@ -304,6 +327,65 @@ fn check_identifier(description: &str, expected: &str, library: &Path) -> Result
         )));
     }
     Ok(())
+}
+
+/// The largest file [`with_resources`] ships (it is read into memory).
+pub const MAX_RESOURCE_BYTES: u64 = 256 << 20;
+
+/// Writes `fmu` to `out` with `files` added to its `resources/` folder under their file
+/// names (an entry of the same name is replaced): a model finds them through
+/// `fmuResourceLocation` (the controller's `path_file` is looked up there first). `out`
+/// may be `fmu`; it is replaced whole, never left half written.
+pub fn with_resources(fmu: &Path, out: &Path, files: &[PathBuf]) -> Result<()> {
+    use zip::write::SimpleFileOptions;
+    let mut added: Vec<(String, Vec<u8>)> = Vec::new();
+    for file in files {
+        let name = file
+            .file_name()
+            .and_then(|n| n.to_str())
+            .ok_or_else(|| Error::Usage(format!("{}: no file name", file.display())))?;
+        let metadata = std::fs::metadata(file).map_err(|e| Error::io(file, e))?;
+        if !metadata.is_file() || metadata.len() > MAX_RESOURCE_BYTES {
+            return Err(Error::Usage(format!(
+                "{}: a resource must be a regular file of at most {MAX_RESOURCE_BYTES} bytes",
+                file.display()
+            )));
+        }
+        if added.iter().any(|(n, _)| n == name) {
+            return Err(Error::Usage(format!("two resources named {name}")));
+        }
+        let bytes = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+        added.push((name.to_string(), bytes));
+    }
+    let source = std::fs::File::open(fmu).map_err(|e| Error::io(fmu, e))?;
+    let bad = |e: zip::result::ZipError| Error::Package(format!("{}: {e}", fmu.display()));
+    let mut archive = zip::ZipArchive::new(source).map_err(bad)?;
+    let partial = out.with_extension(format!("fmu.partial-{}", std::process::id()));
+    let file = std::fs::File::create(&partial).map_err(|e| Error::io(&partial, e))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let zip_error =
+        |e: zip::result::ZipError| Error::Package(format!("{}: {e}", partial.display()));
+    for index in 0..archive.len() {
+        let entry = archive.by_index_raw(index).map_err(bad)?;
+        let replaced = entry
+            .name()
+            .strip_prefix("resources/")
+            .is_some_and(|name| added.iter().any(|(n, _)| n == name));
+        if !replaced {
+            zip.raw_copy_file(entry).map_err(zip_error)?;
+        }
+    }
+    let options = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default())
+        .unix_permissions(0o644);
+    for (name, bytes) in &added {
+        zip.start_file(format!("resources/{name}"), options)
+            .map_err(zip_error)?;
+        zip.write_all(bytes).map_err(|e| Error::io(&partial, e))?;
+    }
+    zip.finish().map_err(zip_error)?;
+    std::fs::rename(&partial, out).map_err(|e| Error::io(out, e))
 }
 
 /// Writes the archive to a temporary name and renames it, so a reader never sees half.
