@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_controller"
-  guid="{76122cd7-af89-76a2-8359-d7906aad4d0c}"
+  guid="{a40c7d66-821a-dd65-e91b-212377a5b318}"
   description="Kite path-following controller with input-delay compensation: LMS turn-rate law, prediction, NLGL guidance on the sphere, proportional steering"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -21,8 +21,17 @@
     canSerializeFMUstate="true"
     providesDirectionalDerivative="false"/>
   <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
     <Unit name="1/m">
       <BaseUnit m="-1"/>
+    </Unit>
+    <Unit name="1/rad">
+      <BaseUnit rad="-1"/>
+    </Unit>
+    <Unit name="1/s">
+      <BaseUnit s="-1"/>
     </Unit>
     <Unit name="Hz">
       <BaseUnit s="-1"/>
@@ -35,9 +44,14 @@
     </Unit>
     <Unit name="rad">
       <BaseUnit rad="1"/>
+      <DisplayUnit name="deg" factor="57.29577951308232"/>
     </Unit>
     <Unit name="rad/s">
-      <BaseUnit rad="1" s="-1"/>
+      <BaseUnit s="-1" rad="1"/>
+      <DisplayUnit name="deg/s" factor="57.29577951308232"/>
+    </Unit>
+    <Unit name="rad2/s">
+      <BaseUnit s="-1" rad="2"/>
     </Unit>
     <Unit name="s">
       <BaseUnit s="1"/>
@@ -83,7 +97,7 @@
     </ScalarVariable>
     <!-- index 8 -->
     <ScalarVariable name="E" valueReference="7" description="Glide ratio E of the prediction model (Eq. 1a, 3)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="5" min="0.5" max="50"/>
+      <Real start="5" min="0.5" max="50" unit="1"/>
     </ScalarVariable>
     <!-- index 9 -->
     <ScalarVariable name="g" valueReference="8" description="Steering gain g (Eq. 15, and the LMS start weight)" causality="parameter" variability="fixed" initial="exact">
@@ -95,7 +109,7 @@
     </ScalarVariable>
     <!-- index 11 -->
     <ScalarVariable name="k_p" valueReference="10" description="Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error" causality="parameter" variability="fixed" initial="exact">
-      <Real start="16" min="0" max="1000"/>
+      <Real start="16" min="0" max="1000" unit="1/rad"/>
     </ScalarVariable>
     <!-- index 12 -->
     <ScalarVariable name="m" valueReference="11" description="Geodesic radius of the NLGL auxiliary circle" causality="parameter" variability="fixed" initial="exact">
@@ -115,7 +129,7 @@
     </ScalarVariable>
     <!-- index 16 -->
     <ScalarVariable name="u_max" valueReference="15" description="Input saturation" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.3" min="0" max="1"/>
+      <Real start="0.3" min="0" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 17 -->
     <ScalarVariable name="f_c" valueReference="16" description="Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))" causality="parameter" variability="fixed" initial="exact">
@@ -123,7 +137,7 @@
     </ScalarVariable>
     <!-- index 18 -->
     <ScalarVariable name="mu" valueReference="17" description="Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.05" min="0" max="1.9"/>
+      <Real start="0.05" min="0" max="1.9" unit="1"/>
     </ScalarVariable>
     <!-- index 19 -->
     <ScalarVariable name="l_lms" valueReference="18" description="LMS filter length (look-back l_lms * Ts)" causality="parameter" variability="fixed" initial="exact">
@@ -166,47 +180,47 @@
       <Real start="0.001" min="0.000001" max="1" unit="rad"/>
     </ScalarVariable>
     <!-- index 29 -->
-    <ScalarVariable name="observer_q_heading" valueReference="28" description="Heading observer: process noise density of psi [rad^2/s], trust in the turn-rate law" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.01" min="0.000000001" max="100"/>
+    <ScalarVariable name="observer_q_heading" valueReference="28" description="Heading observer: process noise density of psi, trust in the turn-rate law" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.01" min="0.000000001" max="100" unit="rad2/s"/>
     </ScalarVariable>
     <!-- index 30 -->
-    <ScalarVariable name="u" valueReference="29" description="Steering command u_k after saturation and the low-pass filter" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+    <ScalarVariable name="u" valueReference="29" description="Steering command u_k after saturation and the low-pass filter" causality="output" variability="discrete" initial="calculated">
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 31 -->
-    <ScalarVariable name="gamma" valueReference="30" description="Current velocity angle estimate (Eq. 3)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="gamma" valueReference="30" description="Current velocity angle estimate (Eq. 3)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 32 -->
-    <ScalarVariable name="gamma_des" valueReference="31" description="Desired velocity angle towards the VTP (Eq. 13)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="gamma_des" valueReference="31" description="Desired velocity angle towards the VTP (Eq. 13)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 33 -->
-    <ScalarVariable name="gamma_hat" valueReference="32" description="Velocity angle of the predicted state (Eq. 14)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="gamma_hat" valueReference="32" description="Velocity angle of the predicted state (Eq. 14)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 34 -->
-    <ScalarVariable name="theta_hat" valueReference="33" description="Predicted theta N_d samples ahead (the current estimate without compensation)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="theta_hat" valueReference="33" description="Predicted theta N_d samples ahead (the current estimate without compensation)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 35 -->
-    <ScalarVariable name="phi_hat" valueReference="34" description="Predicted phi N_d samples ahead" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="phi_hat" valueReference="34" description="Predicted phi N_d samples ahead" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 36 -->
-    <ScalarVariable name="psi_hat" valueReference="35" description="Predicted psi N_d samples ahead" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="psi_hat" valueReference="35" description="Predicted psi N_d samples ahead" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 37 -->
-    <ScalarVariable name="s_vtp" valueReference="36" description="Arc length of the virtual target point, in [0, l_d)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="s_vtp" valueReference="36" description="Arc length of the virtual target point, in [0, l_d)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 38 -->
-    <ScalarVariable name="cross_track" valueReference="37" description="Signed geodesic distance of the current estimate from the path" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="cross_track" valueReference="37" description="Signed geodesic distance of the current estimate from the path" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 39 -->
-    <ScalarVariable name="lms_error" valueReference="38" description="LMS error e_k of the corrected turn rate (Eq. 7)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="lms_error" valueReference="38" description="LMS error e_k of the corrected turn rate (Eq. 7)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad/s"/>
     </ScalarVariable>
     <!-- index 40 -->
@@ -214,31 +228,31 @@
       <Integer/>
     </ScalarVariable>
     <!-- index 41 -->
-    <ScalarVariable name="u_raw" valueReference="40" description="Command of Eq. 15 after saturation, before the filter" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+    <ScalarVariable name="u_raw" valueReference="40" description="Command of Eq. 15 after saturation, before the filter" causality="output" variability="discrete" initial="calculated">
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 42 -->
     <ScalarVariable name="saturated" valueReference="41" description="Eq. 15 reached u_max at this sample" causality="output" variability="discrete" initial="calculated">
       <Boolean/>
     </ScalarVariable>
     <!-- index 43 -->
-    <ScalarVariable name="theta_est" valueReference="42" description="Current estimate of theta" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="theta_est" valueReference="42" description="Current estimate of theta" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 44 -->
-    <ScalarVariable name="phi_est" valueReference="43" description="Current estimate of phi" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="phi_est" valueReference="43" description="Current estimate of phi" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 45 -->
-    <ScalarVariable name="psi_est" valueReference="44" description="Current estimate of psi (observer, or the input with use_measured_heading)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="psi_est" valueReference="44" description="Current estimate of psi (observer, or the input with use_measured_heading)" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 46 -->
-    <ScalarVariable name="psi_dot_est" valueReference="45" description="Turn rate of the adaptive model at the current estimate" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="psi_dot_est" valueReference="45" description="Turn rate of the adaptive model at the current estimate" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad/s"/>
     </ScalarVariable>
     <!-- index 47 -->
-    <ScalarVariable name="path_length" valueReference="46" description="Length l_d of the desired path" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="path_length" valueReference="46" description="Length l_d of the desired path" causality="output" variability="discrete" initial="calculated">
       <Real unit="rad"/>
     </ScalarVariable>
     <!-- index 48 -->
@@ -254,11 +268,11 @@
       <Integer start="0" min="0" max="50"/>
     </ScalarVariable>
     <!-- index 51 -->
-    <ScalarVariable name="observer_q_wind" valueReference="50" description="Heading observer: process noise density of the wind scale c [1/s] (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.01" min="0" max="10"/>
+    <ScalarVariable name="observer_q_wind" valueReference="50" description="Heading observer: process noise density of the wind scale c (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.01" min="0" max="10" unit="1/s"/>
     </ScalarVariable>
     <!-- index 52 -->
-    <ScalarVariable name="w_est" valueReference="51" description="The wind the prediction flies: c w_hat" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="w_est" valueReference="51" description="The wind the prediction flies: c w_hat" causality="output" variability="discrete" initial="calculated">
       <Real unit="m/s"/>
     </ScalarVariable>
     <!-- index 53 -->
@@ -274,15 +288,15 @@
       <Real start="0.6" min="0" max="5" unit="s"/>
     </ScalarVariable>
     <!-- index 56 -->
-    <ScalarVariable name="delay" valueReference="55" description="The delay in use: N_d Ts" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="delay" valueReference="55" description="The delay in use: N_d Ts" causality="output" variability="discrete" initial="calculated">
       <Real unit="s"/>
     </ScalarVariable>
     <!-- index 57 -->
-    <ScalarVariable name="delay_confidence" valueReference="56" description="The search&apos;s posterior probability of the delay in use, 0 to 1 (1 without the search)" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+    <ScalarVariable name="delay_confidence" valueReference="56" description="The search&apos;s posterior probability of the delay in use, 0 to 1 (1 without the search)" causality="output" variability="discrete" initial="calculated">
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 58 -->
-    <ScalarVariable name="delay_best" valueReference="57" description="The delay the search scores best now; it becomes the delay in use when it wins by a clear margin" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="delay_best" valueReference="57" description="The delay the search scores best now; it becomes the delay in use when it wins by a clear margin" causality="output" variability="discrete" initial="calculated">
       <Real unit="s"/>
     </ScalarVariable>
   </ModelVariables>
@@ -312,28 +326,28 @@
       <Unknown index="58" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="30"/>
-      <Unknown index="31"/>
-      <Unknown index="32"/>
-      <Unknown index="33"/>
-      <Unknown index="34"/>
-      <Unknown index="35"/>
-      <Unknown index="36"/>
-      <Unknown index="37"/>
-      <Unknown index="38"/>
-      <Unknown index="39"/>
-      <Unknown index="40"/>
-      <Unknown index="41"/>
-      <Unknown index="42"/>
-      <Unknown index="43"/>
-      <Unknown index="44"/>
-      <Unknown index="45"/>
-      <Unknown index="46"/>
-      <Unknown index="47"/>
-      <Unknown index="52"/>
-      <Unknown index="56"/>
-      <Unknown index="57"/>
-      <Unknown index="58"/>
+      <Unknown index="30" dependencies=""/>
+      <Unknown index="31" dependencies=""/>
+      <Unknown index="32" dependencies=""/>
+      <Unknown index="33" dependencies=""/>
+      <Unknown index="34" dependencies="1"/>
+      <Unknown index="35" dependencies="2"/>
+      <Unknown index="36" dependencies=""/>
+      <Unknown index="37" dependencies=""/>
+      <Unknown index="38" dependencies=""/>
+      <Unknown index="39" dependencies=""/>
+      <Unknown index="40" dependencies="5 6 49 53 54 55"/>
+      <Unknown index="41" dependencies=""/>
+      <Unknown index="42" dependencies=""/>
+      <Unknown index="43" dependencies="1"/>
+      <Unknown index="44" dependencies="2"/>
+      <Unknown index="45" dependencies=""/>
+      <Unknown index="46" dependencies=""/>
+      <Unknown index="47" dependencies="22 23 24 25 26"/>
+      <Unknown index="52" dependencies="10"/>
+      <Unknown index="56" dependencies="5 6 49 53 54 55"/>
+      <Unknown index="57" dependencies="49 53"/>
+      <Unknown index="58" dependencies="5 6 49 53 54 55"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_hardware"
-  guid="{725343d8-f320-9d1c-04ca-b83701652740}"
+  guid="{608d3b2a-a384-d100-8c20-5d9cc084e0b0}"
   description="Hardware adapter: the ground station&apos;s steering motor and line-angle encoders over a serial link"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -21,8 +21,12 @@
     canSerializeFMUstate="false"
     providesDirectionalDerivative="false"/>
   <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
     <Unit name="rad">
       <BaseUnit rad="1"/>
+      <DisplayUnit name="deg" factor="57.29577951308232"/>
     </Unit>
     <Unit name="s">
       <BaseUnit s="1"/>
@@ -40,7 +44,7 @@
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="u" valueReference="0" description="Steering command sent to the device each step (it clamps and rate-limits it)" causality="input" variability="continuous">
-      <Real start="0" min="-1" max="1"/>
+      <Real start="0" min="-1" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="arm" valueReference="1" description="Arm the steering motor; false: the device holds neutral" causality="input" variability="discrete">
@@ -96,11 +100,11 @@
     </ScalarVariable>
     <!-- index 15 -->
     <ScalarVariable name="motor_position" valueReference="14" description="Steering motor position reported by the device [-1, 1]" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 16 -->
     <ScalarVariable name="u_applied" valueReference="15" description="The u the device reports it applied, after its clamp and rate limit" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 17 -->
     <ScalarVariable name="link_ok" valueReference="16" description="The newest trusted state is at most stale_after old by the device&apos;s clock, the device applies the commands, and the port works" causality="output" variability="discrete" initial="calculated">
@@ -156,19 +160,19 @@
       <Unknown index="25" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="13"/>
-      <Unknown index="14"/>
-      <Unknown index="15"/>
-      <Unknown index="16"/>
-      <Unknown index="17"/>
-      <Unknown index="18"/>
-      <Unknown index="19"/>
-      <Unknown index="20"/>
-      <Unknown index="21"/>
-      <Unknown index="22"/>
-      <Unknown index="23"/>
-      <Unknown index="24"/>
-      <Unknown index="25"/>
+      <Unknown index="13" dependencies=""/>
+      <Unknown index="14" dependencies=""/>
+      <Unknown index="15" dependencies=""/>
+      <Unknown index="16" dependencies=""/>
+      <Unknown index="17" dependencies=""/>
+      <Unknown index="18" dependencies=""/>
+      <Unknown index="19" dependencies=""/>
+      <Unknown index="20" dependencies=""/>
+      <Unknown index="21" dependencies=""/>
+      <Unknown index="22" dependencies=""/>
+      <Unknown index="23" dependencies=""/>
+      <Unknown index="24" dependencies=""/>
+      <Unknown index="25" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

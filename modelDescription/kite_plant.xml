@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_plant"
-  guid="{4dbd66de-4fec-135a-20a6-2cd37f503068}"
+  guid="{e594c56a-b8a0-4cc4-18d6-97be77803978}"
   description="Kinematic three-state kite (Eq. 1-3) on a tether of fixed length, with steering input delay, and optional turbulence, gusts, turning wind, sensor errors and steering dynamics"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -21,6 +21,9 @@
     canSerializeFMUstate="true"
     providesDirectionalDerivative="false"/>
   <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
     <Unit name="1/m">
       <BaseUnit m="-1"/>
     </Unit>
@@ -32,9 +35,11 @@
     </Unit>
     <Unit name="rad">
       <BaseUnit rad="1"/>
+      <DisplayUnit name="deg" factor="57.29577951308232"/>
     </Unit>
     <Unit name="rad/s">
-      <BaseUnit rad="1" s="-1"/>
+      <BaseUnit s="-1" rad="1"/>
+      <DisplayUnit name="deg/s" factor="57.29577951308232"/>
     </Unit>
     <Unit name="s">
       <BaseUnit s="1"/>
@@ -52,7 +57,7 @@
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="u" valueReference="0" description="Steering input (difference of the steering lines&apos; lengths, normalised); acts tau later" causality="input" variability="continuous">
-      <Real start="0" min="-1" max="1"/>
+      <Real start="0" min="-1" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="L" valueReference="1" description="Tether length L (Eq. 1)" causality="parameter" variability="fixed" initial="exact">
@@ -60,7 +65,7 @@
     </ScalarVariable>
     <!-- index 3 -->
     <ScalarVariable name="E" valueReference="2" description="Glide ratio E (Eq. 1a, 2)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="5" min="0.5" max="50"/>
+      <Real start="5" min="0.5" max="50" unit="1"/>
     </ScalarVariable>
     <!-- index 4 -->
     <ScalarVariable name="g" valueReference="3" description="Steering gain g (Eq. 1c): turn rate = airspeed * g * u" causality="parameter" variability="fixed" initial="exact">
@@ -132,7 +137,7 @@
     </ScalarVariable>
     <!-- index 21 -->
     <ScalarVariable name="u_delayed" valueReference="20" description="The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 22 -->
     <ScalarVariable name="seed" valueReference="21" description="Seed of every random process (turbulence, gusts, sensor noise): the same seed gives the same run" causality="parameter" variability="fixed" initial="exact">
@@ -140,7 +145,7 @@
     </ScalarVariable>
     <!-- index 23 -->
     <ScalarVariable name="turbulence_intensity" valueReference="22" description="Standard deviation of the wind speed relative to w (Ornstein-Uhlenbeck turbulence; 0.1 = 10 %)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="0" max="1"/>
+      <Real start="0" min="0" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 24 -->
     <ScalarVariable name="turbulence_time_constant" valueReference="23" description="Correlation time of the turbulence" causality="parameter" variability="fixed" initial="exact">
@@ -148,7 +153,7 @@
     </ScalarVariable>
     <!-- index 25 -->
     <ScalarVariable name="gust_amplitude" valueReference="24" description="Amplitude of 1-cos gusts relative to w (0: no gusts)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="0" max="2"/>
+      <Real start="0" min="0" max="2" unit="1"/>
     </ScalarVariable>
     <!-- index 26 -->
     <ScalarVariable name="gust_interval" valueReference="25" description="Mean time between gusts (Poisson)" causality="parameter" variability="fixed" initial="exact">
@@ -188,19 +193,19 @@
     </ScalarVariable>
     <!-- index 35 -->
     <ScalarVariable name="steering_offset" valueReference="34" description="Offset added to the effective steering (trim error)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="-1" max="1"/>
+      <Real start="0" min="-1" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 36 -->
     <ScalarVariable name="steering_asymmetry" valueReference="35" description="Positive steering acts (1 + a) times, negative (1 - a) times" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="-0.9" max="0.9"/>
+      <Real start="0" min="-0.9" max="0.9" unit="1"/>
     </ScalarVariable>
     <!-- index 37 -->
     <ScalarVariable name="steering_saturation" valueReference="36" description="Saturation s of the turn-rate law, s tanh(x / s) (0: linear)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="0" max="10"/>
+      <Real start="0" min="0" max="10" unit="1"/>
     </ScalarVariable>
     <!-- index 38 -->
     <ScalarVariable name="gain_airspeed_exponent" valueReference="37" description="The turn-rate gain is g (w_bar / (w E))^n: 0 keeps g constant" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="-3" max="3"/>
+      <Real start="0" min="-3" max="3" unit="1"/>
     </ScalarVariable>
     <!-- index 39 -->
     <ScalarVariable name="theta_m" valueReference="38" description="Measured theta: delayed by the latency, biased, noisy, quantised" causality="output" variability="continuous" initial="calculated">
@@ -212,7 +217,7 @@
     </ScalarVariable>
     <!-- index 41 -->
     <ScalarVariable name="u_effective" valueReference="40" description="The effective steering after lag, asymmetry, offset and saturation" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 42 -->
     <ScalarVariable name="wind_speed" valueReference="41" description="The wind speed now (with turbulence and gusts)" causality="output" variability="continuous" initial="calculated">
@@ -243,22 +248,22 @@
       <Unknown index="43" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="11"/>
-      <Unknown index="12"/>
-      <Unknown index="13"/>
-      <Unknown index="14"/>
-      <Unknown index="15"/>
-      <Unknown index="16"/>
-      <Unknown index="17"/>
-      <Unknown index="18"/>
-      <Unknown index="19"/>
-      <Unknown index="20"/>
-      <Unknown index="21"/>
-      <Unknown index="39"/>
-      <Unknown index="40"/>
-      <Unknown index="41"/>
-      <Unknown index="42"/>
-      <Unknown index="43"/>
+      <Unknown index="11" dependencies="7"/>
+      <Unknown index="12" dependencies="8"/>
+      <Unknown index="13" dependencies="9"/>
+      <Unknown index="14" dependencies="1 2 3 4 5 7 9 22 23 35 36 37 38"/>
+      <Unknown index="15" dependencies="3 7 9"/>
+      <Unknown index="16" dependencies="2 7"/>
+      <Unknown index="17" dependencies="2 7 8"/>
+      <Unknown index="18" dependencies="2 7 8"/>
+      <Unknown index="19" dependencies="2 3 5 7 9 22 23"/>
+      <Unknown index="20" dependencies=""/>
+      <Unknown index="21" dependencies="1"/>
+      <Unknown index="39" dependencies="7 22 29 30 32"/>
+      <Unknown index="40" dependencies="8 22 29 31 32"/>
+      <Unknown index="41" dependencies="1 35 36 37"/>
+      <Unknown index="42" dependencies="5 22 23"/>
+      <Unknown index="43" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -2,7 +2,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="kite_plant_dynamic"
-  guid="{c8af11f5-9cf3-ad75-5109-372e8cc8bd62}"
+  guid="{89ae472a-c547-e750-5629-5b80eeeae330}"
   description="Inertial point-mass kite on a tether of fixed length: lift, drag, gravity, wind profile, roll steering with input delay"
   version="0.1.0"
   generationTool="kitefmu fmi2-cosim 0.1.0"
@@ -21,8 +21,17 @@
     canSerializeFMUstate="true"
     providesDirectionalDerivative="false"/>
   <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
     <Unit name="1/m">
       <BaseUnit m="-1"/>
+    </Unit>
+    <Unit name="kg">
+      <BaseUnit kg="1"/>
+    </Unit>
+    <Unit name="kg/m3">
+      <BaseUnit kg="1" m="-3"/>
     </Unit>
     <Unit name="m">
       <BaseUnit m="1"/>
@@ -30,11 +39,19 @@
     <Unit name="m/s">
       <BaseUnit m="1" s="-1"/>
     </Unit>
+    <Unit name="m/s2">
+      <BaseUnit m="1" s="-2"/>
+    </Unit>
+    <Unit name="m2">
+      <BaseUnit m="2"/>
+    </Unit>
     <Unit name="rad">
       <BaseUnit rad="1"/>
+      <DisplayUnit name="deg" factor="57.29577951308232"/>
     </Unit>
     <Unit name="rad/s">
-      <BaseUnit rad="1" s="-1"/>
+      <BaseUnit s="-1" rad="1"/>
+      <DisplayUnit name="deg/s" factor="57.29577951308232"/>
     </Unit>
     <Unit name="s">
       <BaseUnit s="1"/>
@@ -52,39 +69,39 @@
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="u" valueReference="0" description="Steering input; rolls the lift vector tau later" causality="input" variability="continuous">
-      <Real start="0" min="-1" max="1"/>
+      <Real start="0" min="-1" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="L" valueReference="1" description="Tether length" causality="parameter" variability="fixed" initial="exact">
       <Real start="25" min="1" max="2000" unit="m"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="mass" valueReference="2" description="Kite mass [kg]" causality="parameter" variability="fixed" initial="exact">
-      <Real start="1" min="0.01" max="10000"/>
+    <ScalarVariable name="mass" valueReference="2" description="Kite mass" causality="parameter" variability="fixed" initial="exact">
+      <Real start="1" min="0.01" max="10000" unit="kg"/>
     </ScalarVariable>
     <!-- index 4 -->
-    <ScalarVariable name="area" valueReference="3" description="Projected kite area [m2]" causality="parameter" variability="fixed" initial="exact">
-      <Real start="3" min="0.01" max="10000"/>
+    <ScalarVariable name="area" valueReference="3" description="Projected kite area" causality="parameter" variability="fixed" initial="exact">
+      <Real start="3" min="0.01" max="10000" unit="m2"/>
     </ScalarVariable>
     <!-- index 5 -->
     <ScalarVariable name="c_l" valueReference="4" description="Lift coefficient" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0.8" min="0.01" max="3"/>
+      <Real start="0.8" min="0.01" max="3" unit="1"/>
     </ScalarVariable>
     <!-- index 6 -->
     <ScalarVariable name="E" valueReference="5" description="Lift-to-drag ratio" causality="parameter" variability="fixed" initial="exact">
-      <Real start="5" min="0.5" max="50"/>
+      <Real start="5" min="0.5" max="50" unit="1"/>
     </ScalarVariable>
     <!-- index 7 -->
-    <ScalarVariable name="g" valueReference="6" description="Steering gain: the roll gives the path a curvature g u [1/m]" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="g" valueReference="6" description="Steering gain: the roll gives the path a curvature g u" causality="parameter" variability="fixed" initial="exact">
       <Real start="1.2" min="0.001" max="100" unit="1/m"/>
     </ScalarVariable>
     <!-- index 8 -->
-    <ScalarVariable name="rho" valueReference="7" description="Air density [kg/m3]" causality="parameter" variability="fixed" initial="exact">
-      <Real start="1.225" min="0.1" max="2"/>
+    <ScalarVariable name="rho" valueReference="7" description="Air density" causality="parameter" variability="fixed" initial="exact">
+      <Real start="1.225" min="0.1" max="2" unit="kg/m3"/>
     </ScalarVariable>
     <!-- index 9 -->
-    <ScalarVariable name="gravity" valueReference="8" description="Gravitational acceleration [m/s2] (0: none)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="9.81" min="0" max="30"/>
+    <ScalarVariable name="gravity" valueReference="8" description="Gravitational acceleration (0: none)" causality="parameter" variability="fixed" initial="exact">
+      <Real start="9.81" min="0" max="30" unit="m/s2"/>
     </ScalarVariable>
     <!-- index 10 -->
     <ScalarVariable name="w" valueReference="9" description="Wind speed at the reference height, along e_x" causality="parameter" variability="fixed" initial="exact">
@@ -92,7 +109,7 @@
     </ScalarVariable>
     <!-- index 11 -->
     <ScalarVariable name="shear_exponent" valueReference="10" description="Exponent of the power-law wind profile w (z / z_ref)^alpha (0: uniform)" causality="parameter" variability="fixed" initial="exact">
-      <Real start="0" min="0" max="1"/>
+      <Real start="0" min="0" max="1" unit="1"/>
     </ScalarVariable>
     <!-- index 12 -->
     <ScalarVariable name="reference_height" valueReference="11" description="Reference height z_ref of the wind profile" causality="parameter" variability="fixed" initial="exact">
@@ -160,7 +177,7 @@
     </ScalarVariable>
     <!-- index 28 -->
     <ScalarVariable name="u_delayed" valueReference="27" description="The delayed input that acts from this communication point on" causality="output" variability="continuous" initial="calculated">
-      <Real/>
+      <Real unit="1"/>
     </ScalarVariable>
     <!-- index 29 -->
     <ScalarVariable name="theta_m" valueReference="28" description="Measured theta (exact)" causality="output" variability="continuous" initial="calculated">
@@ -188,19 +205,19 @@
       <Unknown index="30" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="18"/>
-      <Unknown index="19"/>
-      <Unknown index="20"/>
-      <Unknown index="21"/>
-      <Unknown index="22"/>
-      <Unknown index="23"/>
-      <Unknown index="24"/>
-      <Unknown index="25"/>
-      <Unknown index="26"/>
-      <Unknown index="27"/>
-      <Unknown index="28"/>
-      <Unknown index="29"/>
-      <Unknown index="30"/>
+      <Unknown index="18" dependencies="14"/>
+      <Unknown index="19" dependencies="15"/>
+      <Unknown index="20" dependencies="2 6 10 11 12 14 15 16"/>
+      <Unknown index="21" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 14 15 16"/>
+      <Unknown index="22" dependencies="6 10 14 15 16"/>
+      <Unknown index="23" dependencies="2 14"/>
+      <Unknown index="24" dependencies="2 14 15"/>
+      <Unknown index="25" dependencies="2 14 15"/>
+      <Unknown index="26" dependencies="2 6 10 14 15 16"/>
+      <Unknown index="27" dependencies=""/>
+      <Unknown index="28" dependencies="1"/>
+      <Unknown index="29" dependencies="14"/>
+      <Unknown index="30" dependencies="15"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -21,6 +21,7 @@ pub mod ffi;
 pub mod instance;
 pub mod model;
 mod registry;
+pub mod units;
 pub mod values;
 pub mod variables;
 pub mod xml;

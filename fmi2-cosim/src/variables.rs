@@ -69,6 +69,11 @@ pub struct VarDecl {
     pub min: Option<f64>,
     pub max: Option<f64>,
     pub unit: Option<&'static str>,
+    /// For an initial unknown (an output with initial calculated or approx): the names of
+    /// the knowns its value in initialization mode is computed from, the inputs and
+    /// parameters with initial exact. `None` declares nothing, which FMI 2.0 reads as
+    /// "depends on every known".
+    pub initial_dependencies: Option<&'static [&'static str]>,
 }
 
 impl VarDecl {
@@ -100,6 +105,7 @@ impl VarDecl {
             min: None,
             max: None,
             unit: None,
+            initial_dependencies: None,
         }
     }
     /// A Real variable (continuous until told otherwise).
@@ -129,6 +135,32 @@ impl VarDecl {
         self.causality = Causality::Output;
         self.initial = Some(Initial::Calculated);
         self
+    }
+    /// Makes a Real output discrete: it changes only at the model's own sample instants
+    /// (piecewise constant in between), not continuously over a step.
+    pub const fn discrete(mut self) -> Self {
+        self.variability = Variability::Discrete;
+        self
+    }
+    /// The inputs and parameters (by name) this output's initial value depends on in
+    /// initialization mode; `&[]` for none. `InitialUnknowns` lists them as its
+    /// `dependencies`, so that a master knows which initial outputs it can read before it
+    /// has set which inputs (a claim of "every known" makes loops where there are none).
+    pub const fn initial_depends_on(mut self, names: &'static [&'static str]) -> Self {
+        self.initial_dependencies = Some(names);
+        self
+    }
+    /// Whether FMI 2.0 lists this variable in `InitialUnknowns`: an output with initial
+    /// approx or calculated, or a calculated parameter.
+    pub fn is_initial_unknown(&self) -> bool {
+        (self.causality == Causality::Output
+            && matches!(self.initial, Some(Initial::Approx | Initial::Calculated)))
+            || self.causality == Causality::CalculatedParameter
+    }
+    /// Whether FMI 2.0 counts this variable among the knowns of initialization mode, which
+    /// an initial unknown may depend on: an input, or a variable with initial exact.
+    pub fn is_initial_known(&self) -> bool {
+        self.causality == Causality::Input || self.initial == Some(Initial::Exact)
     }
     /// A fixed parameter: settable only before the end of initialization.
     pub const fn parameter(mut self) -> Self {
@@ -323,12 +355,40 @@ pub fn validate_table(table: &[VarDecl]) -> Result<(), String> {
                 "{here}: start value of the wrong kind or not finite"
             ));
         }
-        if (v.min.is_some() || v.max.is_some() || v.unit.is_some())
-            && !matches!(v.kind, Kind::Real | Kind::Integer)
-        {
+        if (v.min.is_some() || v.max.is_some()) && !matches!(v.kind, Kind::Real | Kind::Integer) {
             return Err(format!(
-                "{here}: min, max and unit apply to Real and Integer only"
+                "{here}: min and max apply to Real and Integer only"
             ));
+        }
+        // FMI 2.0's <Integer> has no unit attribute (the schema refuses it): only <Real>.
+        if v.unit.is_some() && v.kind != Kind::Real {
+            return Err(format!("{here}: only Real variables have a unit"));
+        }
+        if let Some(names) = v.initial_dependencies {
+            if !v.is_initial_unknown() {
+                return Err(format!(
+                    "{here}: only an initial unknown (output with initial calculated or \
+                     approx) declares initial dependencies"
+                ));
+            }
+            for (k, name) in names.iter().enumerate() {
+                let Some(known) = table.iter().find(|k| k.name == *name) else {
+                    return Err(format!(
+                        "{here}: initial dependency \"{name}\" is not a variable"
+                    ));
+                };
+                if !known.is_initial_known() {
+                    return Err(format!(
+                        "{here}: initial dependency \"{name}\" is neither an input nor \
+                         a variable with initial exact"
+                    ));
+                }
+                if names[..k].contains(name) {
+                    return Err(format!(
+                        "{here}: initial dependency \"{name}\" is listed twice"
+                    ));
+                }
+            }
         }
         if let (Some(lo), Some(hi)) = (v.min, v.max) {
             if lo > hi {
@@ -373,7 +433,7 @@ mod tests {
     fn validation_rejects_what_the_standard_forbids() {
         let ok = [VarDecl::real(0, "u").input().start(0.0)];
         assert!(validate_table(&ok).is_ok());
-        let cases: [(&[VarDecl], &str); 5] = [
+        let cases: [(&[VarDecl], &str); 6] = [
             (&[VarDecl::real(1, "u").input().start(0.0)], "position"),
             (&[VarDecl::real(0, "u").input()], "start"),
             (&[VarDecl::real(0, "y").output().start(1.0)], "calculated"),
@@ -382,11 +442,38 @@ mod tests {
                 "outside",
             ),
             (
-                &[VarDecl::boolean(0, "b").output().unit("m")],
+                &[VarDecl::boolean(0, "b").output().max(1.0)],
                 "Real and Integer",
             ),
+            (&[VarDecl::integer(0, "n").output().unit("1")], "only Real"),
         ];
         for (table, expected) in cases {
+            let err = validate_table(table).unwrap_err();
+            assert!(err.contains(expected), "{err} should mention {expected}");
+        }
+        let u = VarDecl::real(0, "u").input().start(0.0);
+        let p = VarDecl::real(1, "p").parameter().start(1.0);
+        let y = VarDecl::real(2, "y").output();
+        assert!(validate_table(&[u, p, y.initial_depends_on(&["u", "p"])]).is_ok());
+        assert!(validate_table(&[u, p, y.initial_depends_on(&[])]).is_ok());
+        let dependency_cases: [(&[VarDecl], &str); 4] = [
+            (&[u, p, y.initial_depends_on(&["v"])], "not a variable"),
+            (
+                &[
+                    u,
+                    p,
+                    y,
+                    VarDecl::real(3, "z").output().initial_depends_on(&["y"]),
+                ],
+                "neither an input",
+            ),
+            (&[u, p, y.initial_depends_on(&["u", "u"])], "twice"),
+            (
+                &[u.initial_depends_on(&[]), p, y],
+                "only an initial unknown",
+            ),
+        ];
+        for (table, expected) in dependency_cases {
             let err = validate_table(table).unwrap_err();
             assert!(err.contains(expected), "{err} should mention {expected}");
         }

@@ -3,6 +3,7 @@
 
 use crate::codec::{fnv1a64, FNV_OFFSET};
 use crate::model::ModelInfo;
+use crate::units;
 use crate::variables::{Causality, Initial, Kind, Start, VarDecl, Variability};
 use std::fmt::Write;
 
@@ -21,22 +22,6 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logStatusFatal", "Messages logged with status fmi2Fatal"),
     ("logAll", "Every message"),
 ];
-
-/// The SI base-unit exponents of the units a variable may declare.
-pub fn base_unit(unit: &str) -> Option<&'static [(&'static str, i32)]> {
-    Some(match unit {
-        "rad" => &[("rad", 1)],
-        "rad/s" => &[("rad", 1), ("s", -1)],
-        "rad/s2" => &[("rad", 1), ("s", -2)],
-        "m" => &[("m", 1)],
-        "m/s" => &[("m", 1), ("s", -1)],
-        "1/m" => &[("m", -1)],
-        "s" => &[("s", 1)],
-        "Hz" => &[("s", -1)],
-        "rad/m" => &[("rad", 1), ("m", -1)],
-        _ => return None,
-    })
-}
 
 /// XML attribute escaping.
 pub fn escape(text: &str) -> String {
@@ -107,16 +92,35 @@ fn start_text(start: Start) -> String {
     }
 }
 
-/// Checks what the XML needs beyond the table rules: every unit is known.
+/// Checks what the XML needs beyond the table rules: every unit parses into SI base units.
 pub fn check_units(info: &ModelInfo) -> Result<(), String> {
     for v in info.variables {
         if let Some(unit) = v.unit {
-            if base_unit(unit).is_none() {
-                return Err(format!("variable \"{}\": unknown unit \"{unit}\"", v.name));
-            }
+            units::parse(unit).map_err(|e| format!("variable \"{}\": {e}", v.name))?;
         }
     }
     Ok(())
+}
+
+/// The model's units, each once, by name.
+fn unit_names(info: &ModelInfo) -> Vec<&'static str> {
+    let mut names: Vec<&str> = info.variables.iter().filter_map(|v| v.unit).collect();
+    names.sort_unstable();
+    names.dedup();
+    names
+}
+
+/// The 1-based indices of an initial unknown's declared dependencies, ascending as
+/// FMI 2.0 orders them; `None` if it declares none (then it depends on every known).
+fn initial_dependency_indices(table: &[VarDecl], v: &VarDecl) -> Option<Vec<usize>> {
+    let names = v.initial_dependencies?;
+    let mut indices: Vec<usize> = names
+        .iter()
+        .filter_map(|name| table.iter().position(|k| k.name == *name))
+        .map(|i| i + 1)
+        .collect();
+    indices.sort_unstable();
+    Some(indices)
 }
 
 fn body(info: &ModelInfo, guid: &str) -> String {
@@ -156,24 +160,25 @@ fn body(info: &ModelInfo, guid: &str) -> String {
     providesDirectionalDerivative="false"/>"#,
         escape(info.model_identifier)
     );
-    let mut units: Vec<&str> = info.variables.iter().filter_map(|v| v.unit).collect();
-    units.sort_unstable();
-    units.dedup();
-    if !units.is_empty() {
+    let names = unit_names(info);
+    if !names.is_empty() {
         let _ = writeln!(x, "  <UnitDefinitions>");
-        for unit in units {
-            let exponents = base_unit(unit).unwrap_or(&[]);
-            let attrs: String = exponents
-                .iter()
-                .map(|(base, exp)| format!(r#" {base}="{exp}""#))
-                .collect();
-            let _ = writeln!(
-                x,
-                r#"    <Unit name="{}">
-      <BaseUnit{attrs}/>
-    </Unit>"#,
-                escape(unit)
-            );
+        for unit in names {
+            // check_units refuses a model with a unit that does not parse.
+            let attrs = units::parse(unit)
+                .map(|b| b.attributes())
+                .unwrap_or_default();
+            let _ = writeln!(x, r#"    <Unit name="{}">"#, escape(unit));
+            let _ = writeln!(x, "      <BaseUnit{attrs}/>");
+            for (name, factor) in units::display_units(unit) {
+                let _ = writeln!(
+                    x,
+                    r#"      <DisplayUnit name="{}" factor="{}"/>"#,
+                    escape(&name),
+                    number(factor)
+                );
+            }
+            let _ = writeln!(x, "    </Unit>");
         }
         let _ = writeln!(x, "  </UnitDefinitions>");
     }
@@ -242,15 +247,24 @@ fn body(info: &ModelInfo, guid: &str) -> String {
         }
         let _ = writeln!(x, "    </Outputs>");
     }
-    let initial_unknowns = indices(info.variables, |v| {
-        (v.causality == Causality::Output
-            && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
-            || v.causality == Causality::CalculatedParameter
-    });
+    let initial_unknowns = indices(info.variables, VarDecl::is_initial_unknown);
     if !initial_unknowns.is_empty() {
         let _ = writeln!(x, "    <InitialUnknowns>");
         for i in initial_unknowns {
-            let _ = writeln!(x, r#"      <Unknown index="{i}"/>"#);
+            let v = &info.variables[i - 1];
+            match initial_dependency_indices(info.variables, v) {
+                Some(deps) => {
+                    let list: Vec<String> = deps.iter().map(usize::to_string).collect();
+                    let _ = writeln!(
+                        x,
+                        r#"      <Unknown index="{i}" dependencies="{}"/>"#,
+                        list.join(" ")
+                    );
+                }
+                None => {
+                    let _ = writeln!(x, r#"      <Unknown index="{i}"/>"#);
+                }
+            }
         }
         let _ = writeln!(x, "    </InitialUnknowns>");
     }
@@ -283,6 +297,18 @@ fn indices(table: &[VarDecl], keep: impl Fn(&VarDecl) -> bool) -> Vec<usize> {
 pub fn check_declaration(info: &ModelInfo, committed: &str) -> Result<(), String> {
     crate::variables::validate_table(info.variables)?;
     check_units(info)?;
+    // FMI allows an initial unknown to claim every known; ours say exactly which, so that
+    // a master sees no algebraic loop at initialization where there is none.
+    if let Some(v) = info
+        .variables
+        .iter()
+        .find(|v| v.is_initial_unknown() && v.initial_dependencies.is_none())
+    {
+        return Err(format!(
+            "variable \"{}\" is an initial unknown without initial_depends_on(...)",
+            v.name
+        ));
+    }
     if model_description(info) != committed {
         return Err(format!(
             "modelDescription/{}.xml is out of date: regenerate it with \
@@ -312,6 +338,32 @@ pub fn guid(info: &ModelInfo) -> String {
 /// The complete `modelDescription.xml`.
 pub fn model_description(info: &ModelInfo) -> String {
     body(info, &guid(info))
+}
+
+/// A base unit for people: `kg m^-3`, `1` when dimensionless.
+fn si_text(base: &units::BaseUnit) -> String {
+    let terms: Vec<String> = units::BASE_NAMES
+        .iter()
+        .zip(base.exponents)
+        .filter(|(_, e)| *e != 0)
+        .map(|(name, e)| {
+            if e == 1 {
+                name.to_string()
+            } else {
+                format!("{name}<sup>{e}</sup>")
+            }
+        })
+        .collect();
+    let product = if terms.is_empty() {
+        "1".to_string()
+    } else {
+        terms.join(" ")
+    };
+    if base.factor == 1.0 {
+        product
+    } else {
+        format!("{} {product}", number(base.factor))
+    }
 }
 
 /// `documentation/index.html`: the model's own text, then its variables and capabilities.
@@ -344,13 +396,23 @@ code, pre {{ background: #f4f4f4; }}
         h,
         r#"<h2>Variables</h2>
 <table>
-<tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>start</th><th>min</th><th>max</th><th>unit</th><th>description</th></tr>"#
+<tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>start</th><th>min</th><th>max</th><th>unit</th><th>initial value depends on</th><th>description</th></tr>"#
     );
     for v in info.variables {
         let cell = |x: Option<f64>| x.map(|x| number_for(v, x)).unwrap_or_default();
+        let depends = match v.initial_dependencies {
+            Some([]) => "nothing".to_string(),
+            Some(names) => names
+                .iter()
+                .map(|n| format!("<code>{}</code>", escape(n)))
+                .collect::<Vec<_>>()
+                .join(", "),
+            None if v.is_initial_unknown() => "every input and parameter".to_string(),
+            None => String::new(),
+        };
         let _ = writeln!(
             h,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             escape(v.name),
             v.vr,
             causality_name(v.causality),
@@ -360,12 +422,42 @@ code, pre {{ background: #f4f4f4; }}
             cell(v.min),
             cell(v.max),
             escape(v.unit.unwrap_or("")),
+            depends,
             escape(v.description)
         );
     }
+    let _ = writeln!(h, "</table>");
+    let names = unit_names(info);
+    if !names.is_empty() {
+        let _ = writeln!(
+            h,
+            r#"<h2>Units</h2>
+<p>Values are read and set in these units; "1" marks a dimensionless quantity.</p>
+<table>
+<tr><th>unit</th><th>in SI base units</th><th>displayed as</th></tr>"#
+        );
+        for unit in names {
+            let base = units::parse(unit).map(|b| si_text(&b)).unwrap_or_default();
+            let display: Vec<String> = units::display_units(unit)
+                .iter()
+                .map(|(name, factor)| {
+                    // FMI 2.0: display value = factor * value.
+                    format!("1 {} = {} {}", escape(unit), number(*factor), escape(name))
+                })
+                .collect();
+            let _ = writeln!(
+                h,
+                "<tr><td><code>{}</code></td><td>{}</td><td>{}</td></tr>",
+                escape(unit),
+                base,
+                display.join(", ")
+            );
+        }
+        let _ = writeln!(h, "</table>");
+    }
     let _ = writeln!(
         h,
-        r#"</table>
+        r#"
 <h2>FMI interface</h2>
 <p>FMI 2.0 co-simulation, platform <code>linux64</code>. FMU state get/set/serialize:
 {state}. Directional derivatives and input/output derivatives are not provided (the
@@ -387,4 +479,107 @@ Log categories: {categories}.</p>
             .join(", ")
     );
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::DefaultExperiment;
+
+    static TABLE: &[VarDecl] = &[
+        VarDecl::real(0, "u").input().start(0.0).unit("1"),
+        VarDecl::real(1, "theta0")
+            .parameter()
+            .start(0.4)
+            .unit("rad"),
+        VarDecl::real(2, "rho").parameter().start(1.2).unit("kg/m3"),
+        VarDecl::real(3, "theta")
+            .output()
+            .unit("rad")
+            .initial_depends_on(&["theta0"]),
+        VarDecl::real(4, "rate")
+            .output()
+            .discrete()
+            .unit("rad/s")
+            .initial_depends_on(&["u", "rho", "theta0"]),
+        VarDecl::real(5, "zero").output().initial_depends_on(&[]),
+    ];
+
+    fn info() -> ModelInfo {
+        ModelInfo {
+            model_identifier: "t",
+            model_name: "t",
+            description: "",
+            version: "1",
+            variables: TABLE,
+            default_experiment: DefaultExperiment {
+                start_time: 0.0,
+                stop_time: 1.0,
+                step_size: 0.1,
+            },
+            can_get_and_set_fmu_state: false,
+            documentation_html: "",
+        }
+    }
+
+    #[test]
+    fn units_are_declared_with_their_exponents_and_radians_with_degrees() {
+        let xml = model_description(&info());
+        let expected = r#"  <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
+    <Unit name="kg/m3">
+      <BaseUnit kg="1" m="-3"/>
+    </Unit>
+    <Unit name="rad">
+      <BaseUnit rad="1"/>
+      <DisplayUnit name="deg" factor="57.29577951308232"/>
+    </Unit>
+    <Unit name="rad/s">
+      <BaseUnit s="-1" rad="1"/>
+      <DisplayUnit name="deg/s" factor="57.29577951308232"/>
+    </Unit>
+  </UnitDefinitions>"#;
+        assert!(xml.contains(expected), "{xml}");
+    }
+
+    #[test]
+    fn initial_unknowns_list_their_declared_dependencies_by_ascending_index() {
+        let xml = model_description(&info());
+        // u, theta0, rho are indices 1, 2, 3.
+        let expected = r#"    <InitialUnknowns>
+      <Unknown index="4" dependencies="2"/>
+      <Unknown index="5" dependencies="1 2 3"/>
+      <Unknown index="6" dependencies=""/>
+    </InitialUnknowns>"#;
+        assert!(xml.contains(expected), "{xml}");
+        assert!(xml.contains(r#"<ScalarVariable name="rate" valueReference="4" causality="output" variability="discrete" initial="calculated">"#));
+    }
+
+    #[test]
+    fn the_declaration_check_wants_every_dependency_and_a_known_unit() {
+        let committed = model_description(&info());
+        check_declaration(&info(), &committed).unwrap();
+        let mut silent = TABLE.to_vec();
+        silent[5].initial_dependencies = None;
+        let silent: &'static [VarDecl] = Vec::leak(silent);
+        let err = check_declaration(
+            &ModelInfo {
+                variables: silent,
+                ..info()
+            },
+            &committed,
+        )
+        .unwrap_err();
+        assert!(err.contains("\"zero\" is an initial unknown"), "{err}");
+        let mut odd = TABLE.to_vec();
+        odd[2].unit = Some("kg/furlong3");
+        let err = check_units(&ModelInfo {
+            variables: Vec::leak(odd),
+            ..info()
+        })
+        .unwrap_err();
+        assert!(err.contains("\"rho\"") && err.contains("furlong"), "{err}");
+    }
 }

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 fmi2_cosim::variables! {
     pub static VARIABLES;
     pub U: RealVar = VarDecl::real(0, "u").input().start(0.0).min(-1.0).max(1.0)
-        .describe("Steering command sent to the device each step (it clamps and rate-limits it)");
+        .unit("1").describe("Steering command sent to the device each step (it clamps and rate-limits it)");
     pub ARM: BooleanVar = VarDecl::boolean(1, "arm").input().start_boolean(true)
         .describe("Arm the steering motor; false: the device holds neutral");
     pub PORT: StringVar = VarDecl::string(2, "port").parameter().start_string("/dev/ttyUSB0")
@@ -45,31 +45,31 @@ fmi2_cosim::variables! {
     pub REAL_TIME: BooleanVar = VarDecl::boolean(11, "real_time").parameter().start_boolean(true)
         .describe("Pace fmi2DoStep to the wall clock: a step from t by h returns at t + h (false: return at once with the newest state)");
     pub THETA: RealVar = VarDecl::real(12, "theta").output().unit("rad")
-        .describe("Calibrated first line angle (Eq. 18) of the newest trusted state");
+        .initial_depends_on(&[]).describe("Calibrated first line angle (Eq. 18) of the newest trusted state");
     pub PHI: RealVar = VarDecl::real(13, "phi").output().unit("rad")
-        .describe("Calibrated second line angle (Eq. 18) of the newest trusted state");
+        .initial_depends_on(&[]).describe("Calibrated second line angle (Eq. 18) of the newest trusted state");
     pub MOTOR_POSITION: RealVar = VarDecl::real(14, "motor_position").output()
-        .describe("Steering motor position reported by the device [-1, 1]");
+        .unit("1").initial_depends_on(&[]).describe("Steering motor position reported by the device [-1, 1]");
     pub U_APPLIED: RealVar = VarDecl::real(15, "u_applied").output()
-        .describe("The u the device reports it applied, after its clamp and rate limit");
+        .unit("1").initial_depends_on(&[]).describe("The u the device reports it applied, after its clamp and rate limit");
     pub LINK_OK: BooleanVar = VarDecl::boolean(16, "link_ok").output()
-        .describe("The newest trusted state is at most stale_after old by the device's clock, the device applies the commands, and the port works");
+        .initial_depends_on(&[]).describe("The newest trusted state is at most stale_after old by the device's clock, the device applies the commands, and the port works");
     pub STATE_AGE: RealVar = VarDecl::real(17, "state_age").output().unit("s")
-        .describe("Age of the newest trusted state when the step ended, by the device's clock (at least the time since it arrived)");
+        .initial_depends_on(&[]).describe("Age of the newest trusted state when the step ended, by the device's clock (at least the time since it arrived)");
     pub FAILSAFE: BooleanVar = VarDecl::boolean(18, "failsafe").output()
-        .describe("The device's watchdog fired: neutral steering, latched until a fresh armed command");
+        .initial_depends_on(&[]).describe("The device's watchdog fired: neutral steering, latched until a fresh armed command");
     pub BAD_FRAMES: IntegerVar = VarDecl::integer(19, "bad_frames").output()
-        .describe("Frames from the device that failed to decode (noise, CRC, version, length) or were refused (implausible values, a repeated or older state, a clock that stood still or jumped)");
+        .initial_depends_on(&[]).describe("Frames from the device that failed to decode (noise, CRC, version, length) or were refused (implausible values, a repeated or older state, a clock that stood still or jumped)");
     pub DEVICE_BAD_FRAMES: IntegerVar = VarDecl::integer(20, "device_bad_frames").output()
-        .describe("Frames from the host that the device reports it dropped");
+        .initial_depends_on(&[]).describe("Frames from the host that the device reports it dropped");
     pub ARMED: BooleanVar = VarDecl::boolean(21, "armed").output()
-        .describe("The device reports the motor armed");
+        .initial_depends_on(&[]).describe("The device reports the motor armed");
     pub ENCODER_FAULT: BooleanVar = VarDecl::boolean(22, "encoder_fault").output()
-        .describe("The device reports an encoder fault (theta and phi hold the last trusted values)");
+        .initial_depends_on(&[]).describe("The device reports an encoder fault (theta and phi hold the last trusted values)");
     pub OVERRUNS: IntegerVar = VarDecl::integer(23, "overruns").output()
-        .describe("With real_time: steps that started after their end was due");
+        .initial_depends_on(&[]).describe("With real_time: steps that started after their end was due");
     pub DEVICE_TIME: RealVar = VarDecl::real(24, "device_time").output().unit("s")
-        .describe("The device's clock in the newest state");
+        .initial_depends_on(&[]).describe("The device's clock in the newest state");
 }
 
 const DOCUMENTATION: &str = r#"
