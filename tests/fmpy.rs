@@ -54,6 +54,44 @@ fn fmpy_validate_fmu_finds_no_problem_in_kite_hardware() {
     assert_fmpy_validates(&kitefmu_tests::fmu_dir().join("kite_hardware.fmu"));
 }
 
+/// `initial_dependencies.py` on one packaged FMU: every known of initialization mode is
+/// perturbed and every initial unknown that changes must declare it (the script exits
+/// non-zero otherwise, and `run_python` panics with its report).
+fn assert_initial_dependencies_hold(id: &str) {
+    let fmu = kitefmu_tests::fmu_dir().join(format!("{id}.fmu"));
+    let stdout = run_python("initial_dependencies.py", &[fmu.as_os_str()]);
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("0 undeclared dependenc(ies) in ")),
+        "initial_dependencies.py did not report on {id}:\n{stdout}"
+    );
+    // Declared but never seen: printed for review, not failed (see the script).
+    for line in stdout.lines().filter(|l| l.contains("never seen")) {
+        eprintln!("{id}: {line}");
+    }
+}
+
+#[test]
+fn initial_unknowns_of_kite_plant_declare_every_observed_dependency() {
+    assert_initial_dependencies_hold("kite_plant");
+}
+
+#[test]
+fn initial_unknowns_of_kite_plant_dynamic_declare_every_observed_dependency() {
+    assert_initial_dependencies_hold("kite_plant_dynamic");
+}
+
+#[test]
+fn initial_unknowns_of_kite_controller_declare_every_observed_dependency() {
+    assert_initial_dependencies_hold("kite_controller");
+}
+
+#[test]
+fn initial_unknowns_of_kite_hardware_declare_every_observed_dependency() {
+    assert_initial_dependencies_hold("kite_hardware");
+}
+
 /// One open-loop run: stop time, input `u(t)`, parameters as `name=value`.
 struct Case {
     stop: f64,
