@@ -97,6 +97,42 @@ fn libcosim_runs_every_shipped_archive_as_it_is() {
     }
 }
 
+/// libcosim steps every FMU from the same point (Jacobi): on `closed_loop.ssp` as it is, it
+/// flies what the harness's `--jacobi` master flies (to 1e-6 rad over 60 s: libcosim
+/// counts time in integer nanoseconds, so the clocks differ in the last bits), the
+/// controller finds the extra sample as delay (0.21 s for the 0.18 s plant) and tracks
+/// within the delay issue's bar for a Jacobi master (1°).
+#[test]
+fn libcosim_flies_the_closed_loop_as_the_harness_jacobi_master_does() {
+    let dir = scratch();
+    let ssp = ssp_dir().join("closed_loop.ssp");
+    let out = dir.path().join("libcosim.csv");
+    let names = ["plant.theta", "plant.phi", "controller.u", "controller.delay"];
+    let mut args = vec![OsStr::new("record"), ssp.as_os_str(), OsStr::new("60"), out.as_os_str()];
+    args.extend(names.iter().map(OsStr::new));
+    run_python("ssp_check.py", &args);
+    let libcosim = harness::record::Table::read(&out).unwrap();
+
+    let options = RunOptions {
+        algorithm: harness::Algorithm::Jacobi,
+        ..RunOptions::new(dir.path().join("jacobi.csv"))
+    };
+    let (_, ours) = run(&ssp, &options);
+    // Our table has a row at t = 0 besides one after every step.
+    let rows = libcosim.rows.len();
+    assert_eq!(ours.rows.len(), rows + 1, "one row per step");
+    for name in names {
+        let (a, b) = (libcosim.column(name).unwrap(), ours.column(name).unwrap());
+        let worst = a.iter().zip(&b[1..]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-6, "{name}: libcosim and the harness differ by {worst}");
+    }
+    let delay = libcosim.column("controller.delay").unwrap();
+    assert!((delay[rows - 1] - 0.21).abs() < 1e-9, "delay found {}", delay[rows - 1]);
+    let path = kite_core::path::Path::figure_eight(&Default::default()).unwrap();
+    let m = harness::metrics::evaluate(&libcosim, &path, &Default::default()).unwrap();
+    assert!(!m.crashed && m.rms_deg <= 1.0, "libcosim's flight: {m}");
+}
+
 /// The glibc symbol versions a shared library needs, from `objdump -T` (binutils).
 fn glibc_versions(library: &std::path::Path) -> Vec<(u32, u32)> {
     let out = std::process::Command::new("objdump")

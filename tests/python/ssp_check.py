@@ -5,6 +5,9 @@ Usage:
                                     against fmpy's SSP 1.0 schemas
   ssp_check.py libcosim SSP STOP    libcosim opens SSP as it is (its step from the file)
                                     and runs it to STOP [s]; prints the time it reached
+  ssp_check.py record SSP STOP OUT.csv COMPONENT.VARIABLE...
+                                    the same, one step at a time, writing the time and
+                                    each Real variable after every step (floats by repr)
 """
 
 import os
@@ -50,11 +53,50 @@ def libcosim(path, stop):
     return 0 if status.error_code == 0 else 1
 
 
+def record(path, stop, out, names):
+    import csv
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(ssp_path=path)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer=observer)
+    slaves = {s.name.decode(): s.index for s in execution.slave_infos()}
+    columns = []
+    for name in names:
+        component, _, variable = name.partition(".")
+        if component not in slaves:
+            raise SystemExit(f"{name}: no component {component} in {path}")
+        found = [v.reference for v in execution.slave_variables(slave_index=slaves[component])
+                 if v.name.decode() == variable]
+        if not found:
+            raise SystemExit(f"{name}: no variable {variable}")
+        columns.append((slaves[component], found[0]))
+    stop_ns = round(float(stop) * 1e9)
+    with open(out, "w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(["time"] + names)
+        while execution.status().current_time < stop_ns:
+            if not execution.step():
+                print(f"libcosim: a step failed at {execution.status().current_time} ns")
+                return 1
+            time = execution.status().current_time * 1e-9
+            values = [observer.last_real_values(slave_index=s, variable_references=[r])[0]
+                      for s, r in columns]
+            writer.writerow([repr(time)] + [repr(v) for v in values])
+    return 0
+
+
 def main(argv):
     if len(argv) >= 3 and argv[1] == "validate":
         return validate(argv[2:])
     if len(argv) == 4 and argv[1] == "libcosim":
         return libcosim(argv[2], argv[3])
+    if len(argv) >= 6 and argv[1] == "record":
+        return record(argv[2], argv[3], argv[4], argv[5:])
     print(__doc__, file=sys.stderr)
     return 2
 
