@@ -581,6 +581,45 @@ fn fmpy_flies_the_adapter_to_a_stop_time_that_is_no_multiple_of_its_step() {
     );
 }
 
+/// libcosim runs the shipped `fly.ssp` as it is, given the ground station's port (a
+/// String initial value, as a user of any SSP tool would set it): the adapter paces the
+/// steps, the link holds, and the controller's angles are the device's.
+#[test]
+fn libcosim_flies_the_shipped_fly_archive_against_the_ground_station() {
+    let _serial = one_at_a_time();
+    let dir = kitefmu_tests::scratch();
+    let (_sim_dir, sim) = simulator(|_| {});
+    let out = dir.path().join("libcosim.csv");
+    let ssp = kitefmu_tests::ssp_dir().join("fly.ssp");
+    let port = format!("hardware.port={}", link(&sim));
+    let args: Vec<&std::ffi::OsStr> = [
+        std::ffi::OsStr::new("record"),
+        ssp.as_os_str(),
+        "1.5".as_ref(),
+        out.as_os_str(),
+        port.as_ref(),
+        "hardware.theta".as_ref(),
+        "controller.theta_est".as_ref(),
+        "hardware.state_age".as_ref(),
+    ]
+    .to_vec();
+    kitefmu_tests::run_python("ssp_check.py", &args);
+    let result = Table::read(&out).expect("libcosim's result");
+    assert_eq!(result.rows.len(), 50, "one row per step of 0.03 s");
+    let theta = result.column("hardware.theta").unwrap();
+    assert!(theta.iter().all(|t| (0.1..1.5).contains(t)), "{theta:?}");
+    let age = result.column("hardware.state_age").unwrap();
+    assert!(age.iter().all(|a| *a < 0.5), "the link held: {age:?}");
+    // The controller estimates from the adapter's angles of the step before.
+    let estimated = result.column("controller.theta_est").unwrap();
+    let worst = estimated[1..]
+        .iter()
+        .zip(&theta)
+        .map(|(e, t)| (e - t).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "theta_est against theta: {worst}");
+}
+
 #[test]
 fn an_unplugged_device_fails_the_step_at_once() {
     let _serial = one_at_a_time();

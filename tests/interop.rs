@@ -73,7 +73,7 @@ fn an_archive_runs_as_its_system_file_does() {
 
 /// libcosim (libcosimpy's C++ master) opens every shipped archive without being given a
 /// step size and runs it to its stop time. `fly.ssp` needs the ground station at
-/// `hardware.port`: it is left to the hardware tests.
+/// `hardware.port`: `tests/hardware.rs` flies it in libcosim against the device simulator.
 #[test]
 fn libcosim_runs_every_shipped_archive_as_it_is() {
     for ssp in archives() {
@@ -107,8 +107,18 @@ fn libcosim_flies_the_closed_loop_as_the_harness_jacobi_master_does() {
     let dir = scratch();
     let ssp = ssp_dir().join("closed_loop.ssp");
     let out = dir.path().join("libcosim.csv");
-    let names = ["plant.theta", "plant.phi", "controller.u", "controller.delay"];
-    let mut args = vec![OsStr::new("record"), ssp.as_os_str(), OsStr::new("60"), out.as_os_str()];
+    let names = [
+        "plant.theta",
+        "plant.phi",
+        "controller.u",
+        "controller.delay",
+    ];
+    let mut args = vec![
+        OsStr::new("record"),
+        ssp.as_os_str(),
+        OsStr::new("60"),
+        out.as_os_str(),
+    ];
     args.extend(names.iter().map(OsStr::new));
     run_python("ssp_check.py", &args);
     let libcosim = harness::record::Table::read(&out).unwrap();
@@ -123,11 +133,22 @@ fn libcosim_flies_the_closed_loop_as_the_harness_jacobi_master_does() {
     assert_eq!(ours.rows.len(), rows + 1, "one row per step");
     for name in names {
         let (a, b) = (libcosim.column(name).unwrap(), ours.column(name).unwrap());
-        let worst = a.iter().zip(&b[1..]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-        assert!(worst <= 1e-6, "{name}: libcosim and the harness differ by {worst}");
+        let worst = a
+            .iter()
+            .zip(&b[1..])
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 1e-6,
+            "{name}: libcosim and the harness differ by {worst}"
+        );
     }
     let delay = libcosim.column("controller.delay").unwrap();
-    assert!((delay[rows - 1] - 0.21).abs() < 1e-9, "delay found {}", delay[rows - 1]);
+    assert!(
+        (delay[rows - 1] - 0.21).abs() < 1e-9,
+        "delay found {}",
+        delay[rows - 1]
+    );
     let path = kite_core::path::Path::figure_eight(&Default::default()).unwrap();
     let m = harness::metrics::evaluate(&libcosim, &path, &Default::default()).unwrap();
     assert!(!m.crashed && m.rms_deg <= 1.0, "libcosim's flight: {m}");

@@ -7,7 +7,9 @@ Usage:
                                     and runs it to STOP [s]; prints the time it reached
   ssp_check.py record SSP STOP OUT.csv COMPONENT.VARIABLE...
                                     the same, one step at a time, writing the time and
-                                    each Real variable after every step (floats by repr)
+                                    each Real variable after every step (floats by repr);
+                                    an argument COMPONENT.VARIABLE=TEXT sets a String
+                                    variable's initial value instead (a port, a path)
 """
 
 import os
@@ -65,8 +67,7 @@ def record(path, stop, out, names):
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer=observer)
     slaves = {s.name.decode(): s.index for s in execution.slave_infos()}
-    columns = []
-    for name in names:
+    def reference(name):
         component, _, variable = name.partition(".")
         if component not in slaves:
             raise SystemExit(f"{name}: no component {component} in {path}")
@@ -74,7 +75,18 @@ def record(path, stop, out, names):
                  if v.name.decode() == variable]
         if not found:
             raise SystemExit(f"{name}: no variable {variable}")
-        columns.append((slaves[component], found[0]))
+        return slaves[component], found[0]
+
+    columns = []
+    for name in [n for n in names if "=" in n]:
+        target, _, text = name.partition("=")
+        slave, ref = reference(target)
+        if not execution.string_initial_value(slave_index=slave, variable_reference=ref,
+                                              value=text):
+            raise SystemExit(f"{name}: libcosim refused the initial value")
+    names = [n for n in names if "=" not in n]
+    for name in names:
+        columns.append(reference(name))
     stop_ns = round(float(stop) * 1e9)
     with open(out, "w", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
