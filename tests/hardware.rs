@@ -384,6 +384,17 @@ fn when_the_device_stalls_the_link_warns_then_fails_at_link_timeout() {
     };
     let message = last_error(&inst);
     assert!(message.contains("past link_timeout = 0.5 s"), "{message}");
+    // The error state's getters: the link down, the state as old as the timeout, theta held.
+    let (mut link_ok, mut age, mut held) = ([true], [0.0], [0.0]);
+    inst.get_boolean(&[vr(&fmu, "link_ok")], &mut link_ok)
+        .unwrap();
+    inst.get_real(&[vr(&fmu, "state_age")], &mut age).unwrap();
+    inst.get_real(&[vr(&fmu, "theta")], &mut held).unwrap();
+    assert!(
+        !link_ok[0] && age[0] >= 0.5,
+        "link_ok {link_ok:?}, state_age {age:?}"
+    );
+    assert_eq!(theta, Some(held), "theta keeps the last trusted value");
     println!("{warnings} warnings, fmi2Error {failed_after:.3} s after the stall");
     assert!(warnings >= 10, "{warnings}");
     // link_timeout = 0.5 s, plus at most a step and the scheduling of a loaded machine.
@@ -642,6 +653,11 @@ fn an_unplugged_device_fails_the_step_at_once() {
         "{:?}: {message}",
         unplugged.elapsed()
     );
+    // In the error state the getters answer (FMI 2.0, for diagnosis): the link is down.
+    let mut link_ok = [true];
+    inst.get_boolean(&[vr(&fmu, "link_ok")], &mut link_ok)
+        .unwrap();
+    assert!(!link_ok[0], "link_ok after the link was lost");
 }
 
 #[test]

@@ -28,7 +28,8 @@ impl Context {
         let path = Path::new(file);
         if path.is_relative() {
             if let Some(inside) = self.resources.as_ref().map(|r| r.join(path)) {
-                if inside.exists() {
+                // A file (through a symlink too); a folder of that name is not one.
+                if inside.is_file() {
                     return inside;
                 }
             }
@@ -37,40 +38,62 @@ impl Context {
     }
 }
 
-/// The folder of a `file:` URI (`file:///a/b`, `file://localhost/a/b`, `file:/a/b`, with
-/// `%XX` escapes), if it names an existing folder; `None` for other schemes and NULL.
-pub fn resources_folder(uri: &str) -> Option<PathBuf> {
-    let rest = uri.strip_prefix("file:")?;
-    let path = if let Some(authority_and_path) = rest.strip_prefix("//") {
-        let slash = authority_and_path.find('/')?;
-        let (host, path) = authority_and_path.split_at(slash);
-        if !(host.is_empty() || host.eq_ignore_ascii_case("localhost")) {
-            return None;
+/// The folder of a `file:` URI (`file:///a/b`, `file://localhost/a/b`, `file:/a/b`, any
+/// case of `file`, with `%XX` escapes), if it names an existing folder by an absolute
+/// path; `None` for other schemes, other hosts and broken escapes. Bytes, not text: a
+/// Unix path need not be UTF-8.
+pub fn resources_folder(uri: &[u8]) -> Option<PathBuf> {
+    let (scheme, rest) = (uri.get(..5)?, &uri[5..]);
+    if !scheme.eq_ignore_ascii_case(b"file:") {
+        return None;
+    }
+    let path = match rest.strip_prefix(b"//") {
+        Some(authority_and_path) => {
+            let slash = authority_and_path.iter().position(|&b| b == b'/')?;
+            let (host, path) = authority_and_path.split_at(slash);
+            if !(host.is_empty() || host.eq_ignore_ascii_case(b"localhost")) {
+                return None;
+            }
+            path
         }
-        path
-    } else {
-        rest
+        None => rest,
     };
-    let path = PathBuf::from(percent_decoded(path)?);
-    path.is_dir().then_some(path)
+    let path = path_of(percent_decoded(path)?)?;
+    (path.is_absolute() && path.is_dir()).then_some(path)
 }
 
-/// `%XX` escapes decoded; `None` for a broken escape or bytes that are no UTF-8.
-fn percent_decoded(text: &str) -> Option<String> {
-    let bytes = text.as_bytes();
+/// A path from the decoded bytes of a URI's path: as they are on Unix; on Windows UTF-8,
+/// `/C:/x` read as `C:/x`.
+fn path_of(bytes: Vec<u8>) -> Option<PathBuf> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStringExt;
+        Some(PathBuf::from(std::ffi::OsString::from_vec(bytes)))
+    }
+    #[cfg(not(unix))]
+    {
+        let text = String::from_utf8(bytes).ok()?;
+        let drive = text.len() >= 3 && text.as_bytes()[2] == b':' && text.starts_with('/');
+        Some(PathBuf::from(if drive { &text[1..] } else { &text[..] }))
+    }
+}
+
+/// `%XX` escapes decoded (two hexadecimal digits each); `None` for a broken escape.
+fn percent_decoded(bytes: &[u8]) -> Option<Vec<u8>> {
+    let digit = |b: u8| char::from(b).to_digit(16);
     let mut out = Vec::with_capacity(bytes.len());
     let mut i = 0;
     while i < bytes.len() {
         if bytes[i] == b'%' {
-            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
+            let (high, low) = (digit(*bytes.get(i + 1)?)?, digit(*bytes.get(i + 2)?)?);
+            out.push((high * 16 + low) as u8);
             i += 3;
         } else {
             out.push(bytes[i]);
             i += 1;
         }
     }
-    String::from_utf8(out).ok()
+    Some(out)
 }
 
 #[cfg(test)]
@@ -89,21 +112,22 @@ mod tests {
             format!("file://localhost{escaped}"),
             format!("file:{escaped}"),
             format!("file://{plain}"),
+            format!("FILE://{escaped}"),
         ] {
-            assert_eq!(
-                resources_folder(&uri).as_deref(),
-                Some(folder.as_path()),
-                "{uri}"
-            );
+            let found = resources_folder(uri.as_bytes());
+            assert_eq!(found.as_deref(), Some(folder.as_path()), "{uri}");
         }
         for uri in [
             "http://example.com/resources".to_string(),
             format!("file://elsewhere{escaped}"),
             format!("file://{escaped}%2"),
+            format!("file://{escaped}%+2"),
             format!("file://{escaped}/missing"),
+            "file:.".to_string(),
+            "file:".to_string(),
             String::new(),
         ] {
-            assert_eq!(resources_folder(&uri), None, "{uri}");
+            assert_eq!(resources_folder(uri.as_bytes()), None, "{uri}");
         }
     }
 
@@ -111,19 +135,31 @@ mod tests {
     fn relative_files_are_found_in_the_resources_first() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("path.csv"), "x").unwrap();
+        std::fs::create_dir(dir.path().join("folder.csv")).unwrap();
         let context = Context {
             start_time: 0.0,
             resources: Some(dir.path().to_path_buf()),
         };
-        assert_eq!(context.resolve("path.csv"), dir.path().join("path.csv"));
-        assert_eq!(context.resolve("other.csv"), PathBuf::from("other.csv"));
-        assert_eq!(
-            context.resolve("/abs/path.csv"),
-            PathBuf::from("/abs/path.csv")
-        );
-        assert_eq!(
-            Context::at(0.0).resolve("path.csv"),
-            PathBuf::from("path.csv")
-        );
+        let resolve = |file: &str| context.resolve(file);
+        assert_eq!(resolve("path.csv"), dir.path().join("path.csv"));
+        assert_eq!(resolve("other.csv"), PathBuf::from("other.csv"));
+        // A folder of the name is no file: the working directory's is read (or refused).
+        assert_eq!(resolve("folder.csv"), PathBuf::from("folder.csv"));
+        assert_eq!(resolve("/abs/path.csv"), PathBuf::from("/abs/path.csv"));
+        let without = Context::at(0.0);
+        assert_eq!(without.resolve("path.csv"), PathBuf::from("path.csv"));
+    }
+}
+
+#[cfg(all(test, unix))]
+mod unix_tests {
+    #[test]
+    fn a_folder_whose_name_is_no_utf8_is_found() {
+        use std::os::unix::ffi::OsStrExt;
+        let dir = tempfile::tempdir().unwrap();
+        let folder = dir.path().join(std::ffi::OsStr::from_bytes(b"res\xff"));
+        std::fs::create_dir(&folder).unwrap();
+        let uri = format!("file://{}/res%FF", dir.path().display());
+        assert_eq!(super::resources_folder(uri.as_bytes()), Some(folder));
     }
 }

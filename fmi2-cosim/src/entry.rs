@@ -148,9 +148,9 @@ pub unsafe fn instantiate<M: Model>(
             xml::guid(&M::INFO),
             callbacks,
             logging_on != fmi2False,
-            unsafe { c_str_arg(resource_location, "fmuResourceLocation") }
-                .ok()
-                .and_then(|uri| crate::context::resources_folder(&uri)),
+            (!resource_location.is_null())
+                .then(|| unsafe { CStr::from_ptr(resource_location) }.to_bytes())
+                .and_then(crate::context::resources_folder),
         );
         let check = || -> Result<(), String> {
             let name = name?;

@@ -10,6 +10,10 @@
 /// The SI base units FMI 2.0 gives an exponent attribute, in the schema's order.
 pub const BASE_NAMES: [&str; 8] = ["kg", "m", "s", "A", "K", "mol", "cd", "rad"];
 
+/// The largest exponent a unit may reach (of any base unit): far beyond physics, far
+/// from overflow.
+pub const MAX_EXPONENT: i32 = 100;
+
 /// A unit in SI base units: `base value = factor * value` (no unit here has an offset).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BaseUnit {
@@ -24,15 +28,19 @@ impl BaseUnit {
         factor: 1.0,
     };
 
-    fn times(self, other: BaseUnit, power: i32) -> BaseUnit {
+    /// `self · other^power`; `None` where an exponent would pass [`MAX_EXPONENT`].
+    fn times(self, other: BaseUnit, power: i32) -> Option<BaseUnit> {
         let mut exponents = self.exponents;
         for (e, o) in exponents.iter_mut().zip(other.exponents) {
-            *e += o * power;
+            *e = o
+                .checked_mul(power)
+                .and_then(|p| e.checked_add(p))
+                .filter(|x| x.abs() <= MAX_EXPONENT)?;
         }
-        BaseUnit {
+        Some(BaseUnit {
             exponents,
             factor: self.factor * other.factor.powi(power),
-        }
+        })
     }
 
     /// The attributes of `<BaseUnit>`: non-zero exponents and a factor other than 1
@@ -97,7 +105,13 @@ fn term(text: &str, unit: &str) -> Result<BaseUnit, String> {
         return Err(format!("unit \"{unit}\": exponent 0 in \"{text}\""));
     }
     let base = symbol(name).ok_or_else(|| format!("unit \"{unit}\": unknown symbol \"{name}\""))?;
-    Ok(BaseUnit::ONE.times(base, power))
+    BaseUnit::ONE
+        .times(base, power)
+        .ok_or_else(|| too_large(unit))
+}
+
+fn too_large(unit: &str) -> String {
+    format!("unit \"{unit}\": an exponent beyond {MAX_EXPONENT}")
 }
 
 /// A product of terms, `kg.m2`; `1` alone is the dimensionless unit.
@@ -110,7 +124,9 @@ fn product(text: &str, unit: &str) -> Result<BaseUnit, String> {
         if t.is_empty() {
             return Err(format!("unit \"{unit}\": empty term"));
         }
-        out = out.times(term(t, unit)?, 1);
+        out = out
+            .times(term(t, unit)?, 1)
+            .ok_or_else(|| too_large(unit))?;
     }
     Ok(out)
 }
@@ -126,7 +142,9 @@ pub fn parse(unit: &str) -> Result<BaseUnit, String> {
             if denominator == "1" {
                 return Err(format!("unit \"{unit}\": division by 1"));
             }
-            Ok(product(numerator, unit)?.times(product(denominator, unit)?, -1))
+            product(numerator, unit)?
+                .times(product(denominator, unit)?, -1)
+                .ok_or_else(|| too_large(unit))
         }
     }
 }
@@ -206,6 +224,11 @@ mod tests {
             ("m0", "exponent 0"),
             ("m2x", "bad exponent"),
             ("[m]", "unknown symbol"),
+            ("m2147483647.m", "beyond 100"),
+            ("m99999999999", "bad exponent"),
+            ("m101", "beyond 100"),
+            ("m60.m50", "beyond 100"),
+            ("1/m-101", "beyond 100"),
         ] {
             let err = parse(unit).unwrap_err();
             assert!(err.contains(expected), "{unit}: {err}");

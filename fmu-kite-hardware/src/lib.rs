@@ -230,11 +230,13 @@ impl KiteHardware {
 
     /// Ends a step on a lost link: neutral, disarmed and the port released at once (the
     /// master may not call fmi2Terminate after the error), theta and phi kept.
-    fn lose(&mut self, why: &str) -> ModelError {
-        let port = self
-            .link
-            .as_ref()
-            .map_or(String::new(), |l| l.port().to_string());
+    /// The link is lost: the outputs say so (read in the error state, for diagnosis:
+    /// `link_ok` false, the true `state_age`, theta and phi the last trusted), then the
+    /// device is released.
+    fn lose(&mut self, values: &mut Values, link: &Link, why: &str) -> ModelError {
+        self.write_outputs(values, link, &link.snapshot(), Instant::now());
+        values.set_boolean(LINK_OK, false);
+        let port = link.port().to_string();
         self.release();
         ModelError(format!(
             "the link to \"{port}\" is lost: {why}; steering neutral and disarmed, the port \
@@ -295,7 +297,7 @@ impl Model for KiteHardware {
         let link_timeout = self.settings.link_timeout;
         // No armed command goes out on information older than link_timeout.
         if let Some(why) = link.lost(&link.snapshot(), Instant::now(), link_timeout) {
-            return Err(self.lose(&why));
+            return Err(self.lose(values, &link, &why));
         }
         // Until a State of this session echoes a command, nothing bounds the age of the
         // states (their transit is unknown: a device late from the start looks fresh by its
@@ -315,7 +317,7 @@ impl Model for KiteHardware {
                 let now = Instant::now();
                 let seen = link.snapshot();
                 if let Some(why) = link.lost(&seen, now, link_timeout) {
-                    return Err(self.lose(&why));
+                    return Err(self.lose(values, &link, &why));
                 }
                 if now >= due {
                     break;
@@ -338,7 +340,7 @@ impl Model for KiteHardware {
         let now = Instant::now();
         let (age, commands) = self.write_outputs(values, &link, &seen, now);
         if let Some(why) = link.lost(&seen, now, link_timeout) {
-            return Err(self.lose(&why));
+            return Err(self.lose(values, &link, &why));
         }
         let why = || {
             let mut why = Vec::new();

@@ -389,6 +389,9 @@ impl Drop for Instance {
 /// A `file:` URI of an absolute path, every byte but the unreserved ones and `/` escaped
 /// (RFC 3986), as FMI 2.0 asks of `fmuResourceLocation` (`C:\x` becomes `file:///C:/x`).
 pub fn file_uri(path: &std::path::Path) -> String {
+    // A relative path (an unpacked FMU given as `dir`) is made absolute first: the URI
+    // must not depend on where the FMU later resolves it.
+    let path = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
     let text = path.to_string_lossy().replace('\\', "/");
     let mut uri = String::from(if text.starts_with('/') {
         "file://"
@@ -415,6 +418,20 @@ mod uri_tests {
         let uri = super::file_uri(&folder);
         assert!(uri.starts_with("file:///") && !uri.contains(' '), "{uri}");
         assert!(uri.ends_with("/a%20b%25c%20%C3%BC"), "{uri}");
-        assert_eq!(fmi2_cosim::context::resources_folder(&uri), Some(folder));
+        assert_eq!(
+            fmi2_cosim::context::resources_folder(uri.as_bytes()),
+            Some(folder)
+        );
+    }
+
+    #[test]
+    fn a_relative_path_gets_the_uri_of_its_absolute_path() {
+        let here = std::env::current_dir().unwrap();
+        let uri = super::file_uri(std::path::Path::new("some/dir"));
+        assert_eq!(uri, super::file_uri(&here.join("some/dir")));
+        assert!(
+            uri.starts_with("file:///") && uri.ends_with("/some/dir"),
+            "{uri}"
+        );
     }
 }

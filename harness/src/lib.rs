@@ -6,6 +6,7 @@
 //! FMUs. [`device_sim`] simulates the ground station on a pseudo-terminal for the
 //! hardware adapter. The `harness` binary is a thin command line over these modules.
 
+pub mod archive;
 pub mod bench;
 pub mod device_sim;
 pub mod error;

@@ -337,7 +337,6 @@ pub const MAX_RESOURCE_BYTES: u64 = 256 << 20;
 /// `fmuResourceLocation` (the controller's `path_file` is looked up there first). `out`
 /// may be `fmu`; it is replaced whole, never left half written.
 pub fn with_resources(fmu: &Path, out: &Path, files: &[PathBuf]) -> Result<()> {
-    use zip::write::SimpleFileOptions;
     let mut added: Vec<(String, Vec<u8>)> = Vec::new();
     for file in files {
         let name = file
@@ -360,35 +359,29 @@ pub fn with_resources(fmu: &Path, out: &Path, files: &[PathBuf]) -> Result<()> {
     let source = std::fs::File::open(fmu).map_err(|e| Error::io(fmu, e))?;
     let bad = |e: zip::result::ZipError| Error::Package(format!("{}: {e}", fmu.display()));
     let mut archive = zip::ZipArchive::new(source).map_err(bad)?;
-    let partial = out.with_extension(format!("fmu.partial-{}", std::process::id()));
-    let file = std::fs::File::create(&partial).map_err(|e| Error::io(&partial, e))?;
-    let mut zip = zip::ZipWriter::new(file);
-    let zip_error =
-        |e: zip::result::ZipError| Error::Package(format!("{}: {e}", partial.display()));
-    for index in 0..archive.len() {
-        let entry = archive.by_index_raw(index).map_err(bad)?;
-        let replaced = entry
-            .name()
-            .strip_prefix("resources/")
-            .is_some_and(|name| added.iter().any(|(n, _)| n == name));
-        if !replaced {
-            zip.raw_copy_file(entry).map_err(zip_error)?;
+    crate::archive::write_whole(out, |zip, partial| {
+        for index in 0..archive.len() {
+            let entry = archive.by_index_raw(index).map_err(bad)?;
+            let replaced = entry
+                .name()
+                .strip_prefix("resources/")
+                .is_some_and(|name| added.iter().any(|(n, _)| n == name));
+            if !replaced {
+                zip.raw_copy_file(entry)
+                    .map_err(crate::archive::zip_error(partial))?;
+            }
         }
-    }
-    let options = SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated)
-        .last_modified_time(zip::DateTime::default())
-        .unix_permissions(0o644);
-    for (name, bytes) in &added {
-        zip.start_file(format!("resources/{name}"), options)
-            .map_err(zip_error)?;
-        zip.write_all(bytes).map_err(|e| Error::io(&partial, e))?;
-    }
-    zip.finish().map_err(zip_error)?;
-    std::fs::rename(&partial, out).map_err(|e| Error::io(out, e))
+        let options = crate::archive::options().unix_permissions(0o644);
+        for (name, bytes) in &added {
+            zip.start_file(format!("resources/{name}"), options)
+                .map_err(crate::archive::zip_error(partial))?;
+            zip.write_all(bytes).map_err(|e| Error::io(partial, e))?;
+        }
+        Ok(())
+    })
 }
 
-/// Writes the archive to a temporary name and renames it, so a reader never sees half.
+/// Writes the FMU archive whole or not at all ([`crate::archive::write_whole`]).
 fn write_fmu(
     path: &Path,
     id: &str,
@@ -396,15 +389,7 @@ fn write_fmu(
     documentation: &str,
     library: &Path,
 ) -> Result<()> {
-    use zip::write::SimpleFileOptions;
     let binary = std::fs::read(library).map_err(|e| Error::io(library, e))?;
-    let partial = path.with_extension(format!("fmu.partial-{}", std::process::id()));
-    let file = std::fs::File::create(&partial).map_err(|e| Error::io(&partial, e))?;
-    let mut zip = zip::ZipWriter::new(file);
-    // A fixed timestamp keeps the archive identical for identical contents.
-    let options = SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated)
-        .last_modified_time(zip::DateTime::default());
     let entries: [(String, &[u8], u32); 3] = [
         ("modelDescription.xml".into(), description.as_bytes(), 0o644),
         (
@@ -418,13 +403,12 @@ fn write_fmu(
             0o644,
         ),
     ];
-    let zip_error =
-        |e: zip::result::ZipError| Error::Package(format!("{}: {e}", partial.display()));
-    for (name, bytes, mode) in entries {
-        zip.start_file(name, options.unix_permissions(mode))
-            .map_err(zip_error)?;
-        zip.write_all(bytes).map_err(|e| Error::io(&partial, e))?;
-    }
-    zip.finish().map_err(zip_error)?;
-    std::fs::rename(&partial, path).map_err(|e| Error::io(path, e))
+    crate::archive::write_whole(path, |zip, partial| {
+        for (name, bytes, mode) in entries {
+            zip.start_file(name, crate::archive::options().unix_permissions(mode))
+                .map_err(crate::archive::zip_error(partial))?;
+            zip.write_all(bytes).map_err(|e| Error::io(partial, e))?;
+        }
+        Ok(())
+    })
 }

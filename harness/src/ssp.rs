@@ -423,7 +423,6 @@ fn with_sources_in_resources(text: &str) -> Result<String, String> {
 /// Written to a temporary name and renamed, so a reader never sees half an archive.
 pub fn pack(ssd: &Path, out: &Path) -> Result<()> {
     use std::io::Write;
-    use zip::write::SimpleFileOptions;
     let fail = |message: String| Error::System {
         path: ssd.to_path_buf(),
         message,
@@ -450,27 +449,23 @@ pub fn pack(ssd: &Path, out: &Path) -> Result<()> {
             None => resources.push((name, &c.source)),
         }
     }
-    let partial = out.with_extension(format!("ssp.partial-{}", std::process::id()));
-    let file = std::fs::File::create(&partial).map_err(|e| Error::io(&partial, e))?;
-    let mut zip = zip::ZipWriter::new(file);
-    let options = SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated)
-        .last_modified_time(zip::DateTime::default());
-    let zip_error = |e: zip::result::ZipError| fail(format!("{}: {e}", partial.display()));
-    zip.start_file("SystemStructure.ssd", options)
-        .map_err(zip_error)?;
-    zip.write_all(rewritten.as_bytes())
-        .map_err(|e| Error::io(&partial, e))?;
-    for (name, path) in resources {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        // The FMU is a zip archive already: store it as it is.
-        let stored = options.compression_method(zip::CompressionMethod::Stored);
-        zip.start_file(format!("resources/{name}"), stored)
-            .map_err(zip_error)?;
-        zip.write_all(&bytes).map_err(|e| Error::io(&partial, e))?;
-    }
-    zip.finish().map_err(zip_error)?;
-    std::fs::rename(&partial, out).map_err(|e| Error::io(out, e))
+    crate::archive::write_whole(out, |zip, partial| {
+        let zip_error = crate::archive::zip_error(partial);
+        zip.start_file("SystemStructure.ssd", crate::archive::options())
+            .map_err(&zip_error)?;
+        zip.write_all(rewritten.as_bytes())
+            .map_err(|e| Error::io(partial, e))?;
+        for (name, path) in resources {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+            // The FMU is a zip archive already: store it as it is.
+            let stored =
+                crate::archive::options().compression_method(zip::CompressionMethod::Stored);
+            zip.start_file(format!("resources/{name}"), stored)
+                .map_err(&zip_error)?;
+            zip.write_all(&bytes).map_err(|e| Error::io(partial, e))?;
+        }
+        Ok(())
+    })
 }
 
 #[cfg(test)]

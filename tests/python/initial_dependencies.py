@@ -63,7 +63,10 @@ def candidates(v, value):
         steps = [1, -1, 2, -2]
     else:
         span = (hi - lo) if lo is not None and hi is not None else max(1.0, abs(value))
-        steps = [0.1 * span, -0.1 * span, 0.3 * span, -0.3 * span, 0.01 * span]
+        # Steps across the range, and small ones about the value (a wide range, such as
+        # f_c's, may leave every step across it refused by another check).
+        near = 0.05 * abs(value) if value else 0.01 * span
+        steps = [0.1 * span, -0.1 * span, 0.3 * span, -0.3 * span, 0.01 * span, near, -near]
     out = []
     for step in steps:
         x = value + step
@@ -133,6 +136,7 @@ def main(argv):
         bases.append(ACTIVE[identifier])
 
     observed = {u.name: set() for u in probe.unknowns}
+    accepted = {v.name: 0 for v in knowns if v.type != "String"}
     failures = 0
     for base in bases:
         point = {v.name: start_value(v) for v in knowns}
@@ -152,6 +156,7 @@ def main(argv):
                     values = probe.initial_values(fixed + [(known, x)])
                 if values is None:
                     continue
+                accepted[known.name] += 1
                 for u, a, b in zip(probe.unknowns, reference, values):
                     if a != b:
                         observed[u.name].add(known.name)
@@ -173,8 +178,12 @@ def main(argv):
         for name in sorted(unseen & strings):
             print(f"{u.name}: declares {name} (String, not perturbed)")
         print(f"{u.name}: observed {sorted(seen)}")
+    # A known whose every perturbation was refused was never tested: that is a failure.
+    untested = sorted(name for name, n in accepted.items() if n == 0)
+    for name in untested:
+        print(f"{name}: every perturbation was refused, so it was never tested")
     print(f"{undeclared} undeclared dependenc(ies) in {argv[1]}")
-    return 1 if undeclared or failures else 0
+    return 1 if undeclared or failures or untested else 0
 
 
 if __name__ == "__main__":
