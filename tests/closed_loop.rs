@@ -1,10 +1,10 @@
 //! The closed loop through the real FMUs (controller then plant, Gauss-Seidel), judged by
 //! the harness's own metrics from the true kite position.
 
-use harness::master::ParamOverride;
-use harness::metrics::{self, EvaluateOptions, Metrics};
-use harness::record::Table;
-use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use cosim_master::master::ParamOverride;
+use cosim_master::record::Table;
+use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_analysis::metrics::{self, EvaluateOptions, Metrics};
 use kite_core::path::{FigureEight, Path};
 use kite_core::sphere;
 use kitefmu_tests::flight::{self, assert_flies, params};

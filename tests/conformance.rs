@@ -5,9 +5,9 @@
 //! test binary re-runs itself for that one test), so a crash fails that test only and
 //! cannot take the others down.
 
-use fmi2_cosim::ffi::*;
-use harness::instance::{Echo, Instance, LogRecord, StepStatus};
-use harness::Fmu;
+use cosim_master::ffi::*;
+use cosim_master::instance::{Echo, Instance, LogRecord, StepStatus};
+use cosim_master::Fmu;
 use std::ffi::CStr;
 use std::path::PathBuf;
 use std::process::Command;

@@ -4,8 +4,8 @@
 //! every case crashes or tracks at least twice as badly. Through the real FMUs, judged by
 //! the harness's metrics from the true kite position after 10 s of a 60 s flight.
 
-use harness::metrics::Metrics;
-use harness::{Algorithm, Outcome, RunReport};
+use cosim_master::{Algorithm, Outcome, RunReport};
+use kite_analysis::metrics::Metrics;
 use kitefmu_tests::flight::{self, assert_flies_laps, gerono_eight, path_file, sinusoidal_eight};
 
 /// The least laps in 60 s on the tests' paths (the Gerono eight, 3.2 rad long, is flown 19
@@ -20,7 +20,7 @@ fn closed_loop() -> PathBuf {
 }
 
 /// The last value of a controller output.
-fn last(table: &harness::record::Table, name: &str) -> f64 {
+fn last(table: &cosim_master::record::Table, name: &str) -> f64 {
     *table
         .column(&format!("controller.{name}"))
         .unwrap()

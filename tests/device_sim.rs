@@ -5,7 +5,7 @@
 //! Expected numbers come from the protocol's rules (watchdog 0.2 s, slew rate 10 /s,
 //! 100 Hz) and the motor's first-order lag, not from the simulator's own outputs.
 
-use harness::device_sim::{DeviceSim, DeviceSimError, DeviceSimHandle, FaultSpec, SimOptions};
+use kite_device_sim::{DeviceSim, DeviceSimError, DeviceSimHandle, FaultSpec, SimOptions};
 use kite_protocol::{encode, Command, FrameError, FrameReader, Message, State};
 use serialport::{ClearBuffer, SerialPort, TTYPort};
 use std::collections::VecDeque;
@@ -147,7 +147,7 @@ fn seconds(s: &State) -> f64 {
 }
 
 /// Polls the simulator's snapshot until `wanted` holds (panics after a second).
-fn wait_for(handle: &DeviceSimHandle, wanted: impl Fn(&harness::device_sim::Snapshot) -> bool) {
+fn wait_for(handle: &DeviceSimHandle, wanted: impl Fn(&kite_device_sim::Snapshot) -> bool) {
     if let Err(last) = handle.wait_until(Duration::from_secs(1), wanted) {
         panic!("{last:?}");
     }
@@ -478,7 +478,7 @@ fn the_log_holds_the_device_truth_tick_by_tick() {
         host.frames_for(Duration::from_millis(10));
     }
     sim.stop().unwrap();
-    let table = harness::record::Table::read(log).unwrap();
+    let table = cosim_master::record::Table::read(log).unwrap();
     let time = table.column("time").unwrap();
     assert!(time.windows(2).all(|w| w[1] > w[0]));
     let steps = time

@@ -1,9 +1,9 @@
 //! The realistic plant through its FMU: reproducible from its seed, and its sensors have
 //! the statistics they claim.
 
-use harness::master::ParamOverride;
-use harness::record::Table;
-use harness::RunOptions;
+use cosim_master::master::ParamOverride;
+use cosim_master::record::Table;
+use cosim_master::RunOptions;
 
 fn run(params: &[&str], dir: &std::path::Path, name: &str) -> Table {
     let mut options = RunOptions::new(dir.join(name));

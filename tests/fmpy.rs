@@ -7,10 +7,10 @@
 //! so the trajectories must agree to rounding (1e-12), and a crash must end both runs at
 //! the same time in the same state.
 
-use harness::master::{InputOverride, ParamOverride};
-use harness::metrics::{self, EvaluateOptions};
-use harness::record::Table;
-use harness::{Algorithm, Outcome, RunOptions, RunReport, SystemDef};
+use cosim_master::master::{InputOverride, ParamOverride};
+use cosim_master::record::Table;
+use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, SystemDef};
+use kite_analysis::metrics::{self, EvaluateOptions};
 use kitefmu_tests::flight::{gerono_eight, path_file};
 use kitefmu_tests::{fmu_dir, open_loop_system, plant_fmu, run, run_python, scratch};
 use std::ffi::OsStr;
@@ -579,7 +579,7 @@ fn run_closed_loop_as(overrides: &[String], stop: f64, algorithm: Algorithm) -> 
 
 /// The number of rows of a run that completes: every communication point.
 fn closed_loop_rows() -> usize {
-    harness::master::time_grid(0.0, CLOSED_LOOP_STOP, STEP)
+    cosim_master::master::time_grid(0.0, CLOSED_LOOP_STOP, STEP)
         .expect("time grid")
         .len()
 }

@@ -3,14 +3,14 @@
 //! FMI checks that apply to hardware, the link's warnings and errors, and faults.
 //!
 //! A silent device is a bare pty pair made here; a live one is the device simulator
-//! (`harness::device_sim`) running in a thread of this process.
+//! (`kite_device_sim`) running in a thread of this process.
 
-use harness::device_sim::{DeviceSim, DeviceSimHandle, FaultSpec, SimOptions, Snapshot};
-use harness::instance::{Echo, Instance, StepStatus};
-use harness::master::ParamOverride;
-use harness::metrics::{self, EvaluateOptions, Metrics};
-use harness::record::Table;
-use harness::{Fmu, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use cosim_master::instance::{Echo, Instance, StepStatus};
+use cosim_master::master::ParamOverride;
+use cosim_master::record::Table;
+use cosim_master::{Fmu, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_analysis::metrics::{self, EvaluateOptions, Metrics};
+use kite_device_sim::{DeviceSim, DeviceSimHandle, FaultSpec, SimOptions, Snapshot};
 use kite_protocol::{FrameReader, Message};
 use serialport::{SerialPort, TTYPort};
 use std::io::Read;
@@ -57,7 +57,7 @@ fn last_error(inst: &Instance) -> String {
     inst.log()
         .iter()
         .rev()
-        .find(|r| r.status == fmi2_cosim::ffi::Status::Error)
+        .find(|r| r.status == cosim_master::ffi::Status::Error)
         .map(|r| r.message.clone())
         .unwrap_or_else(|| panic!("no error logged: {:?}", inst.log()))
 }
@@ -137,9 +137,9 @@ fn hardware_cannot_save_its_state_and_checks_its_inputs() {
     let fmu = hardware_fmu();
     let mut inst = Instance::new(&fmu, "hardware", true, Echo::Nothing).expect("instantiate");
     let (api, c) = inst.raw();
-    let mut state: fmi2_cosim::ffi::fmi2FMUstate = std::ptr::null_mut();
+    let mut state: cosim_master::ffi::fmi2FMUstate = std::ptr::null_mut();
     let status = unsafe { (api.fmi2GetFMUstate)(c, &mut state) };
-    assert_eq!(status, fmi2_cosim::ffi::fmi2Error);
+    assert_eq!(status, cosim_master::ffi::fmi2Error);
     assert!(last_error(&inst).contains("canGetAndSetFMUstate=\"false\""));
     inst.reset().expect("reset after the error");
     let u = vr(&fmu, "u");
@@ -160,8 +160,8 @@ fn hardware_cannot_save_its_state_and_checks_its_inputs() {
     // Stepping before initialization is an illegal call sequence.
     inst.reset().expect("reset");
     let (api, c) = inst.raw();
-    let status = unsafe { (api.fmi2DoStep)(c, 0.0, 0.03, fmi2_cosim::ffi::fmi2True) };
-    assert_eq!(status, fmi2_cosim::ffi::fmi2Error);
+    let status = unsafe { (api.fmi2DoStep)(c, 0.0, 0.03, cosim_master::ffi::fmi2True) };
+    assert_eq!(status, cosim_master::ffi::fmi2Error);
 }
 
 /// A device simulator serving through a link in a fresh folder.
@@ -515,11 +515,11 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
     let mut options = RunOptions::new(dir.path().join("harness.csv"));
     options.stop = Some(stop);
     options.step = Some(TS);
-    options.inputs =
-        vec![
-            harness::master::InputOverride::parse(&format!("hardware.u=csv:{}", table.display()))
-                .unwrap(),
-        ];
+    options.inputs = vec![cosim_master::master::InputOverride::parse(&format!(
+        "hardware.u=csv:{}",
+        table.display()
+    ))
+    .unwrap()];
     options.params = vec![ParamOverride::parse(&format!("hardware.port={}", link(&sim))).unwrap()];
     let report = simulation.run(&options).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);

@@ -1,5 +1,5 @@
 //! Eq. 17 end to end: the plant FMU flown open loop through the harness with a known delay
-//! and gain and a rich input, then `harness::identify::identify_csv` on the result CSV.
+//! and gain and a rich input, then `kite_analysis::identify::identify_csv` on the result CSV.
 //!
 //! **The input column.** The harness records outputs only, and the open-loop plant has no
 //! output for its input `u` (only `u_delayed = u(t - τ)`). The test writes the input as a
@@ -18,11 +18,11 @@
 //! A third test runs the closed loop and identifies with the default options (columns
 //! and the one-row lag of the recorded `controller.u`).
 
-use harness::identify::{identify_csv, IdentifyOptions, IdentifyReport};
-use harness::master::{InputOverride, ParamOverride};
-use harness::record::Table;
-use harness::signal::Signal;
-use harness::{Outcome, RunOptions};
+use cosim_master::master::{InputOverride, ParamOverride};
+use cosim_master::record::Table;
+use cosim_master::signal::Signal;
+use cosim_master::{Outcome, RunOptions};
+use kite_analysis::identify::{identify_csv, IdentifyOptions, IdentifyReport};
 use std::f64::consts::TAU;
 use std::io::Write;
 use std::path::Path;
@@ -130,7 +130,7 @@ fn fly(label: &str, tau: f64, g: f64, input: &[f64]) -> (tempfile::TempDir, Tabl
     let stop = 30.0;
     let dir = kitefmu_tests::scratch();
     let table_path = dir.path().join("u.csv");
-    let grid = harness::master::time_grid(0.0, stop, H).unwrap();
+    let grid = cosim_master::master::time_grid(0.0, stop, H).unwrap();
     assert_eq!(input.len(), grid.len());
     write_input_table(&table_path, &grid, input);
 
@@ -276,7 +276,7 @@ fn open_loop_random_doublets_with_measured_psi_dot() {
 /// Without delay the plant's `psi_dot` at `t_k` is that of the step just finished (its
 /// outputs change only in `fmi2DoStep`), one step behind the pairing Eq. 17 expects: that
 /// column gives `N_d = 1`, the differenced heading the true 0 (documented in
-/// `harness::identify`).
+/// `kite_analysis::identify`).
 #[test]
 fn open_loop_without_delay_psi_dot_column_is_one_step_late() {
     let input = random_doublets(1000, 0.04, 0x51_7cc1_b727_220a);

@@ -2,7 +2,7 @@
 //! `.ssp` archives that the harness runs as it runs the `.ssd`, and that libcosim opens
 //! and runs as they are, its step from the file; FMU libraries that load on old Linuxes.
 
-use harness::{RunOptions, SystemDef};
+use cosim_master::{RunOptions, SystemDef};
 use kitefmu_tests::{run, run_python, scratch, shipped_systems, ssp_dir};
 use std::ffi::OsStr;
 use std::path::PathBuf;
@@ -121,10 +121,10 @@ fn libcosim_flies_the_closed_loop_as_the_harness_jacobi_master_does() {
     ];
     args.extend(names.iter().map(OsStr::new));
     run_python("ssp_check.py", &args);
-    let libcosim = harness::record::Table::read(&out).unwrap();
+    let libcosim = cosim_master::record::Table::read(&out).unwrap();
 
     let options = RunOptions {
-        algorithm: harness::Algorithm::Jacobi,
+        algorithm: cosim_master::Algorithm::Jacobi,
         ..RunOptions::new(dir.path().join("jacobi.csv"))
     };
     let (_, ours) = run(&ssp, &options);
@@ -150,7 +150,7 @@ fn libcosim_flies_the_closed_loop_as_the_harness_jacobi_master_does() {
         delay[rows - 1]
     );
     let path = kite_core::path::Path::figure_eight(&Default::default()).unwrap();
-    let m = harness::metrics::evaluate(&libcosim, &path, &Default::default()).unwrap();
+    let m = kite_analysis::metrics::evaluate(&libcosim, &path, &Default::default()).unwrap();
     assert!(!m.crashed && m.rms_deg <= 1.0, "libcosim's flight: {m}");
 }
 
@@ -245,8 +245,8 @@ fn polygon_length(points: &[(f64, f64)]) -> f64 {
 /// The controller's `path_length` at initialization with `path_file` = `file`, through the
 /// harness's importer (which passes the unpacked FMU's resources folder).
 fn path_length(fmu: &std::path::Path, file: &str) -> Result<f64, String> {
-    use harness::fmu::Fmu;
-    use harness::instance::{Echo, Instance};
+    use cosim_master::fmu::Fmu;
+    use cosim_master::instance::{Echo, Instance};
     let fmu = Fmu::load(fmu).unwrap();
     let var = |name: &str| {
         fmu.model_description
@@ -317,7 +317,7 @@ fn a_path_file_shipped_in_the_fmu_is_found_wherever_the_master_runs() {
         "{}",
         String::from_utf8_lossy(&status.stderr)
     );
-    let table = harness::record::Table::read(&out).unwrap();
+    let table = cosim_master::record::Table::read(&out).unwrap();
     let fmpy = table.column("path_length").unwrap()[0];
     assert_eq!(fmpy.to_bits(), ours.to_bits(), "fmpy read another file");
 

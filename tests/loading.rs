@@ -1,7 +1,7 @@
 //! The harness as an FMI importer refuses broken FMUs with an error that says what is
 //! wrong, and loads unpacked directories as well as archives.
 
-use harness::Fmu;
+use cosim_master::Fmu;
 use kitefmu_tests::{plant_fmu, scratch};
 use std::path::{Path, PathBuf};
 

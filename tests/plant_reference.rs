@@ -13,9 +13,9 @@
 //! the times `t_j + tau`; the reference integrates piece by piece between these times and
 //! the communication points, so it never steps across a discontinuity of Eq. 1c.
 
-use harness::master::{InputOverride, ParamOverride};
-use harness::record::Table;
-use harness::{Outcome, RunOptions};
+use cosim_master::master::{InputOverride, ParamOverride};
+use cosim_master::record::Table;
+use cosim_master::{Outcome, RunOptions};
 use std::f64::consts::{PI, TAU};
 
 /// Two times closer than this are the same time [s] (rounding of `t_j + tau`).

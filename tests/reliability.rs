@@ -2,9 +2,9 @@
 //! FMUs' C API: each call must come back within a bound (a hang fails the test instead of
 //! stalling it) with a defined result or a clear error.
 
-use fmi2_cosim::ffi::Status;
-use harness::instance::{Echo, Instance, StepStatus};
-use harness::Fmu;
+use cosim_master::ffi::Status;
+use cosim_master::instance::{Echo, Instance, StepStatus};
+use cosim_master::Fmu;
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -276,7 +276,7 @@ use kitefmu_tests::serialize;
 
 /// Deserializes `bytes` and sets the instance to them; whether both were accepted.
 fn restore(inst: &Instance, bytes: &[u8]) -> bool {
-    use fmi2_cosim::ffi::*;
+    use cosim_master::ffi::*;
     let (api, c) = inst.raw();
     let mut state: fmi2FMUstate = std::ptr::null_mut();
     unsafe {
@@ -313,7 +313,7 @@ fn mutated_states_are_refused_or_step_to_finite_outputs() {
                 .iter()
                 .filter(|v| {
                     v.causality == "output"
-                        && v.var_type() == Some(harness::model_description::VarType::Real)
+                        && v.var_type() == Some(cosim_master::model_description::VarType::Real)
                 })
                 .map(|v| v.value_reference)
                 .collect();

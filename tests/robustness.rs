@@ -10,8 +10,8 @@
 //! finds the effective delay, about 0.27 s) it flies as well as the controller told that
 //! delay.
 
-use harness::master::ParamOverride;
-use harness::sweep::{sweep, Axis, SweepOptions};
+use cosim_master::master::ParamOverride;
+use kite_analysis::sweep::{sweep, Axis, SweepOptions};
 
 fn options(params: &[&str]) -> SweepOptions {
     SweepOptions {
@@ -39,7 +39,7 @@ fn over_50_seeds_the_realistic_kite_never_crashes_and_compensation_is_what_flies
         let (on, off) = (&stats[0], &stats[1]);
         println!(
             "{params:?}\n{}",
-            harness::sweep::stats_table(&options(&[]).axes, &stats)
+            kite_analysis::sweep::stats_table(&options(&[]).axes, &stats)
         );
         assert_eq!(on.point, ["true"]);
         assert_eq!(

@@ -1,7 +1,7 @@
 //! `harness sweep` through the FMUs: independent, reproducible runs; a failed run is a
 //! row, not the end of the sweep.
 
-use harness::sweep::{sweep, Axis, SweepOptions};
+use kite_analysis::sweep::{sweep, Axis, SweepOptions};
 
 fn options(axes: Vec<Axis>, seeds: Vec<i64>) -> SweepOptions {
     SweepOptions {
@@ -10,7 +10,7 @@ fn options(axes: Vec<Axis>, seeds: Vec<i64>) -> SweepOptions {
         seed_parameter: "plant.seed".into(),
         params: ["plant.turbulence_intensity=0.1", "plant.noise_std=0.0035"]
             .iter()
-            .map(|p| harness::master::ParamOverride::parse(p).unwrap())
+            .map(|p| cosim_master::master::ParamOverride::parse(p).unwrap())
             .collect(),
         stop: Some(15.0),
         jobs: None,
@@ -59,7 +59,7 @@ fn a_failed_run_is_reported_and_the_others_go_on() {
         );
     }
     assert_eq!((stats[1].runs, stats[1].failed), (2, 2));
-    let csv = harness::sweep::summary_csv(&[Axis::parse("plant.tau=0.18,9").unwrap()], &runs);
+    let csv = kite_analysis::sweep::summary_csv(&[Axis::parse("plant.tau=0.18,9").unwrap()], &runs);
     assert_eq!(csv.lines().count(), 5);
     assert!(csv
         .lines()

@@ -1,12 +1,12 @@
 //! `harness bench`: the cost of a plant step through the FMI boundary, co-simulation
 //! throughput, and the flight loop's timing over a pty, measured in one run on this machine.
 
-use crate::error::Result;
-use crate::fmu::Fmu;
-use crate::instance::{Echo, Instance, StepStatus};
-use crate::master::{RunOptions, Simulation};
-use crate::realtime::LoopTiming;
-use crate::ssp::SystemDef;
+use cosim_master::error::Result;
+use cosim_master::fmu::Fmu;
+use cosim_master::instance::{Echo, Instance, StepStatus};
+use cosim_master::master::{RunOptions, Simulation};
+use cosim_master::realtime::LoopTiming;
+use cosim_master::ssp::SystemDef;
 use std::path::Path;
 use std::time::Instant;
 
@@ -61,7 +61,7 @@ pub fn do_step_ns(
         for k in 0..steps {
             let status = instance.do_step(k as f64 * h, h)?;
             if matches!(status, StepStatus::Discard { .. }) {
-                return Err(crate::Error::Usage(
+                return Err(cosim_master::Error::Usage(
                     "the kite crashed during the benchmark".into(),
                 ));
             }
@@ -83,14 +83,16 @@ pub fn fmpy_closed_loop(
 ) -> Result<(Spread, Spread)> {
     let definition = SystemDef::load(system)?;
     let simulation = Simulation::load(definition.clone())?;
-    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let dir = tempfile::tempdir().map_err(|e| cosim_master::Error::io(std::env::temp_dir(), e))?;
     let mut args: Vec<String> = Vec::new();
     for name in ["controller", "plant"] {
         let component = definition
             .components
             .iter()
             .find(|c| c.name == name)
-            .ok_or_else(|| crate::Error::Usage(format!("the system has no component {name}")))?;
+            .ok_or_else(|| {
+                cosim_master::Error::Usage(format!("the system has no component {name}"))
+            })?;
         args.push(component.source.display().to_string());
     }
     args.push(dir.path().join("fmpy.csv").display().to_string());
@@ -112,14 +114,16 @@ pub fn fmpy_closed_loop(
             .arg(script)
             .args(&args)
             .output()
-            .map_err(|e| crate::Error::Usage(format!("cannot run {}: {e}", python.display())))?;
+            .map_err(|e| {
+                cosim_master::Error::Usage(format!("cannot run {}: {e}", python.display()))
+            })?;
         let stdout = String::from_utf8_lossy(&output.stdout);
         let seconds = stdout
             .split_whitespace()
             .find_map(|w| w.strip_prefix("loop_seconds=")?.parse::<f64>().ok())
             .filter(|_| output.status.success())
             .ok_or_else(|| {
-                crate::Error::Usage(format!(
+                cosim_master::Error::Usage(format!(
                     "the fmpy master failed: {stdout}{}",
                     String::from_utf8_lossy(&output.stderr)
                 ))
@@ -136,7 +140,7 @@ pub fn fmpy_closed_loop(
 /// output to a temporary CSV as a normal run does.
 pub fn throughput(system: &Path, stop: f64, repeats: usize) -> Result<Spread> {
     let simulation = Simulation::load(SystemDef::load(system)?)?;
-    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
+    let dir = tempfile::tempdir().map_err(|e| cosim_master::Error::io(std::env::temp_dir(), e))?;
     let mut samples = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
         let mut options = RunOptions::new(dir.path().join("bench.csv"));
@@ -153,9 +157,9 @@ pub fn throughput(system: &Path, stop: f64, repeats: usize) -> Result<Spread> {
 /// time until the device reports fail-safe with u_applied = 0 and the motor within 0.02 of
 /// neutral, on the device's clock).
 pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
-    use crate::device_sim::{DeviceSim, SimOptions};
-    let dir = tempfile::tempdir().map_err(|e| crate::Error::io(std::env::temp_dir(), e))?;
-    let sim_error = |e: crate::device_sim::DeviceSimError| crate::Error::Usage(e.to_string());
+    use kite_device_sim::{DeviceSim, SimOptions};
+    let dir = tempfile::tempdir().map_err(|e| cosim_master::Error::io(std::env::temp_dir(), e))?;
+    let sim_error = |e: kite_device_sim::DeviceSimError| cosim_master::Error::Usage(e.to_string());
     let mut sim_options = SimOptions::new(dir.path().join("station"));
     sim_options.verbose = false;
     let sim = DeviceSim::start(sim_options).map_err(sim_error)?;
@@ -165,19 +169,19 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
     // Whole controller samples only: the controller refuses a last step shorter than Ts.
     options.stop = Some((seconds / 0.03).round().max(1.0) * 0.03);
     options.real_time = true;
-    options.params = vec![crate::master::ParamOverride::parse(&format!(
+    options.params = vec![cosim_master::master::ParamOverride::parse(&format!(
         "hardware.port={port}"
     ))?];
     let report = simulation.run(&options)?;
-    if report.outcome != crate::Outcome::Completed {
-        return Err(crate::Error::Usage(format!(
+    if report.outcome != cosim_master::Outcome::Completed {
+        return Err(cosim_master::Error::Usage(format!(
             "the benchmark flight did not complete: {:?}",
             report.outcome
         )));
     }
     let timing = report
         .timing
-        .ok_or_else(|| crate::Error::Usage("a paced run without timing".into()))?;
+        .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))?;
 
     let fmu = Fmu::load(crate::package::default_workspace().join("target/fmu/kite_hardware.fmu"))?;
     let var = |name: &str| {
@@ -202,7 +206,7 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
                 s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02
             })
             .map_err(|s| {
-                crate::Error::Usage(format!(
+                cosim_master::Error::Usage(format!(
                     "the device did not reach fail-safe neutral within 2 s: {s:?}"
                 ))
             })?;

@@ -2,11 +2,11 @@
 //! library.
 
 use clap::{Args, Parser, Subcommand};
-use harness::master::{InputOverride, ParamOverride};
-use harness::metrics::{self, EvaluateOptions, Metrics};
+use cosim_master::master::{InputOverride, ParamOverride};
+use cosim_master::record::Table;
+use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
 use harness::package::{package_workspace, PackageOptions};
-use harness::record::Table;
-use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_analysis::metrics::{self, EvaluateOptions, Metrics};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -223,7 +223,7 @@ struct SimulateArgs {
 /// A run's report and, for a system with the controller, its path-following metrics.
 struct Simulated {
     report: RunReport,
-    metrics: Option<harness::Result<Metrics>>,
+    metrics: Option<cosim_master::Result<Metrics>>,
 }
 
 #[derive(Args)]
@@ -296,7 +296,10 @@ struct IdentifyArgs {
     glide_ratio: Option<f64>,
 }
 
-fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Result<Simulated> {
+fn simulate(
+    args: SimulateArgs,
+    default_output: Option<PathBuf>,
+) -> cosim_master::Result<Simulated> {
     let path = args.system.unwrap_or_else(harness::default_system);
     let system = SystemDef::load(&path)?;
     let output = args
@@ -330,7 +333,7 @@ fn simulate(args: SimulateArgs, default_output: Option<PathBuf>) -> harness::Res
         let interrupt = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&interrupt);
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-            .map_err(|e| harness::Error::Usage(format!("cannot catch Ctrl-C: {e}")))?;
+            .map_err(|e| cosim_master::Error::Usage(format!("cannot catch Ctrl-C: {e}")))?;
         options.interrupt = Some(interrupt);
     }
     let simulation = Simulation::load(system)?;
@@ -371,7 +374,7 @@ fn print_simulated(run: &Simulated) {
 fn desired_path(
     system: Option<PathBuf>,
     params: &[String],
-) -> harness::Result<Option<kite_core::path::Path>> {
+) -> cosim_master::Result<Option<kite_core::path::Path>> {
     let simulation = Simulation::load(SystemDef::load(
         system.unwrap_or_else(harness::default_system),
     )?)?;
@@ -411,7 +414,7 @@ fn print_report(report: &RunReport) {
         println!("{timing}");
         println!(
             "wrote {} (per-step lateness and work)",
-            harness::master::timing_path(&report.output).display()
+            cosim_master::master::timing_path(&report.output).display()
         );
     }
     println!(
@@ -444,12 +447,12 @@ fn package(
     verbose: bool,
     native: bool,
     resources: &[String],
-) -> harness::Result<()> {
+) -> cosim_master::Result<()> {
     let mut options = PackageOptions::for_this_workspace();
     for item in resources {
-        let (id, file) = item
-            .split_once('=')
-            .ok_or_else(|| harness::Error::Usage(format!("--resource {item}: expected ID=FILE")))?;
+        let (id, file) = item.split_once('=').ok_or_else(|| {
+            cosim_master::Error::Usage(format!("--resource {item}: expected ID=FILE"))
+        })?;
         options
             .resources
             .push((id.to_string(), PathBuf::from(file)));
@@ -477,7 +480,7 @@ fn bench(
     no_package: bool,
     python: Option<PathBuf>,
     flight_seconds: f64,
-) -> harness::Result<()> {
+) -> cosim_master::Result<()> {
     if !no_package {
         package(false, false, false, &[])?;
     }
@@ -523,7 +526,7 @@ fn bench(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut rates = Vec::new();
     for jobs in [1, cores] {
-        let options = harness::sweep::SweepOptions {
+        let options = kite_analysis::sweep::SweepOptions {
             axes: Vec::new(),
             seeds: (1..=(4 * cores as i64).max(8)).collect(),
             seed_parameter: "plant.seed".into(),
@@ -533,7 +536,7 @@ fn bench(
             settle: 10.0,
         };
         let began = std::time::Instant::now();
-        let (runs, _) = harness::sweep::sweep(
+        let (runs, _) = kite_analysis::sweep::sweep(
             &harness::systems_dir().join("closed_loop_realistic.ssd"),
             &options,
         )?;
@@ -567,7 +570,7 @@ fn bench(
     Ok(())
 }
 
-fn run(cli: Cli) -> harness::Result<ExitCode> {
+fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
     match cli.command {
         None => {
             package(false, false, false, &[])?;
@@ -618,7 +621,7 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             settle,
         }) => {
             let path = desired_path(system, &params)?.ok_or_else(|| {
-                harness::Error::Usage(
+                cosim_master::Error::Usage(
                     "the system has no kite_controller component to take the path from".into(),
                 )
             })?;
@@ -650,19 +653,21 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                     )
                 })
                 .collect();
-            for file in harness::plot::plot_compared(&result, &others, path.as_ref(), &output)? {
+            for file in
+                kite_analysis::plot::plot_compared(&result, &others, path.as_ref(), &output)?
+            {
                 println!("wrote {}", file.display());
             }
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Sweep(args)) => {
-            let options = harness::sweep::SweepOptions {
+            let options = kite_analysis::sweep::SweepOptions {
                 axes: args
                     .grid
                     .iter()
-                    .map(|g| harness::sweep::Axis::parse(g))
+                    .map(|g| kite_analysis::sweep::Axis::parse(g))
                     .collect::<Result<_, _>>()?,
-                seeds: harness::sweep::parse_seeds(&args.seeds)?,
+                seeds: kite_analysis::sweep::parse_seeds(&args.seeds)?,
                 seed_parameter: args.seed_param,
                 params: args
                     .params
@@ -675,13 +680,17 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             };
             let system = args.system.unwrap_or_else(harness::default_system);
             let began = std::time::Instant::now();
-            let (summaries, stats) = harness::sweep::sweep(&system, &options)?;
+            let (summaries, stats) = kite_analysis::sweep::sweep(&system, &options)?;
             let seconds = began.elapsed().as_secs_f64();
-            let csv = harness::sweep::summary_csv(&options.axes, &summaries);
-            std::fs::write(&args.output, csv).map_err(|e| harness::Error::io(&args.output, e))?;
-            print!("{}", harness::sweep::stats_table(&options.axes, &stats));
+            let csv = kite_analysis::sweep::summary_csv(&options.axes, &summaries);
+            std::fs::write(&args.output, csv)
+                .map_err(|e| cosim_master::Error::io(&args.output, e))?;
+            print!(
+                "{}",
+                kite_analysis::sweep::stats_table(&options.axes, &stats)
+            );
             if let [axis] = options.axes.as_slice() {
-                for file in harness::plot::plot_sweep(&axis.target, &stats, &args.output)? {
+                for file in kite_analysis::plot::plot_sweep(&axis.target, &stats, &args.output)? {
                     println!("wrote {}", file.display());
                 }
             }
@@ -694,7 +703,7 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Identify(args)) => {
-            let options = harness::identify::IdentifyOptions {
+            let options = kite_analysis::identify::IdentifyOptions {
                 time: args.time,
                 u: args.u,
                 u_recorded_after_step: !args.u_applied_from_row,
@@ -706,11 +715,14 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 wind: args.wind,
                 glide_ratio: args.glide_ratio,
             };
-            println!("{}", harness::identify::identify_csv(&args.log, &options)?);
+            println!(
+                "{}",
+                kite_analysis::identify::identify_csv(&args.log, &options)?
+            );
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::DeviceSim(args)) => {
-            use harness::device_sim::{self, DeviceConfig, Encoders, FaultSpec, SimOptions};
+            use kite_device_sim::{DeviceConfig, Encoders, FaultSpec, SimOptions};
             let mut options = SimOptions::new(args.link);
             options.rate = args.rate;
             options.device = DeviceConfig {
@@ -738,9 +750,9 @@ fn run(cli: Cli) -> harness::Result<ExitCode> {
                 .iter()
                 .map(|f| f.parse::<FaultSpec>())
                 .collect::<Result<_, _>>()
-                .map_err(|e| harness::Error::Usage(e.to_string()))?;
-            device_sim::serve_until_interrupted(options)
-                .map_err(|e| harness::Error::Usage(format!("device-sim: {e}")))?;
+                .map_err(|e| cosim_master::Error::Usage(e.to_string()))?;
+            kite_device_sim::serve_until_interrupted(options)
+                .map_err(|e| cosim_master::Error::Usage(format!("device-sim: {e}")))?;
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench {

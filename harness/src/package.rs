@@ -14,8 +14,8 @@
 //! (`kitefmu_model_description`, `kitefmu_documentation`), so the archive always carries
 //! the description of the code it ships.
 
-use crate::error::{Error, Result};
-use crate::fmu::PLATFORM;
+use cosim_master::error::{Error, Result};
+use cosim_master::fmu::PLATFORM;
 use std::ffi::{c_char, CStr};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -284,7 +284,7 @@ pub fn pack_systems(systems: &Path, out_dir: &Path) -> Result<Vec<PathBuf>> {
     for ssd in files {
         let stem = ssd.file_stem().unwrap_or_default();
         let out = out_dir.join(stem).with_extension("ssp");
-        crate::ssp::pack(&ssd, &out)?;
+        cosim_master::ssp::pack(&ssd, &out)?;
         written.push(out);
     }
     Ok(written)
@@ -315,7 +315,7 @@ pub fn read_texts(library: &Path) -> Result<(String, String)> {
 }
 
 fn check_identifier(description: &str, expected: &str, library: &Path) -> Result<()> {
-    let md = crate::model_description::ModelDescription::parse(description, library)?;
+    let md = cosim_master::model_description::ModelDescription::parse(description, library)?;
     let found = md
         .co_simulation
         .map(|cs| cs.model_identifier)
@@ -359,7 +359,7 @@ pub fn with_resources(fmu: &Path, out: &Path, files: &[PathBuf]) -> Result<()> {
     let source = std::fs::File::open(fmu).map_err(|e| Error::io(fmu, e))?;
     let bad = |e: zip::result::ZipError| Error::Package(format!("{}: {e}", fmu.display()));
     let mut archive = zip::ZipArchive::new(source).map_err(bad)?;
-    crate::archive::write_whole(out, |zip, partial| {
+    cosim_master::archive::write_whole(out, |zip, partial| {
         for index in 0..archive.len() {
             let entry = archive.by_index_raw(index).map_err(bad)?;
             let replaced = entry
@@ -368,20 +368,20 @@ pub fn with_resources(fmu: &Path, out: &Path, files: &[PathBuf]) -> Result<()> {
                 .is_some_and(|name| added.iter().any(|(n, _)| n == name));
             if !replaced {
                 zip.raw_copy_file(entry)
-                    .map_err(crate::archive::zip_error(partial))?;
+                    .map_err(cosim_master::archive::zip_error(partial))?;
             }
         }
-        let options = crate::archive::options().unix_permissions(0o644);
+        let options = cosim_master::archive::options().unix_permissions(0o644);
         for (name, bytes) in &added {
             zip.start_file(format!("resources/{name}"), options)
-                .map_err(crate::archive::zip_error(partial))?;
+                .map_err(cosim_master::archive::zip_error(partial))?;
             zip.write_all(bytes).map_err(|e| Error::io(partial, e))?;
         }
         Ok(())
     })
 }
 
-/// Writes the FMU archive whole or not at all ([`crate::archive::write_whole`]).
+/// Writes the FMU archive whole or not at all ([`cosim_master::archive::write_whole`]).
 fn write_fmu(
     path: &Path,
     id: &str,
@@ -393,7 +393,10 @@ fn write_fmu(
     let entries: [(String, &[u8], u32); 3] = [
         ("modelDescription.xml".into(), description.as_bytes(), 0o644),
         (
-            format!("binaries/{PLATFORM}/{}", crate::fmu::library_file(id)),
+            format!(
+                "binaries/{PLATFORM}/{}",
+                cosim_master::fmu::library_file(id)
+            ),
             &binary,
             0o755,
         ),
@@ -403,10 +406,13 @@ fn write_fmu(
             0o644,
         ),
     ];
-    crate::archive::write_whole(path, |zip, partial| {
+    cosim_master::archive::write_whole(path, |zip, partial| {
         for (name, bytes, mode) in entries {
-            zip.start_file(name, crate::archive::options().unix_permissions(mode))
-                .map_err(crate::archive::zip_error(partial))?;
+            zip.start_file(
+                name,
+                cosim_master::archive::options().unix_permissions(mode),
+            )
+            .map_err(cosim_master::archive::zip_error(partial))?;
             zip.write_all(bytes).map_err(|e| Error::io(partial, e))?;
         }
         Ok(())

@@ -1,7 +1,7 @@
 //! The `harness` command line: exit status, messages and files a user sees.
 
 use harness::package::{package_workspace, PackageOptions};
-use harness::record::Table;
+use cosim_master::record::Table;
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 

@@ -1,10 +1,10 @@
 //! Closed-loop flights through the shipped systems, judged by the harness's metrics from
 //! the true kite position, and the path files they fly.
 
-use harness::master::ParamOverride;
-use harness::metrics::{self, EvaluateOptions, Metrics};
-use harness::record::Table;
-use harness::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use cosim_master::master::ParamOverride;
+use cosim_master::record::Table;
+use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
+use kite_analysis::metrics::{self, EvaluateOptions, Metrics};
 use kite_core::path::Path;
 use kite_core::sphere;
 use std::path::Path as FilePath;

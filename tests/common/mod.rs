@@ -5,9 +5,9 @@
 //! `harness::package` (the same code as `cargo run --release -p harness -- package`).
 
 pub mod flight;
+use cosim_master::record::Table;
+use cosim_master::{RunOptions, RunReport, Simulation, SystemDef};
 use harness::package::{package_workspace, PackageOptions};
-use harness::record::Table;
-use harness::{RunOptions, RunReport, Simulation, SystemDef};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -114,8 +114,8 @@ pub fn run_python(script: &str, args: &[&std::ffi::OsStr]) -> String {
 }
 
 /// The instance's current FMU state, serialized through the C API.
-pub fn serialize(inst: &harness::instance::Instance) -> Vec<u8> {
-    use fmi2_cosim::ffi::*;
+pub fn serialize(inst: &cosim_master::instance::Instance) -> Vec<u8> {
+    use cosim_master::ffi::*;
     let (api, c) = inst.raw();
     let mut state: fmi2FMUstate = std::ptr::null_mut();
     let mut size = 0usize;

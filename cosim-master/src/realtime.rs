@@ -1,10 +1,10 @@
-//! Wall-clock pacing of the master (`harness fly`, `simulate --real-time`) and the loop's
+//! Wall-clock pacing of the master (real-time runs and flights) and the loop's
 //! timing statistics.
 //!
 //! Step `k` is due to start at `wall_0 + (t_k - t_0)`. The master sleeps until then; how
 //! late it actually starts is the step's jitter. A step whose components are still busy
 //! [`OVERRUN_TOLERANCE`] after the next step is due is an overrun: an FMU that paces itself
-//! (`kite_hardware` with `real_time`) ends every step on that due time by design, so the
+//! (a hardware adapter on the wall clock) ends every step on that due time by design, so the
 //! tolerance is the wake-up latency of a sleeping thread, not a share of the step. More than
 //! a whole step late, the schedule moves to now: catching up with a burst of unpaced steps
 //! would command hardware faster than it lives.

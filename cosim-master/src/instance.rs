@@ -1,8 +1,8 @@
 //! One FMU instance behind a safe interface: every FMI status becomes a `Result`.
 
 use crate::error::{Error, Result};
+use crate::ffi::*;
 use crate::fmu::{Api, Fmu};
-use fmi2_cosim::ffi::*;
 use std::collections::VecDeque;
 use std::ffi::{c_void, CStr, CString};
 use std::sync::{Arc, Mutex};
@@ -68,10 +68,26 @@ impl LogSink {
     }
 }
 
-/// The logger this harness gives every FMU, cast to the variadic type by
-/// [`logger_without_varargs`]. The message is taken as it is, with `%%` read as `%`: FMUs
-/// that format themselves (ours, the Reference FMUs) pass finished text.
-unsafe extern "C" fn log_message(
+extern "C" {
+    /// The variadic `fmi2CallbackLogger` every FMU gets (`src/logger.c`): it formats the
+    /// message with its arguments and calls [`cosim_master_log`].
+    fn cosim_master_logger(
+        env: fmi2ComponentEnvironment,
+        instance: fmi2String,
+        status: fmi2Status,
+        category: fmi2String,
+        format: fmi2String,
+        ...
+    );
+}
+
+/// Takes one finished log message from the C shim into the instance's [`LogSink`].
+///
+/// # Safety
+/// Called by `cosim_master_logger` only: `env` is the `LogSink` of a live instance, each
+/// string NULL or NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn cosim_master_log(
     env: fmi2ComponentEnvironment,
     _instance_name: fmi2String,
     status: fmi2Status,
@@ -79,7 +95,7 @@ unsafe extern "C" fn log_message(
     message: fmi2String,
 ) {
     let _ = std::panic::catch_unwind(|| {
-        // SAFETY: env is the LogSink this harness registered; strings are NUL-terminated.
+        // SAFETY: env is the LogSink this master registered; strings are NUL-terminated.
         let Some(sink) = (unsafe { (env as *const LogSink).as_ref() }) else {
             return;
         };
@@ -87,9 +103,7 @@ unsafe extern "C" fn log_message(
             if s.is_null() {
                 String::new()
             } else {
-                unsafe { CStr::from_ptr(s) }
-                    .to_string_lossy()
-                    .replace("%%", "%")
+                unsafe { CStr::from_ptr(s) }.to_string_lossy().into_owned()
             }
         };
         sink.push(LogRecord {
@@ -152,7 +166,7 @@ impl Instance {
             records: Mutex::new(VecDeque::new()),
         });
         let callbacks = Box::new(fmi2CallbackFunctions {
-            logger: logger_without_varargs(log_message),
+            logger: Some(cosim_master_logger),
             allocateMemory: None,
             freeMemory: None,
             stepFinished: None,
@@ -417,11 +431,9 @@ mod uri_tests {
         std::fs::create_dir(&folder).unwrap();
         let uri = super::file_uri(&folder);
         assert!(uri.starts_with("file:///") && !uri.contains(' '), "{uri}");
-        assert!(uri.ends_with("/a%20b%25c%20%C3%BC"), "{uri}");
-        assert_eq!(
-            fmi2_cosim::context::resources_folder(uri.as_bytes()),
-            Some(folder)
-        );
+        // The temporary folder's own name is made of unreserved characters only.
+        let expected = format!("file://{}/a%20b%25c%20%C3%BC", dir.path().display());
+        assert_eq!(uri, expected);
     }
 
     #[test]

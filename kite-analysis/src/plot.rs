@@ -8,8 +8,8 @@
 //!   like Fig. 12-14;
 //! - `lms_error`: |LMS error| over the iterations, like Fig. 5.
 
-use crate::error::{Error, Result};
-use crate::record::Table;
+use cosim_master::error::{Error, Result};
+use cosim_master::record::Table;
 use kite_core::path::Path as DesiredPath;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -2,8 +2,8 @@
 //! FMI 2.0 co-simulation symbol with libloading.
 
 use crate::error::{Error, Result};
+use crate::ffi::types;
 use crate::model_description::ModelDescription;
-use fmi2_cosim::ffi::*;
 use libloading::Library;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -25,13 +25,13 @@ pub fn library_file(model_identifier: &str) -> String {
 }
 
 macro_rules! api {
-    ($($name:ident : $ty:ty),* $(,)?) => {
+    ($($name:ident),* $(,)?) => {
         /// Every FMI 2.0 co-simulation function of one loaded library.
         #[allow(non_snake_case)]
         pub struct Api {
             $(
                 #[doc = concat!("`", stringify!($name), "`")]
-                pub $name: $ty,
+                pub $name: types::$name,
             )*
             /// Keeps the library loaded while the pointers above are used.
             _library: Library,
@@ -44,8 +44,8 @@ macro_rules! api {
                 let mut missing = Vec::new();
                 $(
                     // SAFETY: the symbol is an FMI 2.0 function of the declared type.
-                    let $name: Option<$ty> = unsafe {
-                        library.get::<$ty>(concat!(stringify!($name), "\0").as_bytes())
+                    let $name: Option<types::$name> = unsafe {
+                        library.get::<types::$name>(concat!(stringify!($name), "\0").as_bytes())
                     }
                     .map(|symbol| *symbol)
                     .ok();
@@ -67,40 +67,40 @@ macro_rules! api {
 }
 
 api! {
-    fmi2GetTypesPlatform: fmi2GetTypesPlatformTYPE,
-    fmi2GetVersion: fmi2GetVersionTYPE,
-    fmi2SetDebugLogging: fmi2SetDebugLoggingTYPE,
-    fmi2Instantiate: fmi2InstantiateTYPE,
-    fmi2FreeInstance: fmi2FreeInstanceTYPE,
-    fmi2SetupExperiment: fmi2SetupExperimentTYPE,
-    fmi2EnterInitializationMode: fmi2ComponentOnlyTYPE,
-    fmi2ExitInitializationMode: fmi2ComponentOnlyTYPE,
-    fmi2Terminate: fmi2ComponentOnlyTYPE,
-    fmi2Reset: fmi2ComponentOnlyTYPE,
-    fmi2GetReal: fmi2GetRealTYPE,
-    fmi2GetInteger: fmi2GetIntegerTYPE,
-    fmi2GetBoolean: fmi2GetBooleanTYPE,
-    fmi2GetString: fmi2GetStringTYPE,
-    fmi2SetReal: fmi2SetRealTYPE,
-    fmi2SetInteger: fmi2SetIntegerTYPE,
-    fmi2SetBoolean: fmi2SetBooleanTYPE,
-    fmi2SetString: fmi2SetStringTYPE,
-    fmi2GetFMUstate: fmi2GetFMUstateTYPE,
-    fmi2SetFMUstate: fmi2SetFMUstateTYPE,
-    fmi2FreeFMUstate: fmi2FreeFMUstateTYPE,
-    fmi2SerializedFMUstateSize: fmi2SerializedFMUstateSizeTYPE,
-    fmi2SerializeFMUstate: fmi2SerializeFMUstateTYPE,
-    fmi2DeSerializeFMUstate: fmi2DeSerializeFMUstateTYPE,
-    fmi2GetDirectionalDerivative: fmi2GetDirectionalDerivativeTYPE,
-    fmi2SetRealInputDerivatives: fmi2SetRealInputDerivativesTYPE,
-    fmi2GetRealOutputDerivatives: fmi2GetRealOutputDerivativesTYPE,
-    fmi2DoStep: fmi2DoStepTYPE,
-    fmi2CancelStep: fmi2ComponentOnlyTYPE,
-    fmi2GetStatus: fmi2GetStatusTYPE,
-    fmi2GetRealStatus: fmi2GetRealStatusTYPE,
-    fmi2GetIntegerStatus: fmi2GetIntegerStatusTYPE,
-    fmi2GetBooleanStatus: fmi2GetBooleanStatusTYPE,
-    fmi2GetStringStatus: fmi2GetStringStatusTYPE,
+    fmi2GetTypesPlatform,
+    fmi2GetVersion,
+    fmi2SetDebugLogging,
+    fmi2Instantiate,
+    fmi2FreeInstance,
+    fmi2SetupExperiment,
+    fmi2EnterInitializationMode,
+    fmi2ExitInitializationMode,
+    fmi2Terminate,
+    fmi2Reset,
+    fmi2GetReal,
+    fmi2GetInteger,
+    fmi2GetBoolean,
+    fmi2GetString,
+    fmi2SetReal,
+    fmi2SetInteger,
+    fmi2SetBoolean,
+    fmi2SetString,
+    fmi2GetFMUstate,
+    fmi2SetFMUstate,
+    fmi2FreeFMUstate,
+    fmi2SerializedFMUstateSize,
+    fmi2SerializeFMUstate,
+    fmi2DeSerializeFMUstate,
+    fmi2GetDirectionalDerivative,
+    fmi2SetRealInputDerivatives,
+    fmi2GetRealOutputDerivatives,
+    fmi2DoStep,
+    fmi2CancelStep,
+    fmi2GetStatus,
+    fmi2GetRealStatus,
+    fmi2GetIntegerStatus,
+    fmi2GetBooleanStatus,
+    fmi2GetStringStatus,
 }
 
 /// A loaded FMU: its files, model description and library.
@@ -137,7 +137,7 @@ impl Fmu {
             (path.to_path_buf(), None)
         } else if path.is_file() {
             let dir = tempfile::Builder::new()
-                .prefix("kitefmu-")
+                .prefix("fmu-")
                 .tempdir()
                 .map_err(|e| Error::io(std::env::temp_dir(), e))?;
             let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;

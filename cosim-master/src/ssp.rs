@@ -158,7 +158,7 @@ fn unpack(path: &Path) -> Result<(tempfile::TempDir, PathBuf), String> {
         ));
     }
     let dir = tempfile::Builder::new()
-        .prefix("kitefmu-ssp-")
+        .prefix("ssp-")
         .tempdir()
         .map_err(|e| e.to_string())?;
     archive
@@ -480,17 +480,17 @@ mod tests {
     xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon">
   <ssd:System name="loop">
     <ssd:Elements>
-      <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="fmus/c.fmu">
+      <ssd:Component name="valve" type="application/x-fmu-sharedlibrary" source="fmus/c.fmu">
         <ssd:Connectors><ssd:Connector name="u" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors>
       </ssd:Component>
-      <ssd:Component name="plant" source="fmus/p.fmu">
+      <ssd:Component name="tank" source="fmus/p.fmu">
         <ssd:Connectors><ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector></ssd:Connectors>
         <ssd:ParameterBindings>
           <ssd:ParameterBinding>
             <ssd:ParameterValues>
               <ssv:ParameterSet version="1.0" name="p">
                 <ssv:Parameters>
-                  <ssv:Parameter name="tau"><ssv:Real value="0.27"/></ssv:Parameter>
+                  <ssv:Parameter name="gain"><ssv:Real value="0.27"/></ssv:Parameter>
                   <ssv:Parameter name="substeps"><ssv:Integer value="4"/></ssv:Parameter>
                 </ssv:Parameters>
               </ssv:ParameterSet>
@@ -500,7 +500,7 @@ mod tests {
       </ssd:Component>
     </ssd:Elements>
     <ssd:Connections>
-      <ssd:Connection startElement="controller" startConnector="u" endElement="plant" endConnector="u"/>
+      <ssd:Connection startElement="valve" startConnector="u" endElement="tank" endConnector="u"/>
     </ssd:Connections>
   </ssd:System>
   <ssd:DefaultExperiment startTime="0" stopTime="60">
@@ -516,12 +516,12 @@ mod tests {
     fn reads_components_in_order_with_bindings_and_connections() {
         let s = SystemDef::parse(CLOSED_LOOP, Path::new("/sys/loop.ssd")).unwrap();
         assert_eq!(s.name, "loop");
-        assert_eq!(s.components[0].name, "controller");
+        assert_eq!(s.components[0].name, "valve");
         assert_eq!(s.components[0].source, PathBuf::from("/sys/fmus/c.fmu"));
         assert_eq!(
             s.components[1].parameters,
             vec![
-                ("tau".to_string(), "0.27".to_string()),
+                ("gain".to_string(), "0.27".to_string()),
                 ("substeps".to_string(), "4".to_string())
             ]
         );
@@ -542,16 +542,13 @@ mod tests {
         );
         let err = SystemDef::parse(&undeclared, Path::new("x.ssd")).unwrap_err();
         assert!(
-            err.contains("\"controller.v\"") && err.contains("does not declare"),
+            err.contains("\"valve.v\"") && err.contains("does not declare"),
             "{err}"
         );
         let backwards =
             CLOSED_LOOP.replace("name=\"u\" kind=\"output\"", "name=\"u\" kind=\"input\"");
         let err = SystemDef::parse(&backwards, Path::new("x.ssd")).unwrap_err();
-        assert!(
-            err.contains("starts at the input \"controller.u\""),
-            "{err}"
-        );
+        assert!(err.contains("starts at the input \"valve.u\""), "{err}");
         let no_step = CLOSED_LOOP.replace("baseStepSize=\"0.03\"", "baseStepSize=\"-1\"");
         let err = SystemDef::parse(&no_step, Path::new("x.ssd")).unwrap_err();
         assert!(err.contains("baseStepSize > 0"), "{err}");
@@ -559,8 +556,8 @@ mod tests {
 
     #[test]
     fn unknown_components_in_connections_are_errors() {
-        let bad = CLOSED_LOOP.replace("endElement=\"plant\"", "endElement=\"kite\"");
+        let bad = CLOSED_LOOP.replace("endElement=\"tank\"", "endElement=\"pump\"");
         let err = SystemDef::parse(&bad, Path::new("x.ssd")).unwrap_err();
-        assert!(err.contains("\"kite\""), "{err}");
+        assert!(err.contains("\"pump\""), "{err}");
     }
 }

@@ -1,4 +1,4 @@
-//! The harness's one error type.
+//! The master's one error type.
 
 use std::path::PathBuf;
 

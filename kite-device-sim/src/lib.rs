@@ -21,7 +21,7 @@ pub use fault::{ActiveFaults, Fault, FaultCommand, FaultError, FaultKind, FaultS
 pub use kite::{Encoders, Flight, KiteOptions, ENGAGED_START};
 pub use kite_protocol::device::DeviceConfig;
 
-use crate::record::CsvRecorder;
+use cosim_master::record::CsvRecorder;
 use kite::{Kite, KiteEvent, Motor};
 use kite_core::random::Stream;
 use kite_protocol::device::{ConfigError, Device, Measurement};
@@ -68,7 +68,7 @@ pub enum DeviceSimError {
     LinkOccupied(PathBuf),
     /// The CSV log could not be created.
     #[error("log: {0}")]
-    Log(crate::Error),
+    Log(cosim_master::Error),
     /// The simulator's thread could not start or panicked.
     #[error("simulator thread: {0}")]
     Thread(String),

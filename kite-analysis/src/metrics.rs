@@ -2,9 +2,9 @@
 //! true kite position (the plant's θ, φ) against the desired path, independently of the
 //! controller's own `cross_track` output.
 
-use crate::error::{Error, Result};
-use crate::master::{ParamOverride, Simulation};
-use crate::record::Table;
+use cosim_master::error::{Error, Result};
+use cosim_master::master::{ParamOverride, Simulation};
+use cosim_master::record::Table;
 use kite_core::path::{FigureEight, Path};
 use kite_core::sphere;
 use std::fmt;

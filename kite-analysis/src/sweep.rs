@@ -7,10 +7,10 @@
 //! sweep too large for one machine is split by seed range (`--seeds 1..500` on one
 //! machine, `--seeds 501..1000` on the next, ...) and the summary files concatenated.
 
-use crate::error::{Error, Result};
-use crate::master::{Outcome, ParamOverride, RunOptions, Simulation};
 use crate::metrics::{self, EvaluateOptions, Metrics};
-use crate::record::Table;
+use cosim_master::error::{Error, Result};
+use cosim_master::master::{Outcome, ParamOverride, RunOptions, Simulation};
+use cosim_master::record::Table;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -137,7 +137,7 @@ fn quantile(values: &mut [f64], q: f64) -> f64 {
 
 /// Runs the sweep; the summaries come back in run order (grid point, then seed).
 pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, Vec<PointStats>)> {
-    let simulation = Simulation::load(crate::SystemDef::load(system)?)?;
+    let simulation = Simulation::load(cosim_master::SystemDef::load(system)?)?;
     let mut points: Vec<Vec<String>> = vec![Vec::new()];
     for axis in &options.axes {
         points = points

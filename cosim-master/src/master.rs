@@ -35,7 +35,7 @@ pub struct ParamOverride {
 }
 
 impl ParamOverride {
-    /// Parses `plant.tau=0.3`.
+    /// Parses `tank.gain=0.3`.
     pub fn parse(text: &str) -> Result<Self> {
         let (target, value) = text.split_once('=').ok_or_else(|| {
             Error::Usage(format!(
@@ -60,7 +60,7 @@ pub struct InputOverride {
 }
 
 impl InputOverride {
-    /// Parses `plant.u=sine:0.05:0.2`.
+    /// Parses `tank.inflow=sine:0.05:0.2`.
     pub fn parse(text: &str) -> Result<Self> {
         let (target, signal) = text.split_once('=').ok_or_else(|| {
             Error::Usage(format!(
@@ -136,7 +136,7 @@ impl RunOptions {
 pub enum Outcome {
     /// Every step to the stop time completed.
     Completed,
-    /// A component returned `fmi2Discard` (a kite crash, for the plant) and stopped.
+    /// A component returned `fmi2Discard` (it cannot go on, e.g. a crash) and stopped.
     Discarded {
         component: String,
         time: f64,
@@ -868,13 +868,13 @@ mod tests {
 
     #[test]
     fn overrides_parse_component_variable_and_value() {
-        let p = ParamOverride::parse("plant.tau=0.3").unwrap();
+        let p = ParamOverride::parse("tank.gain=0.3").unwrap();
         assert_eq!(
             (p.component.as_str(), p.variable.as_str(), p.value.as_str()),
-            ("plant", "tau", "0.3")
+            ("tank", "gain", "0.3")
         );
-        assert!(ParamOverride::parse("tau=0.3").is_err());
-        assert!(InputOverride::parse("plant.u=const:0.1").is_ok());
-        assert!(InputOverride::parse("plant.u").is_err());
+        assert!(ParamOverride::parse("gain=0.3").is_err());
+        assert!(InputOverride::parse("tank.inflow=const:0.1").is_ok());
+        assert!(InputOverride::parse("tank.inflow").is_err());
     }
 }

@@ -17,8 +17,8 @@
 //!   that of the step just finished (its outputs change only in `fmi2DoStep`), so this
 //!   column gives `N_d = 1` where the differenced ψ gives 0.
 
-use crate::error::{Error, Result};
-use crate::record::Table;
+use cosim_master::error::{Error, Result};
+use cosim_master::record::Table;
 use kite_core::identify::{self, Airspeed, Identification, Log, TurnRate};
 use std::fmt;
 use std::path::{Path, PathBuf};
