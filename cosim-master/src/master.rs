@@ -439,6 +439,16 @@ impl Simulation {
             .or_else(|| var.attributes().start)
     }
 
+    /// The loaded FMU of a component.
+    pub fn fmu_of(&self, component: &str) -> Option<&Fmu> {
+        let index = self
+            .system
+            .components
+            .iter()
+            .position(|c| c.name == component)?;
+        self.fmus.get(index)
+    }
+
     /// The name of the first component whose FMU has this model identifier.
     pub fn component_of(&self, model_identifier: &str) -> Option<&str> {
         self.system

@@ -38,6 +38,46 @@ impl Context {
     }
 }
 
+impl Context {
+    /// The text of a file a parameter names, found as [`Context::resolve`] says: only a
+    /// regular file (a FIFO would block the open, `/dev/zero` never end), of at most
+    /// `limit` bytes, read no further than that. The error says what was wrong and, for a
+    /// relative name, where it was looked for.
+    pub fn read_text(&self, file: &str, limit: u64) -> Result<String, String> {
+        use std::io::Read;
+        let found = self.resolve(file);
+        let looked = match (&self.resources, Path::new(file).is_relative()) {
+            (Some(resources), true) if found.as_os_str() == file => format!(
+                " (looked in the FMU's resources {} and the working directory)",
+                resources.display()
+            ),
+            _ if found.as_os_str() != file => format!(" ({})", found.display()),
+            _ => String::new(),
+        };
+        let fail = |why: String| format!("{why}{looked}");
+        let metadata = std::fs::metadata(&found).map_err(|e| fail(e.to_string()))?;
+        if !metadata.is_file() {
+            return Err(fail("not a regular file".into()));
+        }
+        if metadata.len() > limit {
+            return Err(fail(format!(
+                "{} bytes, more than the {limit} it may have",
+                metadata.len()
+            )));
+        }
+        let mut text = String::new();
+        std::fs::File::open(&found)
+            .map_err(|e| fail(e.to_string()))?
+            .take(limit + 1)
+            .read_to_string(&mut text)
+            .map_err(|e| fail(e.to_string()))?;
+        if text.len() as u64 > limit {
+            return Err(fail(format!("more than the {limit} bytes it may have")));
+        }
+        Ok(text)
+    }
+}
+
 /// The folder of a `file:` URI (`file:///a/b`, `file://localhost/a/b`, `file:/a/b`, any
 /// case of `file`, with `%XX` escapes), if it names an existing folder by an absolute
 /// path; `None` for other schemes, other hosts and broken escapes. Bytes, not text: a

@@ -17,7 +17,7 @@ use kite_core::estimate::{HeadingObserver, ObserverTuning};
 use kite_core::guidance::{Guidance, GuidanceParams};
 use kite_core::lms::{InputHistory, TurnRateLms};
 use kite_core::model::{KiteParams, KiteState};
-use kite_core::path::{FigureEight, Path};
+use kite_core::path::{FigureEight, Path, PathError, PathSpec};
 use kite_core::sphere::Vec3;
 use kite_core::steering::LowPass;
 
@@ -65,15 +65,15 @@ fmi2_cosim::variables! {
         .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)");
     pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean(20, "use_measured_heading").parameter().start_boolean(false)
         .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
-    pub PATH_FILE: StringVar = VarDecl::string(21, "path_file").parameter().start_string("")
+    pub PATH_FILE: StringVar = VarDecl::string(21, PathSpec::FILE).parameter().start_string("")
         .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight");
-    pub PATH_THETA_C: RealVar = VarDecl::real(22, "path_theta_c").parameter().start(0.5).min(0.01).max(1.56).unit("rad")
+    pub PATH_THETA_C: RealVar = VarDecl::real(22, PathSpec::SHAPE[0]).parameter().start(FigureEight::DEFAULT.theta_c).min(0.01).max(1.56).unit("rad")
         .describe("Built-in figure-of-eight: centre theta");
-    pub PATH_PHI_C: RealVar = VarDecl::real(23, "path_phi_c").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
+    pub PATH_PHI_C: RealVar = VarDecl::real(23, PathSpec::SHAPE[1]).parameter().start(FigureEight::DEFAULT.phi_c).min(-1.5).max(1.5).unit("rad")
         .describe("Built-in figure-of-eight: centre phi");
-    pub PATH_WIDTH: RealVar = VarDecl::real(24, "path_width").parameter().start(0.84).min(0.01).max(1.4).unit("rad")
+    pub PATH_WIDTH: RealVar = VarDecl::real(24, PathSpec::SHAPE[2]).parameter().start(FigureEight::DEFAULT.width).min(0.01).max(1.4).unit("rad")
         .describe("Built-in figure-of-eight: geodesic width");
-    pub PATH_HEIGHT: RealVar = VarDecl::real(25, "path_height").parameter().start(0.3).min(0.01).max(1.4).unit("rad")
+    pub PATH_HEIGHT: RealVar = VarDecl::real(25, PathSpec::SHAPE[3]).parameter().start(FigureEight::DEFAULT.height).min(0.01).max(1.4).unit("rad")
         .describe("Built-in figure-of-eight: geodesic height");
     pub LMS_WARM_START: BooleanVar = VarDecl::boolean(26, "lms_warm_start").parameter().start_boolean(true)
         .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros");
@@ -238,66 +238,27 @@ fn config(values: &Values) -> ControllerConfig {
 }
 
 fn path(values: &Values, context: &fmi2_cosim::Context) -> Result<Path, ModelError> {
-    let file = values.string(PATH_FILE);
-    if file.is_empty() {
-        let shape = FigureEight {
+    let spec = PathSpec {
+        file: values.string(PATH_FILE),
+        shape: FigureEight {
             theta_c: values.real(PATH_THETA_C),
             phi_c: values.real(PATH_PHI_C),
             width: values.real(PATH_WIDTH),
             height: values.real(PATH_HEIGHT),
-        };
-        Path::figure_eight(&shape).map_err(|e| ModelError(format!("built-in path: {e}")))
+        },
+    };
+    let what = if spec.file.is_empty() {
+        "built-in path".to_string()
     } else {
-        // A relative path is looked up in the FMU's resources folder first (a path file
-        // shipped inside the .fmu), then in the working directory.
-        let found = context.resolve(&file);
-        let named = if found.as_os_str() == file.as_str() {
-            format!("path_file \"{file}\"")
-        } else {
-            format!("path_file \"{file}\" ({})", found.display())
-        };
-        let text = read_path_file(&found).map_err(|e| {
-            let looked = match (
-                &context.resources,
-                std::path::Path::new(&file).is_relative(),
-            ) {
-                (Some(resources), true) => format!(
-                    " (looked in the FMU's resources {} and the working directory)",
-                    resources.display()
-                ),
-                _ => String::new(),
-            };
-            ModelError(format!("{named}: {e}{looked}"))
-        })?;
-        Path::from_csv(&text).map_err(|e| ModelError(format!("{named}: {e}")))
-    }
-}
-
-/// A path file's text: only a regular file (a FIFO would block the open, /dev/zero never
-/// end), of at most [`kite_core::path::MAX_FILE_BYTES`], read no further than that.
-fn read_path_file(file: &std::path::Path) -> Result<String, String> {
-    use std::io::Read;
-    let limit = kite_core::path::MAX_FILE_BYTES;
-    let metadata = std::fs::metadata(file).map_err(|e| e.to_string())?;
-    if !metadata.is_file() {
-        return Err("not a regular file".into());
-    }
-    if metadata.len() > limit {
-        return Err(format!(
-            "{} bytes, more than the {limit} a path file may have",
-            metadata.len()
-        ));
-    }
-    let mut text = String::new();
-    std::fs::File::open(file)
-        .map_err(|e| e.to_string())?
-        .take(limit + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
-    if text.len() as u64 > limit {
-        return Err(format!("more than the {limit} bytes a path file may have"));
-    }
-    Ok(text)
+        format!("path_file \"{}\"", spec.file)
+    };
+    // A relative path file is looked up in the FMU's resources folder first (one shipped
+    // inside the .fmu), then in the working directory.
+    spec.build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
+        .map_err(|e| match e {
+            PathError::File(why) => ModelError(format!("{what}: {why}")),
+            e => ModelError(format!("{what}: {e}")),
+        })
 }
 
 fn write_outputs(values: &mut Values, c: &ControlSample) {

@@ -1,7 +1,7 @@
 //! The `harness` command line: exit status, messages and files a user sees.
 
-use harness::package::{package_workspace, PackageOptions};
 use cosim_master::record::Table;
+use harness::package::{package_workspace, PackageOptions};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 

@@ -5,7 +5,7 @@
 use cosim_master::error::{Error, Result};
 use cosim_master::master::{ParamOverride, Simulation};
 use cosim_master::record::Table;
-use kite_core::path::{FigureEight, Path};
+use kite_core::path::{Path, PathSpec};
 use kite_core::sphere;
 use std::fmt;
 
@@ -78,38 +78,22 @@ impl fmt::Display for Metrics {
 }
 
 /// The desired path of a run: the controller component's path parameters as the run sets
-/// them (override, binding, or start value). `None` without a `kite_controller` component.
+/// them (override, binding, or start value), made into the path as the controller makes it
+/// ([`PathSpec`]), its file found as the controller finds it (in the FMU's resources
+/// first). `None` without a `kite_controller` component.
 pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<Result<Path>> {
     let controller = simulation.component_of("kite_controller")?.to_string();
-    let get = |name: &str| simulation.parameter(&controller, name, overrides);
-    let number = |name: &str| -> Result<f64> {
-        get(name)
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .ok_or_else(|| Error::Usage(format!("{controller}.{name} is not a number")))
+    let fmu = simulation.fmu_of(&controller)?;
+    let context = fmi2_cosim::Context {
+        start_time: 0.0,
+        resources: Some(fmu.root.join("resources")).filter(|r| r.is_dir()),
     };
     Some((|| {
-        let file = get("path_file").unwrap_or_default();
-        let path = if file.is_empty() {
-            Path::figure_eight(&FigureEight {
-                theta_c: number("path_theta_c")?,
-                phi_c: number("path_phi_c")?,
-                width: number("path_width")?,
-                height: number("path_height")?,
-            })
-        } else {
-            // As the controller reads it: a regular file of bounded size (a FIFO or
-            // /dev/zero would block or never end).
-            let metadata = std::fs::metadata(&file).map_err(|e| Error::io(&file, e))?;
-            if !metadata.is_file() || metadata.len() > kite_core::path::MAX_FILE_BYTES {
-                return Err(Error::Usage(format!(
-                    "path file \"{file}\": not a regular file of at most {} bytes",
-                    kite_core::path::MAX_FILE_BYTES
-                )));
-            }
-            let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
-            Path::from_csv(&text)
-        };
-        path.map_err(|e| Error::Usage(format!("the desired path: {e}")))
+        let spec =
+            PathSpec::from_parameters(|name| simulation.parameter(&controller, name, overrides))
+                .map_err(|e| Error::Usage(format!("{controller}.{e}")))?;
+        spec.build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
+            .map_err(|e| Error::Usage(format!("the desired path: {e}")))
     })())
 }
 

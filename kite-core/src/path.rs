@@ -107,21 +107,23 @@ pub struct FigureEight {
 }
 
 impl Default for FigureEight {
-    /// Centred at θ = 0.5 rad (29° elevation) in the middle of the wind window, 0.84 rad
-    /// wide and 0.3 rad high (the lemniscate's own proportions): 2.2 rad long like the
-    /// paper's `l_d ≈ 2.18`, with a peak geodesic curvature of about 7.2 rad⁻¹ against
-    /// the 9 rad⁻¹ of the default steering limit `L g u_max`.
     fn default() -> Self {
-        FigureEight {
-            theta_c: 0.5,
-            phi_c: 0.0,
-            width: 0.84,
-            height: 0.3,
-        }
+        Self::DEFAULT
     }
 }
 
 impl FigureEight {
+    /// Centred at θ = 0.5 rad (29° elevation) in the middle of the wind window, 0.84 rad
+    /// wide and 0.3 rad high (the lemniscate's own proportions): 2.2 rad long like the
+    /// paper's `l_d ≈ 2.18`, with a peak geodesic curvature of about 7.2 rad⁻¹ against
+    /// the 9 rad⁻¹ of the default steering limit `L g u_max`.
+    pub const DEFAULT: FigureEight = FigureEight {
+        theta_c: 0.5,
+        phi_c: 0.0,
+        width: 0.84,
+        height: 0.3,
+    };
+
     /// The point at parameter `t` (one lap over `[0, 2π)`, the crossing at t = 0).
     fn point(&self, t: f64) -> Vec3 {
         let t = t + std::f64::consts::FRAC_PI_2;
@@ -132,6 +134,64 @@ impl FigureEight {
         let up = std::f64::consts::SQRT_2 * self.height * st * ct * scale;
         let v = sphere::e_phi(self.phi_c) * across + sphere::e_theta(self.theta_c, self.phi_c) * up;
         sphere::exp_map(&sphere::position(self.theta_c, self.phi_c), &v)
+    }
+}
+
+/// The controller's desired path as its parameters give it: a path file's name, or the
+/// built-in figure-of-eight's shape. The one place that knows the parameters' names and
+/// how they make the path, for the controller FMU and for whatever evaluates a flight
+/// against it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PathSpec {
+    /// The path file (empty: the built-in figure-of-eight).
+    pub file: String,
+    /// The built-in figure-of-eight.
+    pub shape: FigureEight,
+}
+
+impl PathSpec {
+    /// The parameter naming the path file.
+    pub const FILE: &'static str = "path_file";
+    /// The parameters of the built-in figure-of-eight: centre θ, centre φ, width, height.
+    pub const SHAPE: [&'static str; 4] =
+        ["path_theta_c", "path_phi_c", "path_width", "path_height"];
+
+    /// The spec from parameter values by name, as text (`None`: the default); an error
+    /// names a shape parameter that is not a number.
+    pub fn from_parameters(value: impl Fn(&str) -> Option<String>) -> Result<Self, String> {
+        let mut spec = PathSpec::default();
+        if let Some(file) = value(Self::FILE) {
+            spec.file = file;
+        }
+        let shape = &mut spec.shape;
+        let fields = [
+            &mut shape.theta_c,
+            &mut shape.phi_c,
+            &mut shape.width,
+            &mut shape.height,
+        ];
+        for (name, field) in Self::SHAPE.iter().zip(fields) {
+            if let Some(text) = value(name) {
+                *field = text
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("{name} = \"{text}\" is not a number"))?;
+            }
+        }
+        Ok(spec)
+    }
+
+    /// The path: the file's text from `read` (the caller knows where files are and how
+    /// much of one to read), or the built-in figure-of-eight.
+    pub fn build(
+        &self,
+        read: impl FnOnce(&str) -> Result<String, String>,
+    ) -> Result<Path, PathError> {
+        if self.file.is_empty() {
+            Path::figure_eight(&self.shape)
+        } else {
+            Path::from_csv(&read(&self.file).map_err(PathError::File)?)
+        }
     }
 }
 
@@ -590,6 +650,42 @@ fn solve_cyclic(lower: &[f64], diagonal: &[f64], upper: &[f64], rhs: &[Vec3]) ->
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_path_spec_reads_the_controllers_parameters_by_name() {
+        let given = [
+            ("path_width", "0.6"),
+            ("path_theta_c", " 0.45 "),
+            ("other", "x"),
+        ];
+        let value = |name: &str| {
+            given
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, v)| v.to_string())
+        };
+        let spec = PathSpec::from_parameters(value).unwrap();
+        assert_eq!(
+            spec,
+            PathSpec {
+                file: String::new(),
+                shape: FigureEight {
+                    theta_c: 0.45,
+                    width: 0.6,
+                    ..FigureEight::DEFAULT
+                },
+            }
+        );
+        let built = spec.build(|_| panic!("no file to read")).unwrap();
+        assert_eq!(built, Path::figure_eight(&spec.shape).unwrap());
+        let bad = PathSpec::from_parameters(|n| (n == "path_height").then(|| "tall".to_string()));
+        assert!(bad.unwrap_err().contains("path_height = \"tall\""));
+        // A file: read through the caller's reader, its failure a File error.
+        let file = PathSpec::from_parameters(|n| (n == "path_file").then(|| "lap.csv".to_string()))
+            .unwrap();
+        let err = file.build(|name| Err(format!("{name}: gone"))).unwrap_err();
+        assert_eq!(err, PathError::File("lap.csv: gone".into()));
+    }
+
     use super::*;
 
     /// θ, φ points of a path, `n` of them, along the built-in eight.
