@@ -792,6 +792,17 @@ isolated! {
             assert_eq!((api.fmi2DoStep)(fake, 0.0, 0.03, fmi2True), fmi2Error, "a made-up pointer");
             assert_eq!((api.fmi2SetFMUstate)(other, fake), fmi2Error);
             (api.fmi2FreeInstance)(other);
+            // A handle stays dead when a new instance takes the freed one's memory: free
+            // and make instances until the allocator hands the same memory out again.
+            let first = (api.fmi2Instantiate)(c"r".as_ptr(), fmi2CoSimulation, guid.as_ptr(), null(), &functions, fmi2False, fmi2False);
+            (api.fmi2FreeInstance)(first);
+            for _ in 0..100 {
+                let next = (api.fmi2Instantiate)(c"s".as_ptr(), fmi2CoSimulation, guid.as_ptr(), null(), &functions, fmi2False, fmi2False);
+                assert_ne!(next, first, "a handle given out twice");
+                assert_eq!((api.fmi2Reset)(first), fmi2Error, "the freed handle");
+                assert_eq!((api.fmi2Reset)(next), fmi2OK, "the live one");
+                (api.fmi2FreeInstance)(next);
+            }
         }
     }
 }

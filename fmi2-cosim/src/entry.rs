@@ -80,6 +80,14 @@ unsafe fn guard<M: Model>(
     })
 }
 
+/// The registry's salt for this model's handles: a hash of its model identifier.
+fn handle_salt<M: Model>() -> u64 {
+    crate::codec::fnv1a64(
+        crate::codec::FNV_OFFSET,
+        M::INFO.model_identifier.as_bytes(),
+    )
+}
+
 fn instance_state_bit<M: Model>(instance: &Instance<M>) -> StateMask {
     instance.core.state as StateMask
 }
@@ -182,9 +190,11 @@ pub unsafe fn instantiate<M: Model>(
         match check() {
             Ok(()) => {
                 instance.log(Status::Ok, "fmi2Instantiate: instance created");
-                let c = Box::into_raw(Box::new(instance)) as fmi2Component;
-                crate::registry::add_instance(c as usize);
-                c
+                let address = Box::into_raw(Box::new(instance));
+                let handle = crate::registry::add_instance(address as usize, handle_salt::<M>());
+                // SAFETY: just made, not shared yet.
+                unsafe { (*address).handle = handle };
+                handle as fmi2Component
             }
             Err(message) => {
                 instance.log(Status::Error, &format!("fmi2Instantiate: {message}"));
@@ -202,10 +212,12 @@ pub unsafe fn instantiate<M: Model>(
 pub unsafe fn free_instance<M: Model>(c: fmi2Component) {
     let outcome = catch_unwind(AssertUnwindSafe(|| {
         if unsafe { Instance::<M>::from_component(c) }.is_some() {
-            for state in crate::registry::remove_instance(c as usize) {
-                drop(unsafe { Box::from_raw(state as *mut Snapshot<M>) });
+            if let Some((address, states)) = crate::registry::remove_instance(c as usize) {
+                for state in states {
+                    drop(unsafe { Box::from_raw(state as *mut Snapshot<M>) });
+                }
+                drop(unsafe { Box::from_raw(address as *mut Instance<M>) });
             }
-            drop(unsafe { Box::from_raw(c as *mut Instance<M>) });
         }
     }));
     if let Err(payload) = outcome {
@@ -478,8 +490,9 @@ pub unsafe fn get_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstate
         let slot = unsafe { state.as_mut() }.ok_or("argument FMUstate is NULL")?;
         let snapshot = inst.snapshot();
         if slot.is_null() {
-            *slot = Box::into_raw(Box::new(snapshot)) as fmi2FMUstate;
-            crate::registry::add_state(*slot as usize, inst as *mut Instance<M> as usize);
+            let address = Box::into_raw(Box::new(snapshot)) as usize;
+            *slot = crate::registry::add_state(address, inst.handle, handle_salt::<M>())
+                as fmi2FMUstate;
         } else {
             let existing = unsafe { Instance::<M>::snapshot_of(*slot) }
                 .ok_or("*FMUstate is not a state of this FMU")?;
@@ -510,8 +523,9 @@ pub unsafe fn free_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstat
         }
         unsafe { Instance::<M>::snapshot_of(*slot) }
             .ok_or("*FMUstate is not a live state of this FMU")?;
-        crate::registry::remove_state(*slot as usize);
-        drop(unsafe { Box::from_raw(*slot as *mut Snapshot<M>) });
+        if let Some(address) = crate::registry::remove_state(*slot as usize) {
+            drop(unsafe { Box::from_raw(address as *mut Snapshot<M>) });
+        }
         *slot = std::ptr::null_mut();
         Ok(Status::Ok)
     })
@@ -590,8 +604,9 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
             if let Some(existing) = unsafe { Instance::<M>::snapshot_of(*slot) } {
                 *existing = snapshot;
             } else {
-                *slot = Box::into_raw(Box::new(snapshot)) as fmi2FMUstate;
-                crate::registry::add_state(*slot as usize, inst as *mut Instance<M> as usize);
+                let address = Box::into_raw(Box::new(snapshot)) as usize;
+                *slot = crate::registry::add_state(address, inst.handle, handle_salt::<M>())
+                    as fmi2FMUstate;
             }
             Ok(Status::Ok)
         },

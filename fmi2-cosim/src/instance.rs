@@ -159,6 +159,8 @@ pub struct Instance<M: Model> {
     pub(crate) model: Option<M>,
     /// The FMU's `resources` folder, from `fmuResourceLocation`.
     resources: Option<std::path::PathBuf>,
+    /// The handle the master holds (the registry's), 0 until registered.
+    pub(crate) handle: usize,
     /// The outputs before the model call in progress, for [`Instance::keep_outputs_sound`].
     outputs_before: Vec<Value>,
 }
@@ -202,6 +204,7 @@ impl<M: Model> Instance<M> {
             values: Values::from_start(M::INFO.variables),
             model: None,
             resources,
+            handle: 0,
             outputs_before: Vec::new(),
         }
     }
@@ -211,10 +214,8 @@ impl<M: Model> Instance<M> {
     /// # Safety
     /// No other reference to the instance is alive.
     pub(crate) unsafe fn from_component<'a>(c: fmi2Component) -> Option<&'a mut Self> {
-        if !crate::registry::is_instance(c as usize) {
-            return None;
-        }
-        let instance = (c as *mut Self).as_mut()?;
+        let address = crate::registry::instance(c as usize)?;
+        let instance = (address as *mut Self).as_mut()?;
         (instance.tag == instance_tag(M::INFO.model_identifier)).then_some(instance)
     }
 
@@ -650,10 +651,8 @@ impl<M: Model> Instance<M> {
     /// # Safety
     /// No other reference to the snapshot is alive.
     pub(crate) unsafe fn snapshot_of<'a>(state: fmi2FMUstate) -> Option<&'a mut Snapshot<M>> {
-        if !crate::registry::is_state(state as usize) {
-            return None;
-        }
-        let snapshot = (state as *mut Snapshot<M>).as_mut()?;
+        let address = crate::registry::state(state as usize)?;
+        let snapshot = (address as *mut Snapshot<M>).as_mut()?;
         (snapshot.tag == instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT).then_some(snapshot)
     }
 }

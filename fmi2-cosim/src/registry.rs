@@ -1,52 +1,123 @@
-//! The addresses of the live instances and FMU states of this library.
+//! The handles this library gave out for its instances and FMU states.
 //!
-//! A master passes back pointers that this library handed out; checking them against
-//! these sets before any dereference turns a stale, foreign or made-up pointer into an
-//! `fmi2Error` instead of undefined behaviour. Each FMU library has its own sets.
+//! A handle (the `fmi2Component` or `fmi2FMUstate` a master holds) is not an address but a
+//! number never given out twice, mapped here to the object's address: a stale, foreign or
+//! made-up handle is an `fmi2Error` instead of undefined behaviour, also when a new object
+//! happens to live at a freed one's address. Each FMU library has its own tables.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
-static INSTANCES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
-/// FMU state address to the address of the instance that made it.
-static STATES: Mutex<BTreeMap<usize, usize>> = Mutex::new(BTreeMap::new());
+/// Handle to instance address.
+static INSTANCES: Mutex<BTreeMap<usize, usize>> = Mutex::new(BTreeMap::new());
+/// Handle to (state address, owning instance's handle).
+static STATES: Mutex<BTreeMap<usize, (usize, usize)>> = Mutex::new(BTreeMap::new());
+
+/// Counts the handles given out. A handle is this count in its upper 32 bits and the
+/// library's salt in the lower ones (a hash of the model identifier, aligned to 16): never
+/// NULL, never given out twice (2^32 instances and states), and never one of another FMU
+/// library's, so a master that mixes up its FMUs' handles is refused rather than served
+/// by the wrong instance.
+static COUNT: AtomicUsize = AtomicUsize::new(1);
+
+#[cfg(not(target_pointer_width = "64"))]
+compile_error!("handles need 64-bit pointers (the FMI platforms linux64, win64, darwin64)");
+
+fn next_handle(salt: u64) -> usize {
+    let count = COUNT.fetch_add(1, Ordering::Relaxed) as u64;
+    ((count << 32) | (salt & 0xffff_fff0) | 0x8) as usize
+}
 
 fn lock<T>(m: &'static Mutex<T>) -> MutexGuard<'static, T> {
-    // A panic while holding the lock cannot leave these sets inconsistent.
+    // A panic while holding the lock cannot leave these tables inconsistent.
     m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-pub(crate) fn add_instance(address: usize) {
-    lock(&INSTANCES).insert(address);
+/// Registers an instance of the library salted `salt`; its handle.
+pub(crate) fn add_instance(address: usize, salt: u64) -> usize {
+    let handle = next_handle(salt);
+    lock(&INSTANCES).insert(handle, address);
+    handle
 }
 
-pub(crate) fn is_instance(address: usize) -> bool {
-    lock(&INSTANCES).contains(&address)
+/// The address of a live instance's handle.
+pub(crate) fn instance(handle: usize) -> Option<usize> {
+    lock(&INSTANCES).get(&handle).copied()
 }
 
-/// Forgets an instance and returns the states it still owns (the caller frees them).
-pub(crate) fn remove_instance(address: usize) -> Vec<usize> {
-    lock(&INSTANCES).remove(&address);
+/// Forgets an instance: its address and the addresses of the states it still owns (the
+/// caller frees them).
+pub(crate) fn remove_instance(handle: usize) -> Option<(usize, Vec<usize>)> {
+    let address = lock(&INSTANCES).remove(&handle)?;
     let mut states = lock(&STATES);
     let owned: Vec<usize> = states
         .iter()
-        .filter(|(_, owner)| **owner == address)
+        .filter(|(_, (_, owner))| *owner == handle)
         .map(|(state, _)| *state)
         .collect();
-    for state in &owned {
-        states.remove(state);
+    let addresses = owned
+        .iter()
+        .filter_map(|state| states.remove(state).map(|(address, _)| address))
+        .collect();
+    Some((address, addresses))
+}
+
+/// Registers a state made by the instance `owner`; its handle.
+pub(crate) fn add_state(address: usize, owner: usize, salt: u64) -> usize {
+    let handle = next_handle(salt);
+    lock(&STATES).insert(handle, (address, owner));
+    handle
+}
+
+/// The address of a live state's handle.
+pub(crate) fn state(handle: usize) -> Option<usize> {
+    lock(&STATES).get(&handle).map(|(address, _)| *address)
+}
+
+/// Forgets a state: its address, for the caller to free.
+pub(crate) fn remove_state(handle: usize) -> Option<usize> {
+    lock(&STATES).remove(&handle).map(|(address, _)| address)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_handle_is_never_valid_again_even_when_the_address_is() {
+        let first = add_instance(0xdead_0000, 0x1234_5678);
+        assert_eq!(instance(first), Some(0xdead_0000));
+        assert_eq!(
+            first & 0xffff_ffff,
+            0x1234_5678,
+            "the salt, aligned, low bits set"
+        );
+        let state = add_state(0xbeef_0000, first, 0x1234_5678);
+        assert_eq!(
+            remove_instance(first),
+            Some((0xdead_0000, vec![0xbeef_0000]))
+        );
+        assert_eq!(state_of(state), None, "freed with its instance");
+        // A new instance at the same address gets a new handle; the old one stays dead.
+        let second = add_instance(0xdead_0000, 0x1234_5678);
+        assert_ne!(second, first);
+        assert_eq!(instance(first), None);
+        assert_eq!(instance(second), Some(0xdead_0000));
+        assert_eq!(remove_instance(first), None);
+        assert_eq!(remove_instance(second).map(|(a, _)| a), Some(0xdead_0000));
     }
-    owned
-}
 
-pub(crate) fn add_state(address: usize, owner: usize) {
-    lock(&STATES).insert(address, owner);
-}
+    fn state_of(handle: usize) -> Option<usize> {
+        state(handle)
+    }
 
-pub(crate) fn is_state(address: usize) -> bool {
-    lock(&STATES).contains_key(&address)
-}
-
-pub(crate) fn remove_state(address: usize) {
-    lock(&STATES).remove(&address);
+    #[test]
+    fn libraries_with_other_salts_never_share_a_handle() {
+        let ours = add_instance(0x10, 0xaaaa_aaa0);
+        let theirs = next_handle(0x5555_5550);
+        assert_ne!(ours & 0xffff_ffff, theirs & 0xffff_ffff);
+        assert_eq!(instance(theirs), None);
+        remove_instance(ours);
+    }
 }
