@@ -319,6 +319,19 @@ pub fn check_declaration(info: &ModelInfo, committed: &str) -> Result<(), String
     Ok(())
 }
 
+/// Checks that `committed` (the copy in `docs/fmu/`, which the README links to) equals the
+/// documentation page the code generates.
+pub fn check_documentation(info: &ModelInfo, committed: &str) -> Result<(), String> {
+    if documentation(info) != committed {
+        return Err(format!(
+            "docs/fmu/{}.html is out of date: regenerate it with \
+             `cargo run --release -p harness -- package --write-model-descriptions`",
+            info.model_identifier
+        ));
+    }
+    Ok(())
+}
+
 /// The GUID: a hash of the whole model description (with an empty GUID), so any change to
 /// a variable, a capability or the version makes a new GUID.
 pub fn guid(info: &ModelInfo) -> String {
@@ -464,6 +477,10 @@ code, pre {{ background: #f4f4f4; }}
 functions return <code>fmi2Error</code>). Every call outside the states the FMI 2.0 state
 machine allows it in, every unknown value reference, non-finite or out-of-range value
 returns <code>fmi2Error</code> with a log line that names the function, variable and value.
+After an error the getters return the last values (for diagnosis; never a non-finite one)
+and, where FMU state is offered, <code>fmi2SetFMUstate</code> with a state saved before the
+error makes the instance step again. A relative file name in a String parameter is looked
+up in the FMU's <code>resources/</code> folder first, then in the working directory.
 Log categories: {categories}.</p>
 </body>
 </html>"#,

@@ -738,6 +738,8 @@ mod tests {
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_controller.xml");
         fmi2_cosim::xml::check_declaration(&KiteController::INFO, committed).unwrap();
+        let page = include_str!("../../docs/fmu/kite_controller.html");
+        fmi2_cosim::xml::check_documentation(&KiteController::INFO, page).unwrap();
     }
 
     #[test]

@@ -418,6 +418,8 @@ mod tests {
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_hardware.xml");
         fmi2_cosim::xml::check_declaration(&KiteHardware::INFO, committed).unwrap();
+        let page = include_str!("../../docs/fmu/kite_hardware.html");
+        fmi2_cosim::xml::check_documentation(&KiteHardware::INFO, page).unwrap();
     }
 
     #[test]

@@ -312,6 +312,8 @@ mod tests {
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_plant_dynamic.xml");
         fmi2_cosim::xml::check_declaration(&KitePlantDynamic::INFO, committed).unwrap();
+        let page = include_str!("../../docs/fmu/kite_plant_dynamic.html");
+        fmi2_cosim::xml::check_documentation(&KitePlantDynamic::INFO, page).unwrap();
     }
 
     #[test]

@@ -476,6 +476,8 @@ mod tests {
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
         let committed = include_str!("../../modelDescription/kite_plant.xml");
         fmi2_cosim::xml::check_declaration(&KitePlant::INFO, committed).unwrap();
+        let page = include_str!("../../docs/fmu/kite_plant.html");
+        fmi2_cosim::xml::check_documentation(&KitePlant::INFO, page).unwrap();
     }
 
     #[test]

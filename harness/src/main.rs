@@ -39,7 +39,8 @@ enum Command {
     /// Build every FMU crate in release mode and write target/fmu/<modelIdentifier>.fmu,
     /// then pack every harness/systems/<system>.ssd into target/ssp/<system>.ssp.
     Package {
-        /// Also rewrite modelDescription/<modelIdentifier>.xml from the built FMUs.
+        /// Also rewrite modelDescription/<modelIdentifier>.xml and docs/fmu/<modelIdentifier>.html
+        /// from the built FMUs.
         #[arg(long)]
         write_model_descriptions: bool,
         /// Print cargo's output.

@@ -28,7 +28,8 @@ pub struct PackageOptions {
     pub workspace: PathBuf,
     /// The `cargo` to run.
     pub cargo: PathBuf,
-    /// Also rewrite `modelDescription/<modelIdentifier>.xml` in the workspace.
+    /// Also rewrite `modelDescription/<modelIdentifier>.xml` and
+    /// `docs/fmu/<modelIdentifier>.html` (the documentation page) in the workspace.
     pub write_model_descriptions: bool,
     /// Print cargo's output.
     pub verbose: bool,
@@ -238,6 +239,10 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
                 .join("modelDescription")
                 .join(format!("{}.xml", c.model_identifier));
             std::fs::write(&path, &description).map_err(|e| Error::io(&path, e))?;
+            let docs = options.workspace.join("docs").join("fmu");
+            std::fs::create_dir_all(&docs).map_err(|e| Error::io(&docs, e))?;
+            let page = docs.join(format!("{}.html", c.model_identifier));
+            std::fs::write(&page, &documentation).map_err(|e| Error::io(&page, e))?;
         }
         let path = out_dir.join(format!("{}.fmu", c.model_identifier));
         write_fmu(
