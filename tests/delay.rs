@@ -148,3 +148,80 @@ fn the_inertial_kite_with_an_unknown_delay_flies() {
     let m = assert_flies_laps(&metrics, &report, 1.5, 4.0, LAPS);
     worse_without_compensation(&system, &list, Algorithm::GaussSeidel, &m);
 }
+
+/// The controller logs each change of the delay in use as an event (`logEvents`, on with
+/// debug logging): from the cautious start (1.5 `tau_hat` = 0.27 s) to the plant's 0.18 s
+/// within the first seconds, the same times and values as its `delay` output shows.
+#[test]
+fn each_change_of_the_delay_in_use_is_logged_as_an_event() {
+    use cosim_master::instance::{Echo, Instance};
+    use cosim_master::Fmu;
+    let dir = kitefmu_tests::fmu_dir();
+    let (plant_fmu, controller_fmu) = (
+        Fmu::load(dir.join("kite_plant.fmu")).unwrap(),
+        Fmu::load(dir.join("kite_controller.fmu")).unwrap(),
+    );
+    let vr = |fmu: &Fmu, name: &str| {
+        fmu.model_description
+            .variable(name)
+            .unwrap()
+            .value_reference
+    };
+    let mut plant = Instance::new(&plant_fmu, "plant", false, Echo::Nothing).unwrap();
+    let mut controller = Instance::new(&controller_fmu, "controller", true, Echo::Nothing).unwrap();
+    plant.set_real(&[vr(&plant_fmu, "tau")], &[0.18]).unwrap();
+    for inst in [&mut plant, &mut controller] {
+        inst.setup_experiment(0.0, None).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+    }
+    let angles = [vr(&plant_fmu, "theta"), vr(&plant_fmu, "phi")];
+    let inputs = [vr(&controller_fmu, "theta"), vr(&controller_fmu, "phi")];
+    let (u, delay) = (vr(&controller_fmu, "u"), vr(&controller_fmu, "delay"));
+    let mut changes = Vec::new();
+    let mut in_use = f64::NAN;
+    for k in 0..200 {
+        let t = k as f64 * TS;
+        let mut measured = [0.0; 2];
+        plant.get_real(&angles, &mut measured).unwrap();
+        controller.set_real(&inputs, &measured).unwrap();
+        controller.do_step(t, TS).unwrap();
+        let mut out = [0.0; 2];
+        controller.get_real(&[u, delay], &mut out).unwrap();
+        if out[1] != in_use && k > 0 {
+            changes.push((t + TS, out[1]));
+        }
+        in_use = out[1];
+        plant.set_real(&[vr(&plant_fmu, "u")], &[out[0]]).unwrap();
+        plant.do_step(t, TS).unwrap();
+    }
+    let logged: Vec<(f64, f64)> = controller
+        .log()
+        .iter()
+        .filter(|r| r.category == "logEvents" && r.message.contains("the delay in use is now"))
+        .map(|r| {
+            let number = |after: &str| -> f64 {
+                let rest = &r.message[r.message.find(after).unwrap() + after.len()..];
+                rest.split_whitespace().next().unwrap().parse().unwrap()
+            };
+            (number("t = "), number("is now "))
+        })
+        .collect();
+    assert!(!changes.is_empty(), "the delay never changed");
+    assert_eq!(
+        changes.last().unwrap().1,
+        0.18,
+        "found the plant's delay: {changes:?}"
+    );
+    assert_eq!(
+        logged.len(),
+        changes.len(),
+        "{logged:?} against {changes:?}"
+    );
+    for ((lt, ld), (t, d)) in logged.iter().zip(&changes) {
+        assert!(
+            (lt - t).abs() < 1e-3 && (ld - d).abs() < 1e-3,
+            "{logged:?} against {changes:?}"
+        );
+    }
+}

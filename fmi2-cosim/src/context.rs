@@ -1,23 +1,58 @@
-//! What a model may know of its surroundings: the start time and the FMU's resources.
+//! What a model may know of its surroundings: the start time, the FMU's resources, its
+//! instance name, and the master's logger.
 
+use crate::ffi::Status;
+use crate::instance::Logger;
 use std::path::{Path, PathBuf};
 
-/// Given to [`Model::initialize`](crate::Model::initialize).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Context {
+/// Given to every call of a [`Model`](crate::Model), borrowed from the instance for the
+/// call.
+#[derive(Clone, Copy, Default)]
+pub struct Context<'a> {
     /// The start time of `fmi2SetupExperiment`.
     pub start_time: f64,
     /// The FMU's unpacked `resources` folder, from `fmuResourceLocation`, where the master
     /// gave a `file:` URI of a folder that exists.
-    pub resources: Option<PathBuf>,
+    pub resources: Option<&'a Path>,
+    /// The instance name the master gave `fmi2Instantiate`.
+    pub instance_name: &'a str,
+    /// The master's logger, with the categories it enabled (none in a model's own tests).
+    pub(crate) logger: Option<Logger<'a>>,
 }
 
-impl Context {
-    /// A context at `start_time` without resources (for a model's own tests).
+impl std::fmt::Debug for Context<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Context")
+            .field("start_time", &self.start_time)
+            .field("resources", &self.resources)
+            .field("instance_name", &self.instance_name)
+            .finish()
+    }
+}
+
+impl<'a> Context<'a> {
+    /// A context at `start_time` without resources or logger (for a model's own tests).
     pub fn at(start_time: f64) -> Self {
         Context {
             start_time,
-            resources: None,
+            ..Context::default()
+        }
+    }
+
+    /// A context at `start_time` with the resources folder `resources` and no logger.
+    pub fn with_resources(start_time: f64, resources: Option<&'a Path>) -> Self {
+        Context {
+            start_time,
+            resources,
+            ..Context::default()
+        }
+    }
+
+    /// Logs `message` through the master's logger, if the master enabled the category of
+    /// `status` (`logEvents` for [`Status::Ok`]; warnings and errors unless switched off).
+    pub fn log(&self, status: Status, message: &str) {
+        if let Some(logger) = &self.logger {
+            logger.log(status, message);
         }
     }
 
@@ -27,7 +62,7 @@ impl Context {
     pub fn resolve(&self, file: &str) -> PathBuf {
         let path = Path::new(file);
         if path.is_relative() {
-            if let Some(inside) = self.resources.as_ref().map(|r| r.join(path)) {
+            if let Some(inside) = self.resources.map(|r| r.join(path)) {
                 // A file (through a symlink too); a folder of that name is not one.
                 if inside.is_file() {
                     return inside;
@@ -38,7 +73,7 @@ impl Context {
     }
 }
 
-impl Context {
+impl Context<'_> {
     /// The text of a file a parameter names, found as [`Context::resolve`] says: only a
     /// regular file (a FIFO would block the open, `/dev/zero` never end), of at most
     /// `limit` bytes, read no further than that. The error says what was wrong and, for a
@@ -176,10 +211,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("path.csv"), "x").unwrap();
         std::fs::create_dir(dir.path().join("folder.csv")).unwrap();
-        let context = Context {
-            start_time: 0.0,
-            resources: Some(dir.path().to_path_buf()),
-        };
+        let context = Context::with_resources(0.0, Some(dir.path()));
         let resolve = |file: &str| context.resolve(file);
         assert_eq!(resolve("path.csv"), dir.path().join("path.csv"));
         assert_eq!(resolve("other.csv"), PathBuf::from("other.csv"));

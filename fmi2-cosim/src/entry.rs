@@ -322,7 +322,7 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: fmi2Component) -> fmi2Status
         allowed::EXIT_INITIALIZATION_MODE,
         |inst| {
             inst.ensure_model()?;
-            inst.guarded_call(|model, values| model.exit_initialization(values))
+            inst.guarded_call(|model, values, context| model.exit_initialization(values, context))
                 .map_err(|e| format!("initialization failed: {e}"))?;
             inst.core.time = inst.core.start_time;
             inst.core.state = MachineState::StepComplete;
@@ -335,7 +335,7 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: fmi2Component) -> fmi2Status
 pub unsafe fn terminate<M: Model>(c: fmi2Component) -> fmi2Status {
     guard::<M>(c, "fmi2Terminate", allowed::TERMINATE, |inst| {
         if inst.model.is_some() {
-            inst.guarded_call(|model, values| model.terminate(values))?;
+            inst.guarded_call(|model, values, context| model.terminate(values, context))?;
         }
         inst.core.state = MachineState::Terminated;
         Ok(Status::Ok)
@@ -344,14 +344,14 @@ pub unsafe fn terminate<M: Model>(c: fmi2Component) -> fmi2Status {
 
 pub unsafe fn reset<M: Model>(c: fmi2Component) -> fmi2Status {
     guard::<M>(c, "fmi2Reset", allowed::RESET, |inst| {
-        if let Some(model) = inst.model.as_mut() {
-            if matches!(
+        if inst.model.is_some()
+            && matches!(
                 inst.core.state,
                 MachineState::StepComplete | MachineState::StepFailed
-            ) {
-                // Release what the model holds (a device) before it is dropped.
-                let _ = model.terminate(&mut inst.values);
-            }
+            )
+        {
+            // Release what the model holds (a device) before it is dropped.
+            let _ = inst.guarded_call(|model, values, context| model.terminate(values, context));
         }
         inst.reset();
         Ok(Status::Ok)

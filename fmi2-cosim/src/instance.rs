@@ -165,6 +165,52 @@ pub struct Instance<M: Model> {
     outputs_before: Vec<Value>,
 }
 
+/// The master's logger as a model sees it: the instance's name, the callbacks and the
+/// categories the master enabled, borrowed for one call.
+#[derive(Clone, Copy)]
+pub struct Logger<'a> {
+    name: &'a CStr,
+    callbacks: &'a fmi2CallbackFunctions,
+    categories: &'a [bool; LOG_CATEGORIES.len()],
+}
+
+impl Logger<'_> {
+    /// Logs through the master's callback, if the message's category is enabled. The
+    /// logger must not call back into this FMU (FMI 2.0 does not allow it either).
+    pub fn log(&self, status: Status, message: &str) {
+        let category = match status {
+            Status::Ok | Status::Pending => 0,
+            Status::Warning => 1,
+            Status::Discard => 2,
+            Status::Error => 3,
+            Status::Fatal => 4,
+        };
+        if !(self.categories[category] || self.categories[LOG_ALL]) {
+            return;
+        }
+        let Some(logger) = self.callbacks.logger else {
+            return;
+        };
+        // The message is the format string: escape '%' so that a printf-style logger prints
+        // it as it is and never reads variadic arguments that are not there.
+        let escaped = message.replace('%', "%%").replace('\0', " ");
+        let Ok(text) = CString::new(escaped) else {
+            return;
+        };
+        // SAFETY: the logger comes from the master's callback struct; every pointer passed
+        // is a valid NUL-terminated string that lives for the duration of the call.
+        unsafe {
+            logger(
+                self.callbacks.componentEnvironment,
+                self.name.as_ptr(),
+                status.raw(),
+                CATEGORY_NAMES[category].as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+}
+
 fn category_index(name: &str) -> Option<usize> {
     LOG_CATEGORIES.iter().position(|(n, _)| *n == name)
 }
@@ -219,38 +265,16 @@ impl<M: Model> Instance<M> {
         (instance.tag == instance_tag(M::INFO.model_identifier)).then_some(instance)
     }
 
-    /// Logs through the master's callback, if the message's category is enabled. The
-    /// logger must not call back into this FMU (FMI 2.0 does not allow it either).
+    /// Logs through the master's callback, if the message's category is enabled.
     pub fn log(&self, status: Status, message: &str) {
-        let category = match status {
-            Status::Ok | Status::Pending => 0,
-            Status::Warning => 1,
-            Status::Discard => 2,
-            Status::Error => 3,
-            Status::Fatal => 4,
-        };
-        if !(self.categories[category] || self.categories[LOG_ALL]) {
-            return;
-        }
-        let Some(logger) = self.callbacks.logger else {
-            return;
-        };
-        // The message is the format string: escape '%' so that a printf-style logger prints
-        // it as it is and never reads variadic arguments that are not there.
-        let escaped = message.replace('%', "%%").replace('\0', " ");
-        let Ok(text) = CString::new(escaped) else {
-            return;
-        };
-        // SAFETY: the logger comes from the master's callback struct; every pointer passed
-        // is a valid NUL-terminated string that lives for the duration of the call.
-        unsafe {
-            logger(
-                self.callbacks.componentEnvironment,
-                self.name.as_ptr(),
-                status.raw(),
-                CATEGORY_NAMES[category].as_ptr(),
-                text.as_ptr(),
-            );
+        self.logger().log(status, message);
+    }
+
+    fn logger(&self) -> Logger<'_> {
+        Logger {
+            name: &self.name,
+            callbacks: &self.callbacks,
+            categories: &self.categories,
         }
     }
 
@@ -290,7 +314,13 @@ impl<M: Model> Instance<M> {
             self.save_outputs();
             let context = crate::Context {
                 start_time: self.core.start_time,
-                resources: self.resources.clone(),
+                resources: self.resources.as_deref(),
+                instance_name: self.name.to_str().unwrap_or("?"),
+                logger: Some(Logger {
+                    name: &self.name,
+                    callbacks: &self.callbacks,
+                    categories: &self.categories,
+                }),
             };
             let model = M::initialize(&mut self.values, &context)
                 .map_err(|e| format!("initialization failed: {e}"));
@@ -316,14 +346,24 @@ impl<M: Model> Instance<M> {
     /// not finite, the outputs go back to their values before it.
     pub(crate) fn guarded_call<T>(
         &mut self,
-        call: impl FnOnce(&mut M, &mut Values) -> Result<T, crate::ModelError>,
+        call: impl FnOnce(&mut M, &mut Values, &crate::Context) -> Result<T, crate::ModelError>,
     ) -> Result<T, String> {
         self.save_outputs();
+        let context = crate::Context {
+            start_time: self.core.start_time,
+            resources: self.resources.as_deref(),
+            instance_name: self.name.to_str().unwrap_or("?"),
+            logger: Some(Logger {
+                name: &self.name,
+                callbacks: &self.callbacks,
+                categories: &self.categories,
+            }),
+        };
         let model = self
             .model
             .as_mut()
             .ok_or("no model: initialization did not end")?;
-        let result = call(model, &mut self.values).map_err(|e| e.to_string());
+        let result = call(model, &mut self.values, &context).map_err(|e| e.to_string());
         let non_finite = self.non_finite_output();
         self.keep_outputs_sound(result.is_err() || non_finite.is_some());
         let value = result?;
@@ -425,7 +465,7 @@ impl<M: Model> Instance<M> {
         if before_end {
             self.core.model_stale = true;
         } else if tunable_changed && self.model.is_some() {
-            self.guarded_call(|model, values| model.update_parameters(values))?;
+            self.guarded_call(|model, values, context| model.update_parameters(values, context))?;
         }
         Ok(())
     }
@@ -476,7 +516,8 @@ impl<M: Model> Instance<M> {
                 ));
             }
         }
-        let outcome = self.guarded_call(|model, values| model.do_step(values, t, h))?;
+        let outcome =
+            self.guarded_call(|model, values, context| model.do_step(values, context, t, h))?;
         match outcome {
             StepOutcome::Complete => {
                 self.core.time = t + h;

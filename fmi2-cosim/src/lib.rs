@@ -29,6 +29,7 @@ pub mod xml;
 
 pub use codec::{CodecError, StateReader, StateWriter};
 pub use context::Context;
+pub use instance::Logger;
 pub use model::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome};
 pub use values::{Value, Values};
 pub use variables::{

@@ -74,13 +74,18 @@ pub trait Model: Clone + Sized + 'static {
     fn do_step(
         &mut self,
         values: &mut Values,
+        context: &Context,
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError>;
 
     /// Called when the master sets a tunable parameter after initialization; the new value
     /// is already in `values`. A model that declares tunable parameters must take it here.
-    fn update_parameters(&mut self, _values: &Values) -> Result<(), ModelError> {
+    fn update_parameters(
+        &mut self,
+        _values: &Values,
+        _context: &Context,
+    ) -> Result<(), ModelError> {
         Err(ModelError::new(
             "this model does not take new parameter values after initialization",
         ))
@@ -90,12 +95,16 @@ pub trait Model: Clone + Sized + 'static {
     /// values. A model that acquires a device does it here and never in
     /// [`Model::initialize`], which may run several times during initialization mode: a tool
     /// that only instantiates or reads the initial outputs must not grab the device.
-    fn exit_initialization(&mut self, _values: &mut Values) -> Result<(), ModelError> {
+    fn exit_initialization(
+        &mut self,
+        _values: &mut Values,
+        _context: &Context,
+    ) -> Result<(), ModelError> {
         Ok(())
     }
 
     /// Called by `fmi2Terminate` (hardware releases its device here).
-    fn terminate(&mut self, _values: &mut Values) -> Result<(), ModelError> {
+    fn terminate(&mut self, _values: &mut Values, _context: &Context) -> Result<(), ModelError> {
         Ok(())
     }
 

@@ -44,7 +44,13 @@ impl Model for Bomb {
         values.set_real(Y, y);
         Ok(Bomb)
     }
-    fn do_step(&mut self, values: &mut Values, _: f64, _: f64) -> Result<StepOutcome, ModelError> {
+    fn do_step(
+        &mut self,
+        values: &mut Values,
+        _: &Context,
+        _: f64,
+        _: f64,
+    ) -> Result<StepOutcome, ModelError> {
         let x = values.real(X);
         if x > 0.5 {
             panic!("x = {x} is too much");

@@ -332,6 +332,7 @@ impl Model for KiteController {
     fn do_step(
         &mut self,
         values: &mut Values,
+        context: &fmi2_cosim::Context,
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError> {
@@ -358,7 +359,22 @@ impl Model for KiteController {
             psi: values.real(PSI),
             psi_dot: values.real(PSI_DOT),
         };
+        let n_d_before = self.controller.n_d;
         let sample = self.controller.step_held(&measurement, samples);
+        if sample.n_d != n_d_before && sample.is_finite() {
+            // An event (logEvents): what the search decided, when.
+            context.log(
+                fmi2_cosim::ffi::Status::Ok,
+                &format!(
+                    "t = {:.3} s: the delay in use is now {:.3} s (N_d {n_d_before} -> {}), \
+                     confidence {:.2}",
+                    time + step,
+                    sample.delay,
+                    sample.n_d,
+                    sample.delay_confidence
+                ),
+            );
+        }
         if !sample.is_finite() {
             return Err(ModelError(format!(
                 "the controller's state became non-finite at the measurement theta = {}, \
@@ -815,7 +831,15 @@ mod tests {
                 let o = self.plant.outputs();
                 self.values.set_real(PSI, o.psi);
                 self.values.set_real(PSI_DOT, o.psi_dot);
-                let outcome = self.model.do_step(&mut self.values, self.time, h).unwrap();
+                let outcome = self
+                    .model
+                    .do_step(
+                        &mut self.values,
+                        &fmi2_cosim::Context::default(),
+                        self.time,
+                        h,
+                    )
+                    .unwrap();
                 outcomes.push(outcome);
                 let advance = self.plant.advance(self.time, h, self.values.real(U));
                 assert_eq!(
@@ -945,7 +969,12 @@ mod tests {
             for k in 0..10 {
                 flight.values.set_real(THETA, 0.0);
                 let t = k as f64 * 0.03;
-                outcomes.push(flight.model.do_step(&mut flight.values, t, 0.03).unwrap());
+                outcomes.push(
+                    flight
+                        .model
+                        .do_step(&mut flight.values, &fmi2_cosim::Context::default(), t, 0.03)
+                        .unwrap(),
+                );
                 assert_eq!(flight.values.real(U), 0.0);
                 assert!(flight.values.real(THETA_EST).is_finite());
             }
@@ -961,7 +990,10 @@ mod tests {
             flight.fly(1, 1.0);
             flight.values.set_real(THETA, 0.0);
             let t = flight.time;
-            let outcome = flight.model.do_step(&mut flight.values, t, 0.03).unwrap();
+            let outcome = flight
+                .model
+                .do_step(&mut flight.values, &fmi2_cosim::Context::default(), t, 0.03)
+                .unwrap();
             assert!(
                 matches!(&outcome, StepOutcome::Warning(m) if m.contains("predicted through it")),
                 "{outcome:?}"
@@ -984,9 +1016,12 @@ mod tests {
         let t = flight.time;
         let error = (0..5)
             .map(|k| {
-                flight
-                    .model
-                    .do_step(&mut flight.values, t + 0.03 * k as f64, 0.03)
+                flight.model.do_step(
+                    &mut flight.values,
+                    &fmi2_cosim::Context::default(),
+                    t + 0.03 * k as f64,
+                    0.03,
+                )
             })
             .find_map(Result::err)
             .expect("an error");
@@ -1030,11 +1065,15 @@ mod tests {
         let t0 = flight.time;
         for k in 0..50 {
             let t = t0 + 0.03 * k as f64;
-            by_ts.do_step(&mut values_ts, t, 0.03).unwrap();
+            by_ts
+                .do_step(&mut values_ts, &fmi2_cosim::Context::default(), t, 0.03)
+                .unwrap();
             for third in 0..3 {
                 let before = values_thirds.clone();
                 let t = t + 0.01 * third as f64;
-                by_thirds.do_step(&mut values_thirds, t, 0.01).unwrap();
+                by_thirds
+                    .do_step(&mut values_thirds, &fmi2_cosim::Context::default(), t, 0.01)
+                    .unwrap();
                 if third < 2 {
                     assert_eq!(values_thirds, before, "no sample in ({t}, {}]", t + 0.01);
                 }
@@ -1055,7 +1094,10 @@ mod tests {
         // From 3 s: samples at 3.03 | 3.06 3.09 | 3.12 | 3.15 3.18 | none in (3.18, 3.19].
         for (step, samples) in [(0.045, 1), (0.045, 2), (0.045, 1), (0.045, 2), (0.01, 0)] {
             let u = flight.values.real(U);
-            flight.model.do_step(&mut flight.values, t, step).unwrap();
+            flight
+                .model
+                .do_step(&mut flight.values, &fmi2_cosim::Context::default(), t, step)
+                .unwrap();
             t += step;
             expected += samples;
             assert_eq!(

@@ -277,8 +277,20 @@ impl Model for KiteHardware {
         })
     }
 
-    fn exit_initialization(&mut self, values: &mut Values) -> Result<(), ModelError> {
+    fn exit_initialization(
+        &mut self,
+        values: &mut Values,
+        context: &fmi2_cosim::Context,
+    ) -> Result<(), ModelError> {
         let link = Link::open(&self.settings.link).map_err(|e| ModelError(e.to_string()))?;
+        context.log(
+            fmi2_cosim::ffi::Status::Ok,
+            &format!(
+                "the ground station at \"{}\" answered the handshake; commands go out \
+                 disarmed until a state echoes one",
+                link.port()
+            ),
+        );
         self.write_outputs(values, &link, &link.snapshot(), Instant::now());
         self.link = Some(Arc::new(link));
         Ok(())
@@ -287,6 +299,7 @@ impl Model for KiteHardware {
     fn do_step(
         &mut self,
         values: &mut Values,
+        _context: &fmi2_cosim::Context,
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError> {
@@ -390,7 +403,11 @@ impl Model for KiteHardware {
         Ok(StepOutcome::Complete)
     }
 
-    fn terminate(&mut self, values: &mut Values) -> Result<(), ModelError> {
+    fn terminate(
+        &mut self,
+        values: &mut Values,
+        _context: &fmi2_cosim::Context,
+    ) -> Result<(), ModelError> {
         let result = match self.link.take() {
             Some(link) => link.close().map_err(|e| ModelError(e.to_string())),
             None => Ok(()),

@@ -178,6 +178,7 @@ impl Model for KitePlantDynamic {
     fn do_step(
         &mut self,
         values: &mut Values,
+        _context: &fmi2_cosim::Context,
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError> {
@@ -323,7 +324,14 @@ mod tests {
             KitePlantDynamic::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..20 {
             values.set_real(U, 0.01 * k as f64);
-            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+            model
+                .do_step(
+                    &mut values,
+                    &fmi2_cosim::Context::default(),
+                    k as f64 * 0.03,
+                    0.03,
+                )
+                .unwrap();
         }
         let mut w = StateWriter::new();
         model.save_state(&mut w);

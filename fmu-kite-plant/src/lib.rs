@@ -266,6 +266,7 @@ impl Model for KitePlant {
     fn do_step(
         &mut self,
         values: &mut Values,
+        _context: &fmi2_cosim::Context,
         time: f64,
         step: f64,
     ) -> Result<StepOutcome, ModelError> {
@@ -501,7 +502,14 @@ mod tests {
         let mut model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..40 {
             values.set_real(U, 0.01 * (k as f64 * 0.3).sin());
-            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+            model
+                .do_step(
+                    &mut values,
+                    &fmi2_cosim::Context::default(),
+                    k as f64 * 0.03,
+                    0.03,
+                )
+                .unwrap();
         }
         let mut w = StateWriter::new();
         model.save_state(&mut w);
@@ -512,8 +520,22 @@ mod tests {
         for k in 40..80 {
             values.set_real(U, 0.01 * (k as f64 * 0.3).sin());
             other.set_real(U, 0.01 * (k as f64 * 0.3).sin());
-            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
-            restored.do_step(&mut other, k as f64 * 0.03, 0.03).unwrap();
+            model
+                .do_step(
+                    &mut values,
+                    &fmi2_cosim::Context::default(),
+                    k as f64 * 0.03,
+                    0.03,
+                )
+                .unwrap();
+            restored
+                .do_step(
+                    &mut other,
+                    &fmi2_cosim::Context::default(),
+                    k as f64 * 0.03,
+                    0.03,
+                )
+                .unwrap();
         }
         assert_eq!(values, other);
         assert_ne!(
@@ -529,7 +551,14 @@ mod tests {
         let mut model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
         for k in 0..20 {
             values.set_real(U, 0.01 * k as f64);
-            model.do_step(&mut values, k as f64 * 0.03, 0.03).unwrap();
+            model
+                .do_step(
+                    &mut values,
+                    &fmi2_cosim::Context::default(),
+                    k as f64 * 0.03,
+                    0.03,
+                )
+                .unwrap();
         }
         let mut w = StateWriter::new();
         model.save_state(&mut w);

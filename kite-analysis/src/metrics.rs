@@ -84,10 +84,8 @@ impl fmt::Display for Metrics {
 pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<Result<Path>> {
     let controller = simulation.component_of("kite_controller")?.to_string();
     let fmu = simulation.fmu_of(&controller)?;
-    let context = fmi2_cosim::Context {
-        start_time: 0.0,
-        resources: Some(fmu.root.join("resources")).filter(|r| r.is_dir()),
-    };
+    let resources = Some(fmu.root.join("resources")).filter(|r| r.is_dir());
+    let context = fmi2_cosim::Context::with_resources(0.0, resources.as_deref());
     Some((|| {
         let spec =
             PathSpec::from_parameters(|name| simulation.parameter(&controller, name, overrides))
