@@ -27,7 +27,7 @@ use std::f64::consts::TAU;
 use std::io::Write;
 use std::path::Path;
 
-/// The communication step [s].
+/// The communication step \[s\].
 const H: f64 = 0.03;
 /// The plant's wind speed and glide ratio (its defaults, set explicitly).
 const W: f64 = 7.0;

@@ -18,13 +18,13 @@ use cosim_master::record::Table;
 use cosim_master::{Outcome, RunOptions};
 use std::f64::consts::{PI, TAU};
 
-/// Two times closer than this are the same time [s] (rounding of `t_j + tau`).
+/// Two times closer than this are the same time \[s\] (rounding of `t_j + tau`).
 const TIME_EPS: f64 = 1e-9;
 
 /// Tolerance (relative and absolute) of the reference integrator.
 const REFERENCE_TOL: f64 = 1e-12;
 
-/// The communication step of every run [s].
+/// The communication step of every run \[s\].
 const H: f64 = 0.03;
 
 // ---------------------------------------------------------------------------------------

@@ -20,9 +20,9 @@ pub struct Pacing {
     wall_0: Instant,
     t_0: f64,
     started: Option<Instant>,
-    /// Start lateness of every step [s].
+    /// Start lateness of every step \[s\].
     lateness: Vec<f64>,
-    /// Wall-clock duration of every step's work (all components) [s].
+    /// Wall-clock duration of every step's work (all components) \[s\].
     busy: Vec<f64>,
     overruns: usize,
     re_anchors: usize,
@@ -32,12 +32,12 @@ pub struct Pacing {
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoopTiming {
     pub steps: usize,
-    /// Start lateness (jitter) percentiles and maximum [s].
+    /// Start lateness (jitter) percentiles and maximum \[s\].
     pub jitter_p50: f64,
     pub jitter_p99: f64,
     pub jitter_max: f64,
     /// Longest step (every component's doStep, inputs and outputs; the time an FMU that
-    /// paces itself waits included) [s].
+    /// paces itself waits included) \[s\].
     pub busy_max: f64,
     /// Steps still busy [`OVERRUN_TOLERANCE`] after the next one was due.
     pub overruns: usize,
@@ -140,7 +140,7 @@ impl Pacing {
         }
     }
 
-    /// Per-step lateness and work [s], in step order.
+    /// Per-step lateness and work \[s\], in step order.
     pub fn samples(&self) -> (&[f64], &[f64]) {
         (&self.lateness, &self.busy)
     }

@@ -64,7 +64,7 @@ impl PartialEq for Unpacked {
     }
 }
 
-/// The most an `.ssp` archive may unpack to [bytes]: the FMUs it carries, with room.
+/// The most an `.ssp` archive may unpack to \[bytes\]: the FMUs it carries, with room.
 const MAX_UNPACKED_BYTES: u64 = 1 << 30;
 
 fn attribute(e: &BytesStart, name: &str) -> Result<Option<String>, String> {

@@ -1,7 +1,7 @@
 //! The body of every FMI 2.0 co-simulation function, generic over the model.
 //!
 //! Each function is reached through [`export_fmu!`](crate::export_fmu), which defines the
-//! `#[no_mangle] extern "C"` symbols of one FMU. Every body runs inside [`guard`]: a null
+//! `#[no_mangle] extern "C"` symbols of one FMU. Every body runs inside `guard`: a null
 //! or foreign instance pointer, a call outside the allowed states, a bad argument or a
 //! panic each end in a log line and `fmi2Error`; nothing unwinds into the caller.
 //!

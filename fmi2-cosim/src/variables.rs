@@ -1,6 +1,6 @@
 //! The one declaration of an FMU's variables.
 //!
-//! An FMU crate lists its variables once with [`variables!`](crate::variables); that list
+//! An FMU crate lists its variables once with [`variables!`](macro@crate::variables); that list
 //! is the value-reference table, the get/set dispatch, the source of `modelDescription.xml`
 //! and of the GUID. Builders are `const fn`, so a typed handle that names a variable of the
 //! wrong kind is a compile error.

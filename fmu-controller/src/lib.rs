@@ -773,7 +773,7 @@ mod tests {
         values: Values,
         plant: kite_core::plant::Plant,
         time: f64,
-        /// Gaussian noise on the measured angles: its generator and deviation [rad].
+        /// Gaussian noise on the measured angles: its generator and deviation \[rad\].
         noise: (kite_core::random::Stream, f64),
     }
 
@@ -784,7 +784,7 @@ mod tests {
             Self::lagged(tau, 0.0, set)
         }
 
-        /// [`Flight::new`] with a first-order steering lag of `lag` [s] after the delay.
+        /// [`Flight::new`] with a first-order steering lag of `lag` \[s\] after the delay.
         fn lagged(tau: f64, lag: f64, set: impl FnOnce(&mut Values)) -> Self {
             let path = Path::figure_eight(&FigureEight::default()).unwrap();
             let p = ControllerConfig::default().model;

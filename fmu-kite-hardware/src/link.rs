@@ -58,11 +58,11 @@ const SENT_GRANULARITY: Duration = Duration::from_millis(5);
 /// arrives later than before is seen late until the offset has crept that far (60 s for
 /// 0.3 s).
 const CLOCK_DRIFT: f64 = 5e-3;
-/// How far the device's clock may run ahead of the host's between two states [s]: more
+/// How far the device's clock may run ahead of the host's between two states \[s\]: more
 /// would make the states after it look older than they are.
 const CLOCK_JUMP: f64 = 0.1;
 /// Calibrated angles this far outside the sphere's ranges (θ in [0, π], φ in [-π, π])
-/// are still plausible [rad]: a kite parked downwind with zeroed encoders reads θ
+/// are still plausible \[rad\]: a kite parked downwind with zeroed encoders reads θ
 /// slightly below 0 with noise and a small offset error.
 const ANGLE_MARGIN: f64 = 0.1;
 
@@ -155,19 +155,19 @@ pub struct Received {
     pub at: Instant,
     /// `at` in host seconds since the link's start.
     pub received: f64,
-    /// Calibrated θ [rad].
+    /// Calibrated θ \[rad\].
     pub theta: f64,
-    /// Calibrated φ [rad].
+    /// Calibrated φ \[rad\].
     pub phi: f64,
 }
 
 /// The device's clock mapped to the host's: `host = device + offset`, with the least
 /// transit offset seen (the state that travelled fastest), allowed to creep up at the
-/// crystal drift [`CLOCK_DRIFT`]. A state that arrives later than that is older than its
+/// crystal drift `CLOCK_DRIFT`. A state that arrives later than that is older than its
 /// receipt says.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DeviceClock {
-    /// `host - device` [s], host seconds counted from the link's start.
+    /// `host - device` \[s\], host seconds counted from the link's start.
     offset: Option<f64>,
     /// When the offset was last lowered or crept [host s].
     updated: f64,
@@ -468,7 +468,7 @@ impl Link {
         lock(&self.shared).clone()
     }
 
-    /// The age at `now` of the newest trusted state by the device's clock [s] (infinite
+    /// The age at `now` of the newest trusted state by the device's clock \[s\] (infinite
     /// before one): at least the time since it was received.
     pub fn state_age(&self, seen: &Shared, now: Instant) -> f64 {
         state_age(
@@ -477,7 +477,7 @@ impl Link {
         )
     }
 
-    /// How long the device has gone without applying a command sent to it [s]: the time
+    /// How long the device has gone without applying a command sent to it \[s\]: the time
     /// since the oldest command newer than the one its newest state reports (0 when it
     /// has applied the last one sent).
     pub fn command_age(&self, seen: &Shared, now: Instant) -> f64 {
@@ -803,7 +803,7 @@ mod tests {
         }
     }
 
-    /// Takes `state` at host time `host` [s] after `t0`.
+    /// Takes `state` at host time `host` \[s\] after `t0`.
     fn take(shared: &mut Shared, t0: Instant, host: f64, state: State) {
         let at = t0 + Duration::from_secs_f64(host);
         take_frame(shared, Ok(Message::State(state)), at, host, &IDENTITY);

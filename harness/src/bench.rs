@@ -73,7 +73,7 @@ pub fn do_step_ns(
 
 /// The closed loop stepped by fmpy (`tests/python/closed_loop.py`, a Python master on
 /// fmpy's `FMU2Slave`) against the harness, alternately in the same run: the wall time of
-/// the stepping loops [s] of each, for `stop` simulated seconds.
+/// the stepping loops \[s\] of each, for `stop` simulated seconds.
 pub fn fmpy_closed_loop(
     python: &Path,
     script: &Path,

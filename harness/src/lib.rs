@@ -2,7 +2,7 @@
 //! `cosim-master` (load, connect, step and record FMUs and SSP systems; it knows no kite),
 //! `kite-analysis` (metrics against the desired path, plots, identification, sweeps) and
 //! `kite-device-sim` (the simulated ground station). Here: [`package`] builds this
-//! workspace's FMUs and packs its systems, [`bench`] measures, and the shipped systems.
+//! workspace's FMUs and packs its systems, [`bench`](mod@bench) measures, and the shipped systems.
 
 pub mod bench;
 pub mod package;

@@ -30,7 +30,7 @@ pub const TIME_STEP_TOLERANCE: f64 = 1e-9;
 /// ([`Default`]) match a harness closed-loop result (`harness/systems/closed_loop.ssd`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifyOptions {
-    /// The time column [s]. Default `time`.
+    /// The time column \[s\]. Default `time`.
     pub time: String,
     /// The input column. Default `controller.u`. An open-loop plant result has no input
     /// column (only `plant.u_delayed`): add the applied input to the CSV and name it here.
@@ -41,17 +41,17 @@ pub struct IdentifyOptions {
     /// the communication points or `plant.u_delayed`. Default `true`. With `true` the first
     /// row's `u` and the last row's states are not used.
     pub u_recorded_after_step: bool,
-    /// θ [rad]. Default `plant.theta`.
+    /// θ \[rad\]. Default `plant.theta`.
     pub theta: String,
-    /// φ [rad]. Default `plant.phi`.
+    /// φ \[rad\]. Default `plant.phi`.
     pub phi: String,
-    /// ψ [rad] (may be wrapped), used when there is no ψ̇ column. Default `plant.psi`.
+    /// ψ \[rad\] (may be wrapped), used when there is no ψ̇ column. Default `plant.psi`.
     pub psi: String,
     /// The measured ψ̇ [rad/s], the rate with the input acting from each row's time on.
     /// Used when the CSV has this column; otherwise (or with `None`) ψ̇ comes from finite
     /// differences of `psi` (the report says which). Default `Some("plant.psi_dot")`.
     pub psi_dot: Option<String>,
-    /// The largest candidate delay `N_d'` [samples]: candidates are `0 ..= n_max`.
+    /// The largest candidate delay `N_d'` \[samples\]: candidates are `0 ..= n_max`.
     /// Default 20 (0.6 s at Ts = 0.03 s).
     pub n_max: usize,
     /// The wind speed `w` [m/s] for the normalised gain `g = ḡ / w̄`, `w̄ = w E cos θ`.
@@ -87,7 +87,7 @@ pub struct IdentifyReport {
     pub rows: usize,
     /// The rows passed to the identification (after the notes' adjustments).
     pub rows_used: usize,
-    /// The time step found [s].
+    /// The time step found \[s\].
     pub ts: f64,
     /// The input column, and whether it was shifted by one row.
     pub u_column: String,

@@ -12,7 +12,7 @@ use std::fmt;
 /// How to read a result.
 #[derive(Debug, Clone)]
 pub struct EvaluateOptions {
-    /// Samples before this time [s] are not counted in the cross-track statistics
+    /// Samples before this time \[s\] are not counted in the cross-track statistics
     /// (default 10 s: the controller's start and the LMS settle).
     pub settle: f64,
     /// The plant component (default `plant`): columns `<plant>.theta`, `.phi`, `.crashed`.
@@ -34,23 +34,23 @@ impl Default for EvaluateOptions {
 /// The numbers a control engineer reads first.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Metrics {
-    /// Cross-track error (geodesic distance from the kite to the path) after settling [deg].
+    /// Cross-track error (geodesic distance from the kite to the path) after settling \[deg\].
     pub rms_deg: f64,
-    /// Mean cross-track error after settling [deg].
+    /// Mean cross-track error after settling \[deg\].
     pub mean_deg: f64,
-    /// Largest cross-track error after settling [deg].
+    /// Largest cross-track error after settling \[deg\].
     pub max_deg: f64,
     /// Samples after settling.
     pub samples: usize,
     /// Whole laps of the path flown (progress of the closest path point).
     pub laps: u32,
-    /// Lowest elevation `asin(sin θ cos φ)` over the run [deg].
+    /// Lowest elevation `asin(sin θ cos φ)` over the run \[deg\].
     pub min_elevation_deg: f64,
     /// Whether the kite crashed.
     pub crashed: bool,
     /// Fraction of controller samples at the saturation, if the result records it.
     pub saturated_fraction: Option<f64>,
-    /// The last time of the result [s].
+    /// The last time of the result \[s\].
     pub end_time: f64,
 }
 

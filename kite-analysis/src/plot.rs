@@ -15,7 +15,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// Azimuth from downwind and elevation [deg] of (θ, φ) (Eq. 18).
+/// Azimuth from downwind and elevation \[deg\] of (θ, φ) (Eq. 18).
 pub fn azimuth_elevation(theta: f64, phi: f64) -> (f64, f64) {
     let (x, y, z) = (
         theta.cos(),
@@ -217,7 +217,7 @@ impl Picture for Stack {
     }
 }
 
-/// An angle series [rad] made continuous (no jumps of 2π), in degrees.
+/// An angle series \[rad\] made continuous (no jumps of 2π), in degrees.
 fn unwrapped(values: &[f64]) -> Vec<f64> {
     let mut out = Vec::with_capacity(values.len());
     let mut offset = 0.0;
@@ -231,7 +231,7 @@ fn unwrapped(values: &[f64]) -> Vec<f64> {
     out
 }
 
-/// `values` [rad] in degrees, each within ±180° of `reference` [deg] at the same index.
+/// `values` \[rad\] in degrees, each within ±180° of `reference` \[deg\] at the same index.
 fn near(values: &[f64], reference: &[f64]) -> Vec<f64> {
     values
         .iter()

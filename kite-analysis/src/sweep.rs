@@ -83,11 +83,11 @@ pub struct SweepOptions {
     pub seed_parameter: String,
     /// Fixed overrides of every run.
     pub params: Vec<ParamOverride>,
-    /// Stop time [s] (default: the system's).
+    /// Stop time \[s\] (default: the system's).
     pub stop: Option<f64>,
     /// Threads (default: all cores).
     pub jobs: Option<usize>,
-    /// Settling time of the metrics [s].
+    /// Settling time of the metrics \[s\].
     pub settle: f64,
 }
 
@@ -117,11 +117,11 @@ pub struct PointStats {
     pub crashed: usize,
     /// Runs that failed.
     pub failed: usize,
-    /// Median RMS cross-track of the completed runs [deg].
+    /// Median RMS cross-track of the completed runs \[deg\].
     pub median_rms: f64,
-    /// 95th percentile of the RMS cross-track [deg].
+    /// 95th percentile of the RMS cross-track \[deg\].
     pub p95_rms: f64,
-    /// Median of the max cross-track [deg].
+    /// Median of the max cross-track \[deg\].
     pub median_max: f64,
 }
 

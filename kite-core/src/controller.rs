@@ -39,15 +39,15 @@ pub const CAUTIOUS_START: f64 = 1.5;
 const MIN_COS_THETA: f64 = 0.05;
 
 /// A measured θ, φ closer than this to the edge of the model's domain (θ = 0 or π/2,
-/// |φ| = π/2) is not used [rad]: 0.01 rad, half a degree.
+/// |φ| = π/2) is not used \[rad\]: 0.01 rad, half a degree.
 pub const DOMAIN_MARGIN: f64 = 0.01;
 
 /// The controller's parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerConfig {
-    /// Sample period `T_s` [s].
+    /// Sample period `T_s` \[s\].
     pub ts: f64,
-    /// Estimated delay `τ̂` [s]; `N_d = τ̂ / T_s` samples (see [`predict::delay_samples`]),
+    /// Estimated delay `τ̂` \[s\]; `N_d = τ̂ / T_s` samples (see [`predict::delay_samples`]),
     /// the delay search's starting guess.
     pub tau_hat: f64,
     /// L, E, g and the fixed wind estimate `ŵ` (as `w`).
@@ -58,7 +58,7 @@ pub struct ControllerConfig {
     pub guidance: GuidanceParams,
     /// Input saturation `u_max`.
     pub u_max: f64,
-    /// Low-pass cut-off `f_c` [Hz].
+    /// Low-pass cut-off `f_c` \[Hz\].
     pub f_c: f64,
     /// LMS step size μ (normalised LMS).
     pub mu: f64,
@@ -75,9 +75,9 @@ pub struct ControllerConfig {
     /// starting from `τ̂`: steering and estimator lags and the master's scheduling lengthen
     /// the delay that matters beyond the physical one.
     pub delay_search: bool,
-    /// The least delay searched [s].
+    /// The least delay searched \[s\].
     pub delay_min: f64,
-    /// The greatest delay searched [s].
+    /// The greatest delay searched \[s\].
     pub delay_max: f64,
     /// The delay search's tuning.
     pub delay_tuning: DelaySearchTuning,
@@ -132,11 +132,11 @@ impl Default for ControllerConfig {
 /// One sample's measurements.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurement {
-    /// θ [rad].
+    /// θ \[rad\].
     pub theta: f64,
-    /// φ [rad].
+    /// φ \[rad\].
     pub phi: f64,
-    /// ψ [rad], used with `use_measured_heading`.
+    /// ψ \[rad\], used with `use_measured_heading`.
     pub psi: f64,
     /// ψ̇ [rad/s], used with `use_measured_heading`.
     pub psi_dot: f64,
@@ -151,9 +151,9 @@ pub struct ControlSample {
     pub u_raw: f64,
     /// Whether Eq. 15 hit the saturation.
     pub saturated: bool,
-    /// The current velocity angle estimate [rad].
+    /// The current velocity angle estimate \[rad\].
     pub gamma: f64,
-    /// The desired velocity angle, Eq. 13 [rad].
+    /// The desired velocity angle, Eq. 13 \[rad\].
     pub gamma_des: f64,
     /// The predicted (or, without compensation, current) state the steering used.
     pub theta_hat: f64,
@@ -161,19 +161,19 @@ pub struct ControlSample {
     pub phi_hat: f64,
     /// See `theta_hat`.
     pub psi_hat: f64,
-    /// γ̂ of the predicted state, Eq. 14 [rad].
+    /// γ̂ of the predicted state, Eq. 14 \[rad\].
     pub gamma_hat: f64,
-    /// The current estimate θ [rad].
+    /// The current estimate θ \[rad\].
     pub theta_est: f64,
-    /// The current estimate φ [rad].
+    /// The current estimate φ \[rad\].
     pub phi_est: f64,
-    /// The current estimate ψ [rad].
+    /// The current estimate ψ \[rad\].
     pub psi_est: f64,
     /// The model's current turn rate `ŵ̄ h^T u + φ̇ cos θ` [rad/s].
     pub psi_dot_est: f64,
-    /// The VTP's arc length in `[0, l_d)` [rad].
+    /// The VTP's arc length in `[0, l_d)` \[rad\].
     pub s_vtp: f64,
-    /// Signed geodesic distance of the current estimate from the path [rad] (positive on
+    /// Signed geodesic distance of the current estimate from the path \[rad\] (positive on
     /// the side of `p × T`).
     pub cross_track: f64,
     /// The LMS error `ē` of this sample [rad/s].
@@ -182,11 +182,11 @@ pub struct ControlSample {
     pub n_d: usize,
     /// The wind the prediction flies, `c ŵ` [m/s].
     pub w_est: f64,
-    /// The delay in use, `N_d T_s` [s].
+    /// The delay in use, `N_d T_s` \[s\].
     pub delay: f64,
     /// The delay search's posterior probability of the delay in use (1 without search).
     pub delay_confidence: f64,
-    /// The delay the search scores best now [s] (the delay in use without search).
+    /// The delay the search scores best now \[s\] (the delay in use without search).
     pub delay_best: f64,
     /// The delay in use is the least or the greatest searched (and not 0), with a
     /// confidence above 0.9: the true delay may lie outside the range.
@@ -393,7 +393,7 @@ impl Controller {
         self.config.model
     }
 
-    /// The model the prediction flies: [`Controller::turn_model`] with the observer's wind
+    /// The model the prediction flies: `Controller::turn_model` with the observer's wind
     /// (`c ŵ`; `ŵ` itself unless the observer estimates the wind).
     pub fn flight_model(&self) -> KiteParams {
         let scale = match (&self.observer, self.config.use_measured_heading) {
@@ -509,10 +509,10 @@ impl Controller {
     /// (the history records it so); the observer then runs its model to the last sample
     /// before the next measurement.
     ///
-    /// The stages, in order: [`estimate`](Self::estimate) the state,
-    /// [`identify_delay`](Self::identify_delay), [`adapt`](Self::adapt) the turn-rate law,
-    /// [`predict`](Self::predict) `N_d` samples ahead, [`guide`](Self::guide) towards the
-    /// VTP, [`steer`](Self::steer), then [`hold`](Self::hold) the command over the step.
+    /// The stages, in order: `estimate` the state,
+    /// `identify_delay`, `adapt` the turn-rate law,
+    /// `predict` `N_d` samples ahead, `guide` towards the
+    /// VTP, `steer`, then `hold` the command over the step.
     pub fn step_held(&mut self, m: &Measurement, samples: usize) -> ControlSample {
         let samples = samples.clamp(1, MAX_STEP_SAMPLES);
         let usable = self.usable(m);
@@ -919,8 +919,8 @@ mod tests {
     }
 
     /// The closed loop against kite_core's plant with a delay `tau`, the controller told
-    /// 0.18 s, the measured angles with Gaussian noise of `sigma` [rad]; returns when the
-    /// delay in use changed last [s] and the controller.
+    /// 0.18 s, the measured angles with Gaussian noise of `sigma` \[rad\]; returns when the
+    /// delay in use changed last \[s\] and the controller.
     fn fly_noisy(tau: f64, sigma: f64, seconds: f64) -> (f64, Controller) {
         use crate::plant::{Advance, Plant};
         use crate::random::Stream;

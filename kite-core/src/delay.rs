@@ -7,7 +7,7 @@
 
 use std::collections::VecDeque;
 
-/// Two time points closer than this are the same switching time [s].
+/// Two time points closer than this are the same switching time \[s\].
 pub const TIME_EPS: f64 = 1e-9;
 
 /// A buffer of held inputs, answering `u(t - τ)`.
@@ -30,7 +30,7 @@ impl InputDelay {
         }
     }
 
-    /// The delay τ [s].
+    /// The delay τ \[s\].
     pub fn tau(&self) -> f64 {
         self.tau
     }

@@ -42,7 +42,7 @@ use std::collections::VecDeque;
 /// One candidate's fit to a window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Fit {
-    /// Residual sum of squares [rad²].
+    /// Residual sum of squares \[rad²\].
     sse: f64,
     /// The fitted turn gain `α`.
     gain: f64,
@@ -68,19 +68,19 @@ impl Fit {
 /// The search's tuning, in seconds where it is a time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DelaySearchTuning {
-    /// Length of the sliding window [s].
+    /// Length of the sliding window \[s\].
     pub window: f64,
-    /// Time between evaluations [s].
+    /// Time between evaluations \[s\].
     pub every: f64,
-    /// Time constant of the scores' forgetting [s].
+    /// Time constant of the scores' forgetting \[s\].
     pub memory: f64,
-    /// Time constant of the average of each candidate's fitted turn gain [s].
+    /// Time constant of the average of each candidate's fitted turn gain \[s\].
     pub gain_memory: f64,
     /// Log-likelihood by which a candidate must beat the delay in use to replace it.
     pub switch_threshold: f64,
     /// Prior standard deviation of the turn gain `α`, relative to `g`.
     pub sigma_gain: f64,
-    /// Least prior standard deviation of the start heading [rad].
+    /// Least prior standard deviation of the start heading \[rad\].
     pub sigma_heading: f64,
     /// Least prior standard deviation of the start wind scale.
     pub sigma_wind_scale: f64,
@@ -142,15 +142,15 @@ impl WindowSample {
 pub struct DelaySearch {
     /// The model: L, E and `ŵ` (its `g` is the gain prior).
     pub model: KiteParams,
-    /// Sample period [s].
+    /// Sample period \[s\].
     pub ts: f64,
-    /// The least and the greatest candidate [samples].
+    /// The least and the greatest candidate \[samples\].
     pub n_min: usize,
     /// See `n_min`.
     pub n_max: usize,
     /// Samples between candidates (1 unless the range holds more than [`MAX_CANDIDATES`]).
     pub stride: usize,
-    /// Window length [samples].
+    /// Window length \[samples\].
     pub window: usize,
     /// Samples between evaluations.
     pub every: usize,
@@ -163,9 +163,9 @@ pub struct DelaySearch {
     /// Each candidate's turn gain `α`: its fits averaged over
     /// [`DelaySearchTuning::gain_memory`], from `g`.
     pub gains: Vec<f64>,
-    /// Residual variance per coordinate of the best candidate [rad²].
+    /// Residual variance per coordinate of the best candidate \[rad²\].
     pub noise_variance: f64,
-    /// The delay in use [samples].
+    /// The delay in use \[samples\].
     pub in_use: usize,
     /// Samples recorded since the last evaluation.
     pub since: usize,
@@ -175,7 +175,7 @@ pub struct DelaySearch {
     pub switches: u64,
 }
 
-/// Sensor noise below this is taken as this [rad]: keeps the likelihoods finite on
+/// Sensor noise below this is taken as this \[rad\]: keeps the likelihoods finite on
 /// noise-free data.
 const MIN_SIGMA: f64 = 1e-5;
 
@@ -183,7 +183,7 @@ const MIN_SIGMA: f64 = 1e-5;
 /// the last multiple of it within the range).
 pub const MAX_CANDIDATES: usize = 41;
 
-/// The residual variance is taken as at most this [rad²]: a fit worse than 1 rad is no
+/// The residual variance is taken as at most this \[rad²\]: a fit worse than 1 rad is no
 /// fit, and keeps the scores' scale finite.
 pub const MAX_VARIANCE: f64 = 1.0;
 
@@ -203,7 +203,7 @@ const MIN_WINDOW: usize = 8;
 impl DelaySearch {
     /// A search over `n_min ..= n_max` samples (with a stride if that is more than
     /// [`MAX_CANDIDATES`]) starting at the candidate nearest `n_start`;
-    /// `sigma_measurement` [rad] is the first guess of the residual's standard deviation.
+    /// `sigma_measurement` \[rad\] is the first guess of the residual's standard deviation.
     pub fn new(
         model: KiteParams,
         ts: f64,

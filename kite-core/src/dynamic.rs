@@ -24,7 +24,7 @@
 use crate::model::KiteState;
 use crate::sphere::{self, Vec3};
 
-/// The longest RK4 sub-step of the inertial plant [s]: its aerodynamic time constant,
+/// The longest RK4 sub-step of the inertial plant \[s\]: its aerodynamic time constant,
 /// `m / (ρ A C_L |v_a|)`, is about 10 ms for the default kite, and RK4 is stable below
 /// 2.8 of them (at half of one its relative error is near 3e-4 per sub-step); a step
 /// longer than `substeps` of these is cut finer.
@@ -33,11 +33,11 @@ pub const MAX_SUBSTEP: f64 = 0.005;
 /// The inertial kite's parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DynamicParams {
-    /// Tether length L [m].
+    /// Tether length L \[m\].
     pub l: f64,
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub mass: f64,
-    /// Projected area A [m²].
+    /// Projected area A \[m²\].
     pub area: f64,
     /// Lift coefficient C_L [-].
     pub c_l: f64,
@@ -53,16 +53,16 @@ pub struct DynamicParams {
     pub w: f64,
     /// Power-law exponent of the wind profile `w (z / z_ref)^α` (0: uniform).
     pub shear_exponent: f64,
-    /// Reference height z_ref [m].
+    /// Reference height z_ref \[m\].
     pub reference_height: f64,
 }
 
 /// The state: position angles and their rates.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DynamicState {
-    /// θ [rad].
+    /// θ \[rad\].
     pub theta: f64,
-    /// φ [rad].
+    /// φ \[rad\].
     pub phi: f64,
     /// θ̇ [rad/s].
     pub theta_dot: f64,
@@ -71,7 +71,7 @@ pub struct DynamicState {
 }
 
 impl DynamicParams {
-    /// The wind speed at height `z` [m].
+    /// The wind speed at height `z` \[m\].
     pub fn wind_at(&self, z: f64) -> f64 {
         if self.shear_exponent == 0.0 {
             self.w
@@ -345,7 +345,7 @@ pub struct DynamicPlant {
     pub state: DynamicState,
     /// Held inputs and the delay τ.
     pub delay: crate::delay::InputDelay,
-    /// The time of `state` [s].
+    /// The time of `state` \[s\].
     pub time: f64,
 }
 
@@ -412,7 +412,7 @@ impl DynamicPlant {
         }
     }
 
-    /// The longest step [s] [`DynamicPlant::advance`] takes in at most
+    /// The longest step \[s\] [`DynamicPlant::advance`] takes in at most
     /// [`crate::plant::MAX_SUBSTEPS_PER_STEP`] sub-steps of at most [`MAX_SUBSTEP`].
     pub fn max_step() -> f64 {
         MAX_SUBSTEP * crate::plant::MAX_SUBSTEPS_PER_STEP

@@ -13,7 +13,7 @@ use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2, Vector4};
 /// The observer's noise model.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ObserverTuning {
-    /// Standard deviation of the θ and φ measurements [rad].
+    /// Standard deviation of the θ and φ measurements \[rad\].
     pub sigma_measurement: f64,
     /// Process noise density of θ and φ [rad²/s].
     pub q_position: f64,
@@ -159,7 +159,7 @@ impl HeadingObserver {
         self.covariance = i_kh * p * i_kh.transpose() + k * r * k.transpose();
     }
 
-    /// The standard deviation of the heading estimate [rad].
+    /// The standard deviation of the heading estimate \[rad\].
     pub fn sigma_psi(&self) -> f64 {
         self.covariance[(2, 2)].max(0.0).sqrt()
     }

@@ -5,7 +5,7 @@
 //! geodesic from the kite to the VTP (Eq. 13).
 //!
 //! Table II of the paper is garbled around `δ`, `v_max` and `v_min` (values and units are
-//! shifted by a row). Interpretation used here: `δ = l_d / 7` is an arc length [rad], and
+//! shifted by a row). Interpretation used here: `δ = l_d / 7` is an arc length \[rad\], and
 //! `v_min = 0`, `v_max = l_d / (35 T_s)` are VTP speeds along the unit-sphere path
 //! [rad/s], so the VTP advances at most a 35th of the path per sample. With the default
 //! path that is 2.1 rad/s, faster than the kite's 1.2 rad/s (30 m/s on a 25 m tether),
@@ -20,7 +20,7 @@ const STRIDE: usize = 8;
 /// The guidance parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GuidanceParams {
-    /// Geodesic radius of the auxiliary circle `m` [rad].
+    /// Geodesic radius of the auxiliary circle `m` \[rad\].
     pub m: f64,
     /// Search window `δ` [rad of path].
     pub delta: f64,
@@ -28,7 +28,7 @@ pub struct GuidanceParams {
     pub v_min: f64,
     /// Greatest VTP speed `v_max` [rad/s].
     pub v_max: f64,
-    /// Sample period `T_s` [s].
+    /// Sample period `T_s` \[s\].
     pub ts: f64,
 }
 
@@ -39,7 +39,7 @@ pub struct Target {
     pub s: f64,
     /// The VTP.
     pub point: Vec3,
-    /// The desired velocity angle, Eq. 13 [rad].
+    /// The desired velocity angle, Eq. 13 \[rad\].
     pub gamma_des: f64,
     /// How many intersections of the circle with the window were found (0: Eq. 10 used).
     pub intersections: usize,

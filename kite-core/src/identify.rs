@@ -70,7 +70,7 @@ pub const NO_EXCITATION: f64 = 1e-12;
 /// Where ψ̇ comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum TurnRate<'a> {
-    /// The heading ψ [rad], possibly wrapped: ψ̇ by finite differences over each interval.
+    /// The heading ψ \[rad\], possibly wrapped: ψ̇ by finite differences over each interval.
     Heading(&'a [f64]),
     /// The measured turn rate ψ̇ [rad/s] at each sample, with the input acting from it on.
     Measured(&'a [f64]),
@@ -79,13 +79,13 @@ pub enum TurnRate<'a> {
 /// A log of equally spaced samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Log<'a> {
-    /// The sample period `T_s` [s].
+    /// The sample period `T_s` \[s\].
     pub ts: f64,
     /// The input `u_k`, applied over `[t_k, t_{k+1})`.
     pub u: &'a [f64],
-    /// θ [rad].
+    /// θ \[rad\].
     pub theta: &'a [f64],
-    /// φ [rad] (differenced for φ̇).
+    /// φ \[rad\] (differenced for φ̇).
     pub phi: &'a [f64],
     /// ψ or ψ̇.
     pub turn_rate: TurnRate<'a>,
@@ -103,7 +103,7 @@ pub struct Airspeed {
 /// What to fit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
-    /// Candidates `N_d' = 0 ..= n_max` [samples].
+    /// Candidates `N_d' = 0 ..= n_max` \[samples\].
     pub n_max: usize,
     /// With `w` and `E`: also the normalised gain `g`.
     pub airspeed: Option<Airspeed>,
@@ -112,7 +112,7 @@ pub struct Options {
 /// One candidate delay of Eq. 17.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Candidate {
-    /// `N_d'` [samples].
+    /// `N_d'` \[samples\].
     pub n_d: usize,
     /// The L1-optimal `g'` for this delay [rad/s per unit input].
     pub g_bar: f64,
@@ -140,9 +140,9 @@ pub struct NormalisedGain {
 /// The result of [`identify`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Identification {
-    /// The delay `N_d` of Eq. 17 [samples].
+    /// The delay `N_d` of Eq. 17 \[samples\].
     pub n_d: usize,
-    /// `τ = N_d T_s` [s].
+    /// `τ = N_d T_s` \[s\].
     pub tau: f64,
     /// `ḡ = w̄ g` of Eq. 17 [rad/s per unit input].
     pub g_bar: f64,
@@ -159,7 +159,7 @@ pub struct Identification {
     pub samples_used: usize,
     /// The first of them (an index into the log).
     pub first_sample: usize,
-    /// The sample period [s].
+    /// The sample period \[s\].
     pub ts: f64,
     /// Whether ψ̇ was measured or differenced.
     pub measured_turn_rate: bool,

@@ -10,7 +10,7 @@ use std::f64::consts::FRAC_PI_2;
 /// The parameters of Eq. 1-2.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KiteParams {
-    /// Tether length `L` [m].
+    /// Tether length `L` \[m\].
     pub l: f64,
     /// Glide ratio `E` [-].
     pub e: f64,
@@ -20,14 +20,14 @@ pub struct KiteParams {
     pub w: f64,
 }
 
-/// The kite's state: position angles θ, φ and heading ψ [rad].
+/// The kite's state: position angles θ, φ and heading ψ \[rad\].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KiteState {
-    /// θ [rad].
+    /// θ \[rad\].
     pub theta: f64,
-    /// φ [rad].
+    /// φ \[rad\].
     pub phi: f64,
-    /// ψ [rad] (not wrapped: the integrator keeps it continuous).
+    /// ψ \[rad\] (not wrapped: the integrator keeps it continuous).
     pub psi: f64,
 }
 
@@ -85,7 +85,7 @@ pub fn speed(p: &KiteParams, s: &KiteState) -> f64 {
     p.l * r.theta_dot.hypot(r.phi_dot * s.theta.sin())
 }
 
-/// The position on the sphere of radius `l`, Eq. 18: `[x, y, z]` [m].
+/// The position on the sphere of radius `l`, Eq. 18: `[x, y, z]` \[m\].
 pub fn position(s: &KiteState, l: f64) -> [f64; 3] {
     let (st, ct) = s.theta.sin_cos();
     let (sp, cp) = s.phi.sin_cos();

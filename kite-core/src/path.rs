@@ -17,23 +17,23 @@ pub const SAMPLES: usize = 4096;
 /// allocates.
 pub const MAX_POINTS: usize = 100_000;
 
-/// The largest path file read [bytes] (100 000 rows of two numbers with room to spare).
+/// The largest path file read \[bytes\] (100 000 rows of two numbers with room to spare).
 pub const MAX_FILE_BYTES: u64 = 8 << 20;
 
 /// Dense points the spline through a path's points is sampled at, in all (at most 256
 /// per segment, at least 4).
 const DENSE_POINTS: usize = 32 * SAMPLES;
 
-/// The largest turn between two successive samples a path may make [rad]: a path within
+/// The largest turn between two successive samples a path may make \[rad\]: a path within
 /// any κ_max of this model turns by `κ ds`, a few mrad; a cusp or a reversal by ~π.
 const MAX_TURN_PER_SAMPLE: f64 = 0.5;
 
-/// Two stretches of a path closer than this run along each other [rad]...
+/// Two stretches of a path closer than this run along each other \[rad\]...
 const OVERLAP_TOLERANCE: f64 = 1e-3;
-/// ...when they do so for longer than this [rad] (a crossing at 5° is within the
+/// ...when they do so for longer than this \[rad\] (a crossing at 5° is within the
 /// tolerance for 0.023 rad).
 const OVERLAP_LENGTH: f64 = 0.05;
-/// Stretches less than this apart along the path are neighbours, not an overlap [rad].
+/// Stretches less than this apart along the path are neighbours, not an overlap \[rad\].
 const OVERLAP_SEPARATION: f64 = 0.2;
 
 /// Samples between the points of the coarse pass of [`Path::closest_in`].
@@ -96,13 +96,13 @@ pub enum PathError {
 /// tips for half-width `a`, is lower than a Gerono lemniscate's of the same length.)
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FigureEight {
-    /// Centre θ [rad].
+    /// Centre θ \[rad\].
     pub theta_c: f64,
-    /// Centre φ [rad].
+    /// Centre φ \[rad\].
     pub phi_c: f64,
-    /// Geodesic width (along `e_φ`) [rad].
+    /// Geodesic width (along `e_φ`) \[rad\].
     pub width: f64,
-    /// Geodesic height (along `e_θ`) [rad].
+    /// Geodesic height (along `e_θ`) \[rad\].
     pub height: f64,
 }
 
@@ -358,12 +358,12 @@ impl Path {
         })
     }
 
-    /// The path's length `l_d` [rad].
+    /// The path's length `l_d` \[rad\].
     pub fn length(&self) -> f64 {
         self.length
     }
 
-    /// The arc-length spacing of the samples [rad].
+    /// The arc-length spacing of the samples \[rad\].
     pub fn spacing(&self) -> f64 {
         self.ds
     }
@@ -508,7 +508,7 @@ impl Path {
 
     /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there.
     ///
-    /// A coarse pass every [`COARSE_STRIDE`] samples, a fine pass around its best, then a
+    /// A coarse pass every `COARSE_STRIDE` samples, a fine pass around its best, then a
     /// parabola through the neighbours; distances are compared by chord length, which
     /// orders points as the geodesic distance does and costs no trigonometry.
     pub fn closest_in(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {

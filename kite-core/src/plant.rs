@@ -24,7 +24,7 @@ use crate::wind::{Wind, WindParams};
 /// Bisection steps that locate a crash inside an RK4 sub-step (to `dt / 2^48`).
 pub(crate) const CRASH_BISECTIONS: u32 = 48;
 
-/// The longest RK4 sub-step of the kinematic plant [s]: a step longer than `substeps` of
+/// The longest RK4 sub-step of the kinematic plant \[s\]: a step longer than `substeps` of
 /// these is cut finer (a 30 s step in 10 sub-steps of 3 s reported crashes at made-up
 /// times). The kite turns at a few rad/s; RK4's error at this length is below 1e-8 rad.
 pub const MAX_SUBSTEP: f64 = 0.01;
@@ -52,7 +52,7 @@ pub const MIN_AIRSPEED_RATIO: f64 = 0.05;
 /// The steering's imperfections (all zero: Eq. 1c).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SteeringParams {
-    /// Time constant of the first-order lag from `u(t - τ)` to the effective steering [s].
+    /// Time constant of the first-order lag from `u(t - τ)` to the effective steering \[s\].
     pub lag: f64,
     /// Offset added to the effective steering [-] (a trim error of the lines).
     pub offset: f64,
@@ -133,7 +133,7 @@ pub struct Plant {
     pub state: KiteState,
     /// Held inputs and the delay τ.
     pub delay: InputDelay,
-    /// The time of [`Plant::state`] [s].
+    /// The time of [`Plant::state`] \[s\].
     pub time: f64,
     /// The steering's imperfections.
     pub steering: SteeringParams,
@@ -141,7 +141,7 @@ pub struct Plant {
     pub delta: f64,
     /// The wind.
     pub wind: Wind,
-    /// How far the wind direction has turned about `e_z` since the start [rad]: the wind
+    /// How far the wind direction has turned about `e_z` since the start \[rad\]: the wind
     /// frame is the ground frame turned by this angle.
     pub direction: f64,
     /// The sensors.
@@ -157,7 +157,7 @@ pub enum Advance {
     Flying,
     /// The kite left the domain at `time`; the state is the one at that time.
     Crashed {
-        /// The time of the crash [s].
+        /// The time of the crash \[s\].
         time: f64,
         /// Where the kite went.
         exit: DomainExit,
@@ -167,18 +167,18 @@ pub enum Advance {
 /// What the plant FMU reports at a communication point (ground frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantOutputs {
-    /// θ [rad].
+    /// θ \[rad\].
     pub theta: f64,
-    /// φ [rad].
+    /// φ \[rad\].
     pub phi: f64,
-    /// ψ wrapped to (-π, π] [rad].
+    /// ψ wrapped to (-π, π] \[rad\].
     pub psi: f64,
     /// The turn rate with the steering that acts from this time on [rad/s] (Eq. 1c for
     /// the ideal plant).
     pub psi_dot: f64,
-    /// The velocity angle, Eq. 3 [rad].
+    /// The velocity angle, Eq. 3 \[rad\].
     pub gamma: f64,
-    /// Position, Eq. 18 times L [m].
+    /// Position, Eq. 18 times L \[m\].
     pub xyz: [f64; 3],
     /// Speed over the sphere [m/s].
     pub speed: f64,
@@ -188,11 +188,11 @@ pub struct PlantOutputs {
     pub u_effective: f64,
     /// The wind speed now [m/s].
     pub wind_speed: f64,
-    /// The wind direction now, from `e_x` about `e_z` [rad].
+    /// The wind direction now, from `e_x` about `e_z` \[rad\].
     pub wind_direction: f64,
-    /// Measured θ [rad].
+    /// Measured θ \[rad\].
     pub theta_m: f64,
-    /// Measured φ [rad].
+    /// Measured φ \[rad\].
     pub phi_m: f64,
 }
 
@@ -486,7 +486,7 @@ impl Plant {
         (outside, s, delta)
     }
 
-    /// The longest step [s] [`Plant::advance`] takes in at most
+    /// The longest step \[s\] [`Plant::advance`] takes in at most
     /// [`MAX_SUBSTEPS_PER_STEP`] sub-steps of at most [`MAX_SUBSTEP`].
     pub fn max_step() -> f64 {
         MAX_SUBSTEP * MAX_SUBSTEPS_PER_STEP

@@ -12,15 +12,15 @@ const PHI_STREAM: u64 = 4;
 /// The sensors' parameters (all zero: exact measurements).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SensorParams {
-    /// Standard deviation of the noise on θ and φ [rad].
+    /// Standard deviation of the noise on θ and φ \[rad\].
     pub noise_std: f64,
-    /// Constant bias of θ [rad].
+    /// Constant bias of θ \[rad\].
     pub bias_theta: f64,
-    /// Constant bias of φ [rad].
+    /// Constant bias of φ \[rad\].
     pub bias_phi: f64,
-    /// Encoder resolution [rad]; 0: no quantisation.
+    /// Encoder resolution \[rad\]; 0: no quantisation.
     pub resolution: f64,
-    /// Measurement latency [s].
+    /// Measurement latency \[s\].
     pub latency: f64,
 }
 

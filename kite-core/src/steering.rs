@@ -30,7 +30,7 @@ pub struct LowPass {
 }
 
 impl LowPass {
-    /// A filter with cut-off `f_c` [Hz] at sample period `ts` [s], at rest at `initial`;
+    /// A filter with cut-off `f_c` \[Hz\] at sample period `ts` \[s\], at rest at `initial`;
     /// `None` unless `0 < f_c < 1 / (2 ts)` (below the Nyquist frequency).
     pub fn new(f_c: f64, ts: f64, initial: f64) -> Option<Self> {
         if !(f_c > 0.0 && ts > 0.0 && f_c * ts < 0.5) {

@@ -27,13 +27,13 @@ pub struct WindParams {
     pub w: f64,
     /// Turbulence intensity σ [-].
     pub turbulence_intensity: f64,
-    /// Turbulence correlation time T [s].
+    /// Turbulence correlation time T \[s\].
     pub turbulence_time_constant: f64,
     /// Gust amplitude, relative to `w` [-].
     pub gust_amplitude: f64,
-    /// Mean time between gust starts [s].
+    /// Mean time between gust starts \[s\].
     pub gust_interval: f64,
-    /// Gust length [s].
+    /// Gust length \[s\].
     pub gust_duration: f64,
     /// Rate at which the wind direction turns about `e_z` [rad/s].
     pub direction_rate: f64,
@@ -61,7 +61,7 @@ pub struct Wind {
     pub params: WindParams,
     /// The turbulence deviation `x`.
     pub turbulence: f64,
-    /// The start of the current or next gust [s].
+    /// The start of the current or next gust \[s\].
     pub gust_start: f64,
     /// The turbulence's random stream.
     pub turbulence_stream: Stream,

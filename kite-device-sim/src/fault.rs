@@ -19,7 +19,7 @@ pub enum Fault {
     Drop(f64),
     /// Fraction of State frames sent with one bit flipped (the host's CRC check fails).
     Corrupt(f64),
-    /// Added latency of outgoing frames and of incoming bytes [s].
+    /// Added latency of outgoing frames and of incoming bytes \[s\].
     Latency(f64),
     /// A frozen device: nothing read, nothing written, no watchdog, `u` held (the motor
     /// and the kite keep going).
@@ -171,7 +171,7 @@ pub struct FaultSpec {
     pub fault: Fault,
     /// Seconds after each session's start at which it begins; `None`: when it is set.
     pub start: Option<f64>,
-    /// How long it lasts [s]; `None`: until cleared.
+    /// How long it lasts \[s\]; `None`: until cleared.
     pub duration: Option<f64>,
 }
 
@@ -338,7 +338,7 @@ pub struct ActiveFaults {
     pub drop: f64,
     /// Fraction of State frames corrupted.
     pub corrupt: f64,
-    /// Added latency [s].
+    /// Added latency \[s\].
     pub latency: f64,
     /// The device is frozen.
     pub stall: bool,

@@ -19,7 +19,7 @@ pub const ENGAGED_START: KiteState = KiteState {
     psi: 2.2843006557352,
 };
 
-/// Longest RK4 sub-step of the kite [s] (the kite_plant FMU's default: 0.03 s / 10).
+/// Longest RK4 sub-step of the kite \[s\] (the kite_plant FMU's default: 0.03 s / 10).
 const MAX_SUBSTEP: f64 = 0.003;
 
 /// The simulated kite's settings.
@@ -27,7 +27,7 @@ const MAX_SUBSTEP: f64 = 0.003;
 pub struct KiteOptions {
     /// Eq. 1-2's parameters (the kite_plant FMU's defaults: L 25 m, E 5, g 1.2 /m, w 7 m/s).
     pub params: KiteParams,
-    /// The kite's own input delay [s] (0.16: with the motor's lag (0.01 s), the wait for the
+    /// The kite's own input delay \[s\] (0.16: with the motor's lag (0.01 s), the wait for the
     /// device's next tick and the state frame's age (about 5 ms each on average at 100 Hz)
     /// the loop's delay is near the controller's default `tau_hat` = 0.18 s).
     pub tau: f64,
@@ -92,11 +92,11 @@ impl KiteOptions {
 pub struct Encoders {
     /// Sign of `angle_1` against θ (+1 or -1).
     pub sign_1: f64,
-    /// `angle_1` at θ = 0 [rad].
+    /// `angle_1` at θ = 0 \[rad\].
     pub offset_1: f64,
     /// Sign of `angle_2` against φ (+1 or -1).
     pub sign_2: f64,
-    /// `angle_2` at φ = 0 [rad].
+    /// `angle_2` at φ = 0 \[rad\].
     pub offset_2: f64,
 }
 
@@ -140,7 +140,7 @@ impl Encoders {
 /// The steering motor: a first-order lag from the applied `u` to its position.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Motor {
-    /// Time constant [s]; 0: the position is the applied `u`.
+    /// Time constant \[s\]; 0: the position is the applied `u`.
     pub lag: f64,
     /// Position [-1, 1].
     pub position: f64,
@@ -238,13 +238,13 @@ impl Kite {
         self.plant.outputs().crash_report(exit, time)
     }
 
-    /// True θ, φ and ψ (wrapped) [rad].
+    /// True θ, φ and ψ (wrapped) \[rad\].
     pub fn true_angles(&self) -> (f64, f64, f64) {
         let o = self.plant.outputs();
         (o.theta, o.phi, o.psi)
     }
 
-    /// The measured θ, φ (what the encoders see) [rad].
+    /// The measured θ, φ (what the encoders see) \[rad\].
     pub fn measured(&self) -> (f64, f64) {
         let o = self.plant.outputs();
         (o.theta_m, o.phi_m)

@@ -89,7 +89,7 @@ pub struct SimOptions {
     pub rate: f64,
     /// The device's watchdog, slew rate and identifier.
     pub device: DeviceConfig,
-    /// Time constant of the steering motor's lag [s] (default 0.01; 0: none).
+    /// Time constant of the steering motor's lag \[s\] (default 0.01; 0: none).
     pub motor_lag: f64,
     /// The kite.
     pub kite: KiteOptions,
@@ -149,13 +149,13 @@ impl SimOptions {
 /// The device's truth at one tick.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Snapshot {
-    /// Device time [s] (0 at start).
+    /// Device time \[s\] (0 at start).
     pub time: f64,
     /// Hellos received.
     pub sessions: u32,
-    /// Device time of the last Hello (0 before the first) [s].
+    /// Device time of the last Hello (0 before the first) \[s\].
     pub session_start: f64,
-    /// Device time at which the last command of this session was applied [s].
+    /// Device time at which the last command of this session was applied \[s\].
     pub last_command_time: Option<f64>,
     /// Its sequence number.
     pub last_command_seq: Option<u32>,
@@ -169,11 +169,11 @@ pub struct Snapshot {
     pub failsafe: bool,
     /// Frames received that the device could not use.
     pub bad_frames: u32,
-    /// The kite's true θ [rad].
+    /// The kite's true θ \[rad\].
     pub theta: f64,
-    /// True φ [rad].
+    /// True φ \[rad\].
     pub phi: f64,
-    /// True ψ, wrapped [rad].
+    /// True ψ, wrapped \[rad\].
     pub psi: f64,
     /// Parked, flying or crashed.
     pub flight: Flight,

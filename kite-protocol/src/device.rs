@@ -25,7 +25,7 @@
 
 use crate::{FrameError, Message, State, Status};
 
-/// The watchdog's default timeout [s].
+/// The watchdog's default timeout \[s\].
 pub const DEFAULT_WATCHDOG: f64 = 0.2;
 
 /// The slew limiter's default rate [1/s]: full travel (-1 to 1) in 0.2 s.
@@ -88,16 +88,16 @@ impl DeviceConfig {
 pub struct Applied {
     /// Its sequence number.
     pub seq: u32,
-    /// When it was applied [s].
+    /// When it was applied \[s\].
     pub time: f64,
 }
 
 /// What the device measures, for [`Device::state`].
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Measurement {
-    /// Raw angle of the first encoder [rad].
+    /// Raw angle of the first encoder \[rad\].
     pub angle_1: f64,
-    /// Raw angle of the second encoder [rad].
+    /// Raw angle of the second encoder \[rad\].
     pub angle_2: f64,
     /// Steering motor position [-1, 1].
     pub motor_position: f64,

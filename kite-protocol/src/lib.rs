@@ -35,7 +35,7 @@ pub struct Command {
     pub u: f32,
     /// Arm the motor; a disarmed device holds neutral.
     pub arm: bool,
-    /// The host's clock [µs].
+    /// The host's clock \[µs\].
     pub host_time_us: u64,
 }
 
@@ -73,9 +73,9 @@ pub struct State {
     pub seq: u32,
     /// The sequence number of the last command applied.
     pub command_seq: u32,
-    /// Raw angle of the front line's first encoder (θ before calibration) [rad].
+    /// Raw angle of the front line's first encoder (θ before calibration) \[rad\].
     pub angle_1: f32,
-    /// Raw angle of the second encoder (φ before calibration) [rad].
+    /// Raw angle of the second encoder (φ before calibration) \[rad\].
     pub angle_2: f32,
     /// Steering motor position (difference of the steering lines) [-1 ..= 1].
     pub motor_position: f32,
@@ -85,7 +85,7 @@ pub struct State {
     pub status: Status,
     /// Frames the device received that failed to decode.
     pub bad_frames: u32,
-    /// The device's clock [µs].
+    /// The device's clock \[µs\].
     pub device_time_us: u64,
 }
 

@@ -74,7 +74,7 @@ pub fn assert_flies_laps(
     m
 }
 
-/// Lays plane coordinates `(across, up)` [rad] on the sphere around `(θ_c, φ_c)`.
+/// Lays plane coordinates `(across, up)` \[rad\] on the sphere around `(θ_c, φ_c)`.
 fn on_sphere(theta_c: f64, phi_c: f64, plane: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
     let centre = sphere::position(theta_c, phi_c);
     let (across, up) = (sphere::e_phi(phi_c), sphere::e_theta(theta_c, phi_c));
