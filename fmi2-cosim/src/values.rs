@@ -180,8 +180,11 @@ mod tests {
     use super::*;
 
     const TABLE: &[VarDecl] = &[
-        VarDecl::real(0, "x").input().start(0.0),
-        VarDecl::string(1, "label").parameter().start_string("kite"),
+        VarDecl::real("x").at(0).input().start(0.0),
+        VarDecl::string("label")
+            .at(1)
+            .parameter()
+            .start_string("kite"),
     ];
 
     fn text_pointer(values: &Values) -> *const std::ffi::c_char {

@@ -92,9 +92,9 @@ impl VarDecl {
         }
     }
 
-    const fn new(vr: u32, name: &'static str, kind: Kind, variability: Variability) -> Self {
+    const fn new(name: &'static str, kind: Kind, variability: Variability) -> Self {
         VarDecl {
-            vr,
+            vr: 0,
             name,
             description: "",
             kind,
@@ -109,20 +109,26 @@ impl VarDecl {
         }
     }
     /// A Real variable (continuous until told otherwise).
-    pub const fn real(vr: u32, name: &'static str) -> Self {
-        Self::new(vr, name, Kind::Real, Variability::Continuous)
+    pub const fn real(name: &'static str) -> Self {
+        Self::new(name, Kind::Real, Variability::Continuous)
     }
     /// An Integer variable (discrete until told otherwise).
-    pub const fn integer(vr: u32, name: &'static str) -> Self {
-        Self::new(vr, name, Kind::Integer, Variability::Discrete)
+    pub const fn integer(name: &'static str) -> Self {
+        Self::new(name, Kind::Integer, Variability::Discrete)
     }
     /// A Boolean variable (discrete until told otherwise).
-    pub const fn boolean(vr: u32, name: &'static str) -> Self {
-        Self::new(vr, name, Kind::Boolean, Variability::Discrete)
+    pub const fn boolean(name: &'static str) -> Self {
+        Self::new(name, Kind::Boolean, Variability::Discrete)
     }
     /// A String variable (discrete until told otherwise).
-    pub const fn string(vr: u32, name: &'static str) -> Self {
-        Self::new(vr, name, Kind::String, Variability::Discrete)
+    pub const fn string(name: &'static str) -> Self {
+        Self::new(name, Kind::String, Variability::Discrete)
+    }
+    /// The value reference: [`variables!`](macro@crate::variables) gives each variable its
+    /// position in the table, so no table numbers its variables by hand.
+    pub const fn at(mut self, vr: u32) -> Self {
+        self.vr = vr;
+        self
     }
     /// An input: set by the master before each step; needs a start value.
     pub const fn input(mut self) -> Self {
@@ -275,23 +281,34 @@ handle!(
     String
 );
 
-/// Declares an FMU's variables once: a typed handle constant for each and the table.
+/// Declares an FMU's variables once: a typed handle constant for each and the table. A
+/// variable's value reference is its position in the table.
 ///
 /// ```
 /// fmi2_cosim::variables! {
 ///     pub static VARIABLES;
 ///     /// Steering input.
-///     pub U: RealVar = fmi2_cosim::VarDecl::real(0, "u").input().start(0.0);
+///     pub U: RealVar = fmi2_cosim::VarDecl::real("u").input().start(0.0);
+///     /// Its square.
+///     pub U2: RealVar = fmi2_cosim::VarDecl::real("u2").output();
 /// }
-/// assert_eq!(U.0, 0);
-/// assert_eq!(VARIABLES[0].name, "u");
+/// assert_eq!((U.0, U2.0), (0, 1));
+/// assert_eq!(VARIABLES[1].name, "u2");
 /// ```
 #[macro_export]
 macro_rules! variables {
-    ($vis:vis static $table:ident; $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; )+) => {
-        $( $(#[$meta])* $hvis const $name: $crate::$handle = $crate::$handle::of(&$decl); )+
+    ($vis:vis static $table:ident; $($entries:tt)+) => {
+        $crate::variables!(@entry [$vis $table] [0u32] [] $($entries)+);
+    };
+    // One entry: its handle at the next position, then the rest.
+    (@entry [$vis:vis $table:ident] [$position:expr] [$($decls:expr,)*]
+        $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; $($rest:tt)*) => {
+        $(#[$meta])* $hvis const $name: $crate::$handle = $crate::$handle::of(&$decl.at($position));
+        $crate::variables!(@entry [$vis $table] [$position + 1] [$($decls,)* $decl.at($position),] $($rest)*);
+    };
+    (@entry [$vis:vis $table:ident] [$position:expr] [$($decls:expr,)*]) => {
         /// Every variable of this FMU, in value-reference order.
-        $vis static $table: &[$crate::VarDecl] = &[ $( $decl ),+ ];
+        $vis static $table: &[$crate::VarDecl] = &[ $( $decls ),* ];
     };
 }
 
@@ -415,7 +432,7 @@ mod tests {
 
     #[test]
     fn fixed_parameters_are_settable_only_before_initialization_end() {
-        let p = VarDecl::real(0, "L").parameter().start(25.0);
+        let p = VarDecl::real("L").at(0).parameter().start(25.0);
         assert!(p.settable(true).is_ok());
         let err = p.settable(false).unwrap_err();
         assert!(err.contains("fixed parameter"), "{err}");
@@ -424,36 +441,42 @@ mod tests {
 
     #[test]
     fn outputs_are_never_settable() {
-        let y = VarDecl::real(0, "theta").output();
+        let y = VarDecl::real("theta").at(0).output();
         assert!(y.settable(true).unwrap_err().contains("output"));
         assert!(y.settable(false).unwrap_err().contains("output"));
     }
 
     #[test]
     fn validation_rejects_what_the_standard_forbids() {
-        let ok = [VarDecl::real(0, "u").input().start(0.0)];
+        let ok = [VarDecl::real("u").at(0).input().start(0.0)];
         assert!(validate_table(&ok).is_ok());
         let cases: [(&[VarDecl], &str); 6] = [
-            (&[VarDecl::real(1, "u").input().start(0.0)], "position"),
-            (&[VarDecl::real(0, "u").input()], "start"),
-            (&[VarDecl::real(0, "y").output().start(1.0)], "calculated"),
+            (&[VarDecl::real("u").at(1).input().start(0.0)], "position"),
+            (&[VarDecl::real("u").at(0).input()], "start"),
             (
-                &[VarDecl::real(0, "p").parameter().start(5.0).max(1.0)],
+                &[VarDecl::real("y").at(0).output().start(1.0)],
+                "calculated",
+            ),
+            (
+                &[VarDecl::real("p").at(0).parameter().start(5.0).max(1.0)],
                 "outside",
             ),
             (
-                &[VarDecl::boolean(0, "b").output().max(1.0)],
+                &[VarDecl::boolean("b").at(0).output().max(1.0)],
                 "Real and Integer",
             ),
-            (&[VarDecl::integer(0, "n").output().unit("1")], "only Real"),
+            (
+                &[VarDecl::integer("n").at(0).output().unit("1")],
+                "only Real",
+            ),
         ];
         for (table, expected) in cases {
             let err = validate_table(table).unwrap_err();
             assert!(err.contains(expected), "{err} should mention {expected}");
         }
-        let u = VarDecl::real(0, "u").input().start(0.0);
-        let p = VarDecl::real(1, "p").parameter().start(1.0);
-        let y = VarDecl::real(2, "y").output();
+        let u = VarDecl::real("u").at(0).input().start(0.0);
+        let p = VarDecl::real("p").at(1).parameter().start(1.0);
+        let y = VarDecl::real("y").at(2).output();
         assert!(validate_table(&[u, p, y.initial_depends_on(&["u", "p"])]).is_ok());
         assert!(validate_table(&[u, p, y.initial_depends_on(&[])]).is_ok());
         let dependency_cases: [(&[VarDecl], &str); 4] = [
@@ -463,7 +486,7 @@ mod tests {
                     u,
                     p,
                     y,
-                    VarDecl::real(3, "z").output().initial_depends_on(&["y"]),
+                    VarDecl::real("z").at(3).output().initial_depends_on(&["y"]),
                 ],
                 "neither an input",
             ),
@@ -478,8 +501,8 @@ mod tests {
             assert!(err.contains(expected), "{err} should mention {expected}");
         }
         let duplicate = [
-            VarDecl::real(0, "u").input().start(0.0),
-            VarDecl::real(1, "u").output(),
+            VarDecl::real("u").at(0).input().start(0.0),
+            VarDecl::real("u").at(1).output(),
         ];
         assert!(validate_table(&duplicate)
             .unwrap_err()

@@ -504,22 +504,29 @@ mod tests {
     use crate::model::DefaultExperiment;
 
     static TABLE: &[VarDecl] = &[
-        VarDecl::real(0, "u").input().start(0.0).unit("1"),
-        VarDecl::real(1, "theta0")
+        VarDecl::real("u").at(0).input().start(0.0).unit("1"),
+        VarDecl::real("theta0")
+            .at(1)
             .parameter()
             .start(0.4)
             .unit("rad"),
-        VarDecl::real(2, "rho").parameter().start(1.2).unit("kg/m3"),
-        VarDecl::real(3, "theta")
+        VarDecl::real("rho")
+            .at(2)
+            .parameter()
+            .start(1.2)
+            .unit("kg/m3"),
+        VarDecl::real("theta")
+            .at(3)
             .output()
             .unit("rad")
             .initial_depends_on(&["theta0"]),
-        VarDecl::real(4, "rate")
+        VarDecl::real("rate")
+            .at(4)
             .output()
             .discrete()
             .unit("rad/s")
             .initial_depends_on(&["u", "rho", "theta0"]),
-        VarDecl::real(5, "zero").output().initial_depends_on(&[]),
+        VarDecl::real("zero").at(5).output().initial_depends_on(&[]),
     ];
 
     fn info() -> ModelInfo {

@@ -10,10 +10,10 @@ use std::sync::Mutex;
 
 fmi2_cosim::variables! {
     static VARIABLES;
-    X: RealVar = VarDecl::real(0, "x").input().start(0.0);
-    FLAG: BooleanVar = VarDecl::boolean(1, "flag").parameter().start_boolean(false);
-    LABEL: StringVar = VarDecl::string(2, "label").parameter().start_string("kite");
-    Y: RealVar = VarDecl::real(3, "y").output();
+    X: RealVar = VarDecl::real("x").input().start(0.0);
+    FLAG: BooleanVar = VarDecl::boolean("flag").parameter().start_boolean(false);
+    LABEL: StringVar = VarDecl::string("label").parameter().start_string("kite");
+    Y: RealVar = VarDecl::real("y").output();
 }
 
 #[derive(Clone)]

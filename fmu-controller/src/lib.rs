@@ -23,121 +23,121 @@ use kite_core::steering::LowPass;
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
-    pub THETA: RealVar = VarDecl::real(0, "theta").input().start(0.5).unit("rad")
+    pub THETA: RealVar = VarDecl::real("theta").input().start(0.5).unit("rad")
         .describe("Measured theta (angle from the wind axis), at the start of the step");
-    pub PHI: RealVar = VarDecl::real(1, "phi").input().start(0.0).unit("rad")
+    pub PHI: RealVar = VarDecl::real("phi").input().start(0.0).unit("rad")
         .describe("Measured phi, at the start of the step");
-    pub PSI: RealVar = VarDecl::real(2, "psi").input().start(0.0).unit("rad")
+    pub PSI: RealVar = VarDecl::real("psi").input().start(0.0).unit("rad")
         .describe("Measured heading psi (used only with use_measured_heading)");
-    pub PSI_DOT: RealVar = VarDecl::real(3, "psi_dot").input().start(0.0).unit("rad/s")
+    pub PSI_DOT: RealVar = VarDecl::real("psi_dot").input().start(0.0).unit("rad/s")
         .describe("Measured turn rate (used only with use_measured_heading)");
-    pub TS: RealVar = VarDecl::real(4, "Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
+    pub TS: RealVar = VarDecl::real("Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
         .describe("Sample period: sample k runs at start time + k·Ts, in the communication step that holds it");
-    pub TAU_HAT: RealVar = VarDecl::real(5, "tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
+    pub TAU_HAT: RealVar = VarDecl::real("tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
         .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)");
-    pub L: RealVar = VarDecl::real(6, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
         .describe("Tether length L (Eq. 1, 15)");
-    pub E: RealVar = VarDecl::real(7, "E").parameter().start(5.0).min(0.5).max(50.0)
+    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
         .unit("1").describe("Glide ratio E of the prediction model (Eq. 1a, 3)");
-    pub G: RealVar = VarDecl::real(8, "g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
         .describe("Steering gain g (Eq. 15, and the LMS start weight)");
-    pub W_HAT: RealVar = VarDecl::real(9, "w_hat").parameter().start(7.0).min(0.1).max(50.0).unit("m/s")
+    pub W_HAT: RealVar = VarDecl::real("w_hat").parameter().start(7.0).min(0.1).max(50.0).unit("m/s")
         .describe("Fixed wind-speed estimate of the prediction (Eq. 2)");
-    pub K_P: RealVar = VarDecl::real(10, "k_p").parameter().start(16.0).min(0.0).max(1000.0)
+    pub K_P: RealVar = VarDecl::real("k_p").parameter().start(16.0).min(0.0).max(1000.0)
         .unit("1/rad").describe("Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error");
-    pub M: RealVar = VarDecl::real(11, "m").parameter().start(0.11).min(0.001).max(1.0).unit("rad")
+    pub M: RealVar = VarDecl::real("m").parameter().start(0.11).min(0.001).max(1.0).unit("rad")
         .describe("Geodesic radius of the NLGL auxiliary circle");
-    pub DELTA: RealVar = VarDecl::real(12, "delta").parameter().start(0.31).min(0.001).max(6.0).unit("rad")
+    pub DELTA: RealVar = VarDecl::real("delta").parameter().start(0.31).min(0.001).max(6.0).unit("rad")
         .describe("NLGL search window [s_k, s_k + delta] along the path (l_d / 7 for the default path)");
-    pub V_MIN: RealVar = VarDecl::real(13, "v_min").parameter().start(0.0).min(0.0).max(100.0).unit("rad/s")
+    pub V_MIN: RealVar = VarDecl::real("v_min").parameter().start(0.0).min(0.0).max(100.0).unit("rad/s")
         .describe("Least VTP speed along the unit-sphere path (Eq. 12)");
-    pub V_MAX: RealVar = VarDecl::real(14, "v_max").parameter().start(2.1).min(0.0).max(100.0).unit("rad/s")
+    pub V_MAX: RealVar = VarDecl::real("v_max").parameter().start(2.1).min(0.0).max(100.0).unit("rad/s")
         .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path");
-    pub U_MAX: RealVar = VarDecl::real(15, "u_max").parameter().start(0.3).min(0.0).max(1.0)
+    pub U_MAX: RealVar = VarDecl::real("u_max").parameter().start(0.3).min(0.0).max(1.0)
         .unit("1").describe("Input saturation");
-    pub F_C: RealVar = VarDecl::real(16, "f_c").parameter().start(7.0).min(0.01).max(1000.0).unit("Hz")
+    pub F_C: RealVar = VarDecl::real("f_c").parameter().start(7.0).min(0.01).max(1000.0).unit("Hz")
         .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))");
-    pub MU: RealVar = VarDecl::real(17, "mu").parameter().start(0.05).min(0.0).max(1.9)
+    pub MU: RealVar = VarDecl::real("mu").parameter().start(0.05).min(0.0).max(1.9)
         .unit("1").describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample");
-    pub L_LMS: IntegerVar = VarDecl::integer(18, "l_lms").parameter().start_integer(20).min(1.0).max(200.0)
+    pub L_LMS: IntegerVar = VarDecl::integer("l_lms").parameter().start_integer(20).min(1.0).max(200.0)
         .describe("LMS filter length (look-back l_lms * Ts)");
-    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean(19, "delay_compensation").parameter().start_boolean(true)
+    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean("delay_compensation").parameter().start_boolean(true)
         .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)");
-    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean(20, "use_measured_heading").parameter().start_boolean(false)
+    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean("use_measured_heading").parameter().start_boolean(false)
         .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
-    pub PATH_FILE: StringVar = VarDecl::string(21, PathSpec::FILE).parameter().start_string("")
+    pub PATH_FILE: StringVar = VarDecl::string(PathSpec::FILE).parameter().start_string("")
         .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight");
-    pub PATH_THETA_C: RealVar = VarDecl::real(22, PathSpec::SHAPE[0]).parameter().start(FigureEight::DEFAULT.theta_c).min(0.01).max(1.56).unit("rad")
+    pub PATH_THETA_C: RealVar = VarDecl::real(PathSpec::SHAPE[0]).parameter().start(FigureEight::DEFAULT.theta_c).min(0.01).max(1.56).unit("rad")
         .describe("Built-in figure-of-eight: centre theta");
-    pub PATH_PHI_C: RealVar = VarDecl::real(23, PathSpec::SHAPE[1]).parameter().start(FigureEight::DEFAULT.phi_c).min(-1.5).max(1.5).unit("rad")
+    pub PATH_PHI_C: RealVar = VarDecl::real(PathSpec::SHAPE[1]).parameter().start(FigureEight::DEFAULT.phi_c).min(-1.5).max(1.5).unit("rad")
         .describe("Built-in figure-of-eight: centre phi");
-    pub PATH_WIDTH: RealVar = VarDecl::real(24, PathSpec::SHAPE[2]).parameter().start(FigureEight::DEFAULT.width).min(0.01).max(1.4).unit("rad")
+    pub PATH_WIDTH: RealVar = VarDecl::real(PathSpec::SHAPE[2]).parameter().start(FigureEight::DEFAULT.width).min(0.01).max(1.4).unit("rad")
         .describe("Built-in figure-of-eight: geodesic width");
-    pub PATH_HEIGHT: RealVar = VarDecl::real(25, PathSpec::SHAPE[3]).parameter().start(FigureEight::DEFAULT.height).min(0.01).max(1.4).unit("rad")
+    pub PATH_HEIGHT: RealVar = VarDecl::real(PathSpec::SHAPE[3]).parameter().start(FigureEight::DEFAULT.height).min(0.01).max(1.4).unit("rad")
         .describe("Built-in figure-of-eight: geodesic height");
-    pub LMS_WARM_START: BooleanVar = VarDecl::boolean(26, "lms_warm_start").parameter().start_boolean(true)
+    pub LMS_WARM_START: BooleanVar = VarDecl::boolean("lms_warm_start").parameter().start_boolean(true)
         .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros");
-    pub OBSERVER_SIGMA: RealVar = VarDecl::real(27, "observer_sigma").parameter().start(0.001).min(1e-6).max(1.0).unit("rad")
+    pub OBSERVER_SIGMA: RealVar = VarDecl::real("observer_sigma").parameter().start(0.001).min(1e-6).max(1.0).unit("rad")
         .describe("Heading observer: standard deviation of the theta and phi measurements");
-    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real(28, "observer_q_heading").parameter().start(0.01).min(1e-9).max(100.0)
+    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real("observer_q_heading").parameter().start(0.01).min(1e-9).max(100.0)
         .unit("rad2/s").describe("Heading observer: process noise density of psi, trust in the turn-rate law");
-    pub U: RealVar = VarDecl::real(29, "u").output()
+    pub U: RealVar = VarDecl::real("u").output()
         .discrete().unit("1").initial_depends_on(&[]).describe("Steering command u_k after saturation and the low-pass filter");
-    pub GAMMA: RealVar = VarDecl::real(30, "gamma").output().unit("rad")
+    pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Current velocity angle estimate (Eq. 3)");
-    pub GAMMA_DES: RealVar = VarDecl::real(31, "gamma_des").output().unit("rad")
+    pub GAMMA_DES: RealVar = VarDecl::real("gamma_des").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Desired velocity angle towards the VTP (Eq. 13)");
-    pub GAMMA_HAT: RealVar = VarDecl::real(32, "gamma_hat").output().unit("rad")
+    pub GAMMA_HAT: RealVar = VarDecl::real("gamma_hat").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Velocity angle of the predicted state (Eq. 14)");
-    pub THETA_HAT: RealVar = VarDecl::real(33, "theta_hat").output().unit("rad")
+    pub THETA_HAT: RealVar = VarDecl::real("theta_hat").output().unit("rad")
         .discrete().initial_depends_on(&["theta"]).describe("Predicted theta N_d samples ahead (the current estimate without compensation)");
-    pub PHI_HAT: RealVar = VarDecl::real(34, "phi_hat").output().unit("rad")
+    pub PHI_HAT: RealVar = VarDecl::real("phi_hat").output().unit("rad")
         .discrete().initial_depends_on(&["phi"]).describe("Predicted phi N_d samples ahead");
-    pub PSI_HAT: RealVar = VarDecl::real(35, "psi_hat").output().unit("rad")
+    pub PSI_HAT: RealVar = VarDecl::real("psi_hat").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Predicted psi N_d samples ahead");
-    pub S_VTP: RealVar = VarDecl::real(36, "s_vtp").output().unit("rad")
+    pub S_VTP: RealVar = VarDecl::real("s_vtp").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Arc length of the virtual target point, in [0, l_d)");
-    pub CROSS_TRACK: RealVar = VarDecl::real(37, "cross_track").output().unit("rad")
+    pub CROSS_TRACK: RealVar = VarDecl::real("cross_track").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Signed geodesic distance of the current estimate from the path");
-    pub LMS_ERROR: RealVar = VarDecl::real(38, "lms_error").output().unit("rad/s")
+    pub LMS_ERROR: RealVar = VarDecl::real("lms_error").output().unit("rad/s")
         .discrete().initial_depends_on(&[]).describe("LMS error e_k of the corrected turn rate (Eq. 7)");
-    pub N_D: IntegerVar = VarDecl::integer(39, "n_d").output()
+    pub N_D: IntegerVar = VarDecl::integer("n_d").output()
         .initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("Delay in samples N_d");
-    pub U_RAW: RealVar = VarDecl::real(40, "u_raw").output()
+    pub U_RAW: RealVar = VarDecl::real("u_raw").output()
         .discrete().unit("1").initial_depends_on(&[]).describe("Command of Eq. 15 after saturation, before the filter");
-    pub SATURATED: BooleanVar = VarDecl::boolean(41, "saturated").output()
+    pub SATURATED: BooleanVar = VarDecl::boolean("saturated").output()
         .initial_depends_on(&[]).describe("Eq. 15 reached u_max at this sample");
-    pub THETA_EST: RealVar = VarDecl::real(42, "theta_est").output().unit("rad")
+    pub THETA_EST: RealVar = VarDecl::real("theta_est").output().unit("rad")
         .discrete().initial_depends_on(&["theta"]).describe("Current estimate of theta");
-    pub PHI_EST: RealVar = VarDecl::real(43, "phi_est").output().unit("rad")
+    pub PHI_EST: RealVar = VarDecl::real("phi_est").output().unit("rad")
         .discrete().initial_depends_on(&["phi"]).describe("Current estimate of phi");
-    pub PSI_EST: RealVar = VarDecl::real(44, "psi_est").output().unit("rad")
+    pub PSI_EST: RealVar = VarDecl::real("psi_est").output().unit("rad")
         .discrete().initial_depends_on(&[]).describe("Current estimate of psi (observer, or the input with use_measured_heading)");
-    pub PSI_DOT_EST: RealVar = VarDecl::real(45, "psi_dot_est").output().unit("rad/s")
+    pub PSI_DOT_EST: RealVar = VarDecl::real("psi_dot_est").output().unit("rad/s")
         .discrete().initial_depends_on(&[]).describe("Turn rate of the adaptive model at the current estimate");
-    pub PATH_LENGTH: RealVar = VarDecl::real(46, "path_length").output().unit("rad")
+    pub PATH_LENGTH: RealVar = VarDecl::real("path_length").output().unit("rad")
         .discrete().initial_depends_on(&["path_file", "path_theta_c", "path_phi_c", "path_width", "path_height"]).describe("Length l_d of the desired path");
-    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean(47, "curvature_feedforward").parameter().start_boolean(false)
+    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean("curvature_feedforward").parameter().start_boolean(false)
         .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
-    pub ONLINE_DELAY: BooleanVar = VarDecl::boolean(48, "online_delay_identification").parameter().start_boolean(false)
+    pub ONLINE_DELAY: BooleanVar = VarDecl::boolean("online_delay_identification").parameter().start_boolean(false)
         .describe("Kept for compatibility: true turns delay_search on (the search replaced the on-line Eq. 17 fit); false leaves delay_search as it is");
-    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer(49, "prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
+    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer("prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
         .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
-    pub OBSERVER_Q_WIND: RealVar = VarDecl::real(50, "observer_q_wind").parameter().start(0.01).min(0.0).max(10.0)
+    pub OBSERVER_Q_WIND: RealVar = VarDecl::real("observer_q_wind").parameter().start(0.01).min(0.0).max(10.0)
         .unit("1/s").describe("Heading observer: process noise density of the wind scale c (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does");
-    pub W_EST: RealVar = VarDecl::real(51, "w_est").output().unit("m/s")
+    pub W_EST: RealVar = VarDecl::real("w_est").output().unit("m/s")
         .discrete().initial_depends_on(&["w_hat"]).describe("The wind the prediction flies: c w_hat");
-    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean(52, "delay_search").parameter().start_boolean(true)
+    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean("delay_search").parameter().start_boolean(true)
         .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts");
-    pub DELAY_MIN: RealVar = VarDecl::real(53, "delay_min").parameter().start(0.0).min(0.0).max(5.0).unit("s")
+    pub DELAY_MIN: RealVar = VarDecl::real("delay_min").parameter().start(0.0).min(0.0).max(5.0).unit("s")
         .describe("Least delay the search considers");
-    pub DELAY_MAX: RealVar = VarDecl::real(54, "delay_max").parameter().start(0.6).min(0.0).max(5.0).unit("s")
+    pub DELAY_MAX: RealVar = VarDecl::real("delay_max").parameter().start(0.6).min(0.0).max(5.0).unit("s")
         .describe("Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)");
-    pub DELAY: RealVar = VarDecl::real(55, "delay").output().unit("s")
+    pub DELAY: RealVar = VarDecl::real("delay").output().unit("s")
         .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay in use: N_d Ts");
-    pub DELAY_CONFIDENCE: RealVar = VarDecl::real(56, "delay_confidence").output()
+    pub DELAY_CONFIDENCE: RealVar = VarDecl::real("delay_confidence").output()
         .discrete().unit("1").initial_depends_on(&["delay_search", "online_delay_identification"]).describe("The search's posterior probability of the delay in use, 0 to 1 (1 without the search)");
-    pub DELAY_BEST: RealVar = VarDecl::real(57, "delay_best").output().unit("s")
+    pub DELAY_BEST: RealVar = VarDecl::real("delay_best").output().unit("s")
         .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay the search scores best now; it becomes the delay in use when it wins by a clear margin");
 }
 

@@ -20,55 +20,55 @@ use std::time::{Duration, Instant};
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
-    pub U: RealVar = VarDecl::real(0, "u").input().start(0.0).min(-1.0).max(1.0)
+    pub U: RealVar = VarDecl::real("u").input().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Steering command sent to the device each step (it clamps and rate-limits it)");
-    pub ARM: BooleanVar = VarDecl::boolean(1, "arm").input().start_boolean(true)
+    pub ARM: BooleanVar = VarDecl::boolean("arm").input().start_boolean(true)
         .describe("Arm the steering motor; false: the device holds neutral");
-    pub PORT: StringVar = VarDecl::string(2, "port").parameter().start_string("/dev/ttyUSB0")
+    pub PORT: StringVar = VarDecl::string("port").parameter().start_string("/dev/ttyUSB0")
         .describe("Serial port of the ground station, e.g. /dev/ttyUSB0 or /dev/serial/by-id/...");
-    pub BAUD: IntegerVar = VarDecl::integer(3, "baud").parameter().start_integer(115200).min(1200.0).max(4000000.0)
+    pub BAUD: IntegerVar = VarDecl::integer("baud").parameter().start_integer(115200).min(1200.0).max(4000000.0)
         .describe("Baud rate");
-    pub LINK_TIMEOUT: RealVar = VarDecl::real(4, "link_timeout").parameter().start(0.5).min(0.01).max(60.0).unit("s")
+    pub LINK_TIMEOUT: RealVar = VarDecl::real("link_timeout").parameter().start(0.5).min(0.01).max(60.0).unit("s")
         .describe("The link is lost when the newest trusted state is older than this (by the device's clock) or the device has applied none of the commands sent for this long: checked inside long steps too, the step fails at once, steering neutral and disarmed");
-    pub STALE_AFTER: RealVar = VarDecl::real(5, "stale_after").parameter().start(0.05).min(0.001).max(60.0).unit("s")
+    pub STALE_AFTER: RealVar = VarDecl::real("stale_after").parameter().start(0.05).min(0.001).max(60.0).unit("s")
         .describe("A step warns (fmi2Warning) when the newest trusted state is older than this, or the device has not applied the commands of this long");
-    pub HANDSHAKE_TIMEOUT: RealVar = VarDecl::real(6, "handshake_timeout").parameter().start(1.0).min(0.01).max(60.0).unit("s")
+    pub HANDSHAKE_TIMEOUT: RealVar = VarDecl::real("handshake_timeout").parameter().start(1.0).min(0.01).max(60.0).unit("s")
         .describe("Time the device has to answer the handshake and send its first state");
-    pub THETA_OFFSET: RealVar = VarDecl::real(7, "theta_offset").parameter().start(0.0).min(-7.0).max(7.0).unit("rad")
+    pub THETA_OFFSET: RealVar = VarDecl::real("theta_offset").parameter().start(0.0).min(-7.0).max(7.0).unit("rad")
         .describe("Encoder calibration: theta = theta_sign (angle_1 - theta_offset)");
-    pub THETA_SIGN: IntegerVar = VarDecl::integer(8, "theta_sign").parameter().start_integer(1).min(-1.0).max(1.0)
+    pub THETA_SIGN: IntegerVar = VarDecl::integer("theta_sign").parameter().start_integer(1).min(-1.0).max(1.0)
         .describe("Encoder calibration: +1 or -1, the sign of the first line angle");
-    pub PHI_OFFSET: RealVar = VarDecl::real(9, "phi_offset").parameter().start(0.0).min(-7.0).max(7.0).unit("rad")
+    pub PHI_OFFSET: RealVar = VarDecl::real("phi_offset").parameter().start(0.0).min(-7.0).max(7.0).unit("rad")
         .describe("Encoder calibration: phi = phi_sign (angle_2 - phi_offset)");
-    pub PHI_SIGN: IntegerVar = VarDecl::integer(10, "phi_sign").parameter().start_integer(1).min(-1.0).max(1.0)
+    pub PHI_SIGN: IntegerVar = VarDecl::integer("phi_sign").parameter().start_integer(1).min(-1.0).max(1.0)
         .describe("Encoder calibration: +1 or -1, the sign of the second line angle");
-    pub REAL_TIME: BooleanVar = VarDecl::boolean(11, "real_time").parameter().start_boolean(true)
+    pub REAL_TIME: BooleanVar = VarDecl::boolean("real_time").parameter().start_boolean(true)
         .describe("Pace fmi2DoStep to the wall clock: a step from t by h returns at t + h (false: return at once with the newest state)");
-    pub THETA: RealVar = VarDecl::real(12, "theta").output().unit("rad")
+    pub THETA: RealVar = VarDecl::real("theta").output().unit("rad")
         .initial_depends_on(&[]).describe("Calibrated first line angle (Eq. 18) of the newest trusted state");
-    pub PHI: RealVar = VarDecl::real(13, "phi").output().unit("rad")
+    pub PHI: RealVar = VarDecl::real("phi").output().unit("rad")
         .initial_depends_on(&[]).describe("Calibrated second line angle (Eq. 18) of the newest trusted state");
-    pub MOTOR_POSITION: RealVar = VarDecl::real(14, "motor_position").output()
+    pub MOTOR_POSITION: RealVar = VarDecl::real("motor_position").output()
         .unit("1").initial_depends_on(&[]).describe("Steering motor position reported by the device [-1, 1]");
-    pub U_APPLIED: RealVar = VarDecl::real(15, "u_applied").output()
+    pub U_APPLIED: RealVar = VarDecl::real("u_applied").output()
         .unit("1").initial_depends_on(&[]).describe("The u the device reports it applied, after its clamp and rate limit");
-    pub LINK_OK: BooleanVar = VarDecl::boolean(16, "link_ok").output()
+    pub LINK_OK: BooleanVar = VarDecl::boolean("link_ok").output()
         .initial_depends_on(&[]).describe("The newest trusted state is at most stale_after old by the device's clock, the device applies the commands, and the port works");
-    pub STATE_AGE: RealVar = VarDecl::real(17, "state_age").output().unit("s")
+    pub STATE_AGE: RealVar = VarDecl::real("state_age").output().unit("s")
         .initial_depends_on(&[]).describe("Age of the newest trusted state when the step ended, by the device's clock (at least the time since it arrived)");
-    pub FAILSAFE: BooleanVar = VarDecl::boolean(18, "failsafe").output()
+    pub FAILSAFE: BooleanVar = VarDecl::boolean("failsafe").output()
         .initial_depends_on(&[]).describe("The device's watchdog fired: neutral steering, latched until a fresh armed command");
-    pub BAD_FRAMES: IntegerVar = VarDecl::integer(19, "bad_frames").output()
+    pub BAD_FRAMES: IntegerVar = VarDecl::integer("bad_frames").output()
         .initial_depends_on(&[]).describe("Frames from the device that failed to decode (noise, CRC, version, length) or were refused (implausible values, a repeated or older state, a clock that stood still or jumped)");
-    pub DEVICE_BAD_FRAMES: IntegerVar = VarDecl::integer(20, "device_bad_frames").output()
+    pub DEVICE_BAD_FRAMES: IntegerVar = VarDecl::integer("device_bad_frames").output()
         .initial_depends_on(&[]).describe("Frames from the host that the device reports it dropped");
-    pub ARMED: BooleanVar = VarDecl::boolean(21, "armed").output()
+    pub ARMED: BooleanVar = VarDecl::boolean("armed").output()
         .initial_depends_on(&[]).describe("The device reports the motor armed");
-    pub ENCODER_FAULT: BooleanVar = VarDecl::boolean(22, "encoder_fault").output()
+    pub ENCODER_FAULT: BooleanVar = VarDecl::boolean("encoder_fault").output()
         .initial_depends_on(&[]).describe("The device reports an encoder fault (theta and phi hold the last trusted values)");
-    pub OVERRUNS: IntegerVar = VarDecl::integer(23, "overruns").output()
+    pub OVERRUNS: IntegerVar = VarDecl::integer("overruns").output()
         .initial_depends_on(&[]).describe("With real_time: steps that started after their end was due");
-    pub DEVICE_TIME: RealVar = VarDecl::real(24, "device_time").output().unit("s")
+    pub DEVICE_TIME: RealVar = VarDecl::real("device_time").output().unit("s")
         .initial_depends_on(&[]).describe("The device's clock in the newest state");
 }
 

@@ -14,53 +14,53 @@ use std::f64::consts::PI;
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
-    pub U: RealVar = VarDecl::real(0, "u").input().start(0.0).min(-1.0).max(1.0)
+    pub U: RealVar = VarDecl::real("u").input().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Steering input; rolls the lift vector tau later");
-    pub L: RealVar = VarDecl::real(1, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
         .describe("Tether length");
-    pub MASS: RealVar = VarDecl::real(2, "mass").parameter().start(1.0).min(0.01).max(10000.0)
+    pub MASS: RealVar = VarDecl::real("mass").parameter().start(1.0).min(0.01).max(10000.0)
         .unit("kg").describe("Kite mass");
-    pub AREA: RealVar = VarDecl::real(3, "area").parameter().start(3.0).min(0.01).max(10000.0)
+    pub AREA: RealVar = VarDecl::real("area").parameter().start(3.0).min(0.01).max(10000.0)
         .unit("m2").describe("Projected kite area");
-    pub C_L: RealVar = VarDecl::real(4, "c_l").parameter().start(0.8).min(0.01).max(3.0)
+    pub C_L: RealVar = VarDecl::real("c_l").parameter().start(0.8).min(0.01).max(3.0)
         .unit("1").describe("Lift coefficient");
-    pub E: RealVar = VarDecl::real(5, "E").parameter().start(5.0).min(0.5).max(50.0)
+    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
         .unit("1").describe("Lift-to-drag ratio");
-    pub G: RealVar = VarDecl::real(6, "g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
         .describe("Steering gain: the roll gives the path a curvature g u");
-    pub RHO: RealVar = VarDecl::real(7, "rho").parameter().start(1.225).min(0.1).max(2.0)
+    pub RHO: RealVar = VarDecl::real("rho").parameter().start(1.225).min(0.1).max(2.0)
         .unit("kg/m3").describe("Air density");
-    pub GRAVITY: RealVar = VarDecl::real(8, "gravity").parameter().start(9.81).min(0.0).max(30.0)
+    pub GRAVITY: RealVar = VarDecl::real("gravity").parameter().start(9.81).min(0.0).max(30.0)
         .unit("m/s2").describe("Gravitational acceleration (0: none)");
-    pub W: RealVar = VarDecl::real(9, "w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
+    pub W: RealVar = VarDecl::real("w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
         .describe("Wind speed at the reference height, along e_x");
-    pub SHEAR_EXPONENT: RealVar = VarDecl::real(10, "shear_exponent").parameter().start(0.0).min(0.0).max(1.0)
+    pub SHEAR_EXPONENT: RealVar = VarDecl::real("shear_exponent").parameter().start(0.0).min(0.0).max(1.0)
         .unit("1").describe("Exponent of the power-law wind profile w (z / z_ref)^alpha (0: uniform)");
-    pub REFERENCE_HEIGHT: RealVar = VarDecl::real(11, "reference_height").parameter().start(10.0).min(0.1).max(1000.0).unit("m")
+    pub REFERENCE_HEIGHT: RealVar = VarDecl::real("reference_height").parameter().start(10.0).min(0.1).max(1000.0).unit("m")
         .describe("Reference height z_ref of the wind profile");
-    pub TAU: RealVar = VarDecl::real(12, "tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
+    pub TAU: RealVar = VarDecl::real("tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
         .describe("Input delay tau");
-    pub THETA0: RealVar = VarDecl::real(13, "theta0").parameter().start(0.4).min(0.01).max(1.56).unit("rad")
+    pub THETA0: RealVar = VarDecl::real("theta0").parameter().start(0.4).min(0.01).max(1.56).unit("rad")
         .describe("Initial theta");
-    pub PHI0: RealVar = VarDecl::real(14, "phi0").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
+    pub PHI0: RealVar = VarDecl::real("phi0").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
         .describe("Initial phi");
-    pub PSI0: RealVar = VarDecl::real(15, "psi0").parameter().start(0.0).min(-PI).max(PI).unit("rad")
+    pub PSI0: RealVar = VarDecl::real("psi0").parameter().start(0.0).min(-PI).max(PI).unit("rad")
         .describe("Initial velocity angle (the kite starts at the kinematic speed w E cos theta0)");
-    pub SUBSTEPS: IntegerVar = VarDecl::integer(16, "substeps").parameter().start_integer(20).min(1.0).max(10000.0)
+    pub SUBSTEPS: IntegerVar = VarDecl::integer("substeps").parameter().start_integer(20).min(1.0).max(10000.0)
         .describe("RK4 sub-steps per communication step");
-    pub THETA: RealVar = VarDecl::real(17, "theta").output().unit("rad").initial_depends_on(&["theta0"]).describe("Angle from the wind axis e_x (Eq. 18)");
-    pub PHI: RealVar = VarDecl::real(18, "phi").output().unit("rad").initial_depends_on(&["phi0"]).describe("Angle of the tether's yz-projection from the vertical (Eq. 18)");
-    pub PSI: RealVar = VarDecl::real(19, "psi").output().unit("rad").initial_depends_on(&["L", "E", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Heading of the nose: into the tangential apparent wind");
-    pub PSI_DOT: RealVar = VarDecl::real(20, "psi_dot").output().unit("rad/s").initial_depends_on(&["u", "L", "mass", "area", "c_l", "E", "g", "rho", "gravity", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Rate of the heading");
-    pub GAMMA: RealVar = VarDecl::real(21, "gamma").output().unit("rad").initial_depends_on(&["E", "w", "theta0", "phi0", "psi0"]).describe("Velocity angle, from +theta towards -phi (Eq. 3's convention)");
-    pub X: RealVar = VarDecl::real(22, "x").output().unit("m").initial_depends_on(&["L", "theta0"]).describe("Position along e_x (downwind)");
-    pub Y: RealVar = VarDecl::real(23, "y").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Position along e_y");
-    pub Z: RealVar = VarDecl::real(24, "z").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Height");
-    pub SPEED: RealVar = VarDecl::real(25, "speed").output().unit("m/s").initial_depends_on(&["L", "E", "w", "theta0", "phi0", "psi0"]).describe("Kite speed");
-    pub CRASHED: BooleanVar = VarDecl::boolean(26, "crashed").output().initial_depends_on(&[]).describe("True once the kite touched the ground or left the domain");
-    pub U_DELAYED: RealVar = VarDecl::real(27, "u_delayed").output().unit("1").initial_depends_on(&["u"]).describe("The delayed input that acts from this communication point on");
-    pub THETA_M: RealVar = VarDecl::real(28, "theta_m").output().unit("rad").initial_depends_on(&["theta0"]).describe("Measured theta (exact)");
-    pub PHI_M: RealVar = VarDecl::real(29, "phi_m").output().unit("rad").initial_depends_on(&["phi0"]).describe("Measured phi (exact)");
+    pub THETA: RealVar = VarDecl::real("theta").output().unit("rad").initial_depends_on(&["theta0"]).describe("Angle from the wind axis e_x (Eq. 18)");
+    pub PHI: RealVar = VarDecl::real("phi").output().unit("rad").initial_depends_on(&["phi0"]).describe("Angle of the tether's yz-projection from the vertical (Eq. 18)");
+    pub PSI: RealVar = VarDecl::real("psi").output().unit("rad").initial_depends_on(&["L", "E", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Heading of the nose: into the tangential apparent wind");
+    pub PSI_DOT: RealVar = VarDecl::real("psi_dot").output().unit("rad/s").initial_depends_on(&["u", "L", "mass", "area", "c_l", "E", "g", "rho", "gravity", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Rate of the heading");
+    pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad").initial_depends_on(&["E", "w", "theta0", "phi0", "psi0"]).describe("Velocity angle, from +theta towards -phi (Eq. 3's convention)");
+    pub X: RealVar = VarDecl::real("x").output().unit("m").initial_depends_on(&["L", "theta0"]).describe("Position along e_x (downwind)");
+    pub Y: RealVar = VarDecl::real("y").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Position along e_y");
+    pub Z: RealVar = VarDecl::real("z").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Height");
+    pub SPEED: RealVar = VarDecl::real("speed").output().unit("m/s").initial_depends_on(&["L", "E", "w", "theta0", "phi0", "psi0"]).describe("Kite speed");
+    pub CRASHED: BooleanVar = VarDecl::boolean("crashed").output().initial_depends_on(&[]).describe("True once the kite touched the ground or left the domain");
+    pub U_DELAYED: RealVar = VarDecl::real("u_delayed").output().unit("1").initial_depends_on(&["u"]).describe("The delayed input that acts from this communication point on");
+    pub THETA_M: RealVar = VarDecl::real("theta_m").output().unit("rad").initial_depends_on(&["theta0"]).describe("Measured theta (exact)");
+    pub PHI_M: RealVar = VarDecl::real("phi_m").output().unit("rad").initial_depends_on(&["phi0"]).describe("Measured phi (exact)");
 }
 
 const DOCUMENTATION: &str = r#"

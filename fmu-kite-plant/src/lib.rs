@@ -15,91 +15,91 @@ use std::f64::consts::PI;
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
-    pub U: RealVar = VarDecl::real(0, "u").input().start(0.0).min(-1.0).max(1.0)
+    pub U: RealVar = VarDecl::real("u").input().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Steering input (difference of the steering lines' lengths, normalised); acts tau later");
-    pub L: RealVar = VarDecl::real(1, "L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
         .describe("Tether length L (Eq. 1)");
-    pub E: RealVar = VarDecl::real(2, "E").parameter().start(5.0).min(0.5).max(50.0)
+    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
         .unit("1").describe("Glide ratio E (Eq. 1a, 2)");
-    pub G: RealVar = VarDecl::real(3, "g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
         .describe("Steering gain g (Eq. 1c): turn rate = airspeed * g * u");
-    pub W: RealVar = VarDecl::real(4, "w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
+    pub W: RealVar = VarDecl::real("w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
         .describe("Wind speed w along e_x (Eq. 2)");
-    pub TAU: RealVar = VarDecl::real(5, "tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
+    pub TAU: RealVar = VarDecl::real("tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
         .describe("Input delay tau (Eq. 1c)");
-    pub THETA0: RealVar = VarDecl::real(6, "theta0").parameter().start(0.4).min(0.01).max(1.56).unit("rad")
+    pub THETA0: RealVar = VarDecl::real("theta0").parameter().start(0.4).min(0.01).max(1.56).unit("rad")
         .describe("Initial theta: angle from the wind axis e_x");
-    pub PHI0: RealVar = VarDecl::real(7, "phi0").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
+    pub PHI0: RealVar = VarDecl::real("phi0").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
         .describe("Initial phi: angle of the tether's yz-projection from the vertical e_z");
-    pub PSI0: RealVar = VarDecl::real(8, "psi0").parameter().start(0.0).min(-PI).max(PI).unit("rad")
+    pub PSI0: RealVar = VarDecl::real("psi0").parameter().start(0.0).min(-PI).max(PI).unit("rad")
         .describe("Initial heading psi (0: flying towards increasing theta)");
-    pub SUBSTEPS: IntegerVar = VarDecl::integer(9, "substeps").parameter().start_integer(10).min(1.0).max(10000.0)
+    pub SUBSTEPS: IntegerVar = VarDecl::integer("substeps").parameter().start_integer(10).min(1.0).max(10000.0)
         .describe("RK4 sub-steps per communication step (more where the delay switches inside a step)");
-    pub THETA: RealVar = VarDecl::real(10, "theta").output().unit("rad")
+    pub THETA: RealVar = VarDecl::real("theta").output().unit("rad")
         .initial_depends_on(&["theta0"]).describe("Angle from the wind axis e_x (Eq. 18)");
-    pub PHI: RealVar = VarDecl::real(11, "phi").output().unit("rad")
+    pub PHI: RealVar = VarDecl::real("phi").output().unit("rad")
         .initial_depends_on(&["phi0"]).describe("Angle of the tether's yz-projection from the vertical (Eq. 18)");
-    pub PSI: RealVar = VarDecl::real(12, "psi").output().unit("rad")
+    pub PSI: RealVar = VarDecl::real("psi").output().unit("rad")
         .initial_depends_on(&["psi0"]).describe("Heading psi, wrapped to (-pi, pi]");
-    pub PSI_DOT: RealVar = VarDecl::real(13, "psi_dot").output().unit("rad/s")
+    pub PSI_DOT: RealVar = VarDecl::real("psi_dot").output().unit("rad/s")
         .initial_depends_on(&["u", "L", "E", "g", "theta0", "psi0", "w", "seed", "turbulence_intensity", "steering_offset", "steering_asymmetry", "steering_saturation", "gain_airspeed_exponent"]).describe("Turn rate, Eq. 1c with the delayed input that acts from this communication point on (for tau = 0: the input of the step just finished; outputs change only in fmi2DoStep)");
-    pub GAMMA: RealVar = VarDecl::real(14, "gamma").output().unit("rad")
+    pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad")
         .initial_depends_on(&["E", "theta0", "psi0"]).describe("Velocity angle, Eq. 3 as atan2(sin psi, cos psi - tan theta / E): from +theta towards -phi");
-    pub X: RealVar = VarDecl::real(15, "x").output().unit("m")
+    pub X: RealVar = VarDecl::real("x").output().unit("m")
         .initial_depends_on(&["L", "theta0"]).describe("Position along e_x (downwind), Eq. 18 times L");
-    pub Y: RealVar = VarDecl::real(16, "y").output().unit("m")
+    pub Y: RealVar = VarDecl::real("y").output().unit("m")
         .initial_depends_on(&["L", "theta0", "phi0"]).describe("Position along e_y, Eq. 18 times L");
-    pub Z: RealVar = VarDecl::real(17, "z").output().unit("m")
+    pub Z: RealVar = VarDecl::real("z").output().unit("m")
         .initial_depends_on(&["L", "theta0", "phi0"]).describe("Height along e_z (up), Eq. 18 times L");
-    pub SPEED: RealVar = VarDecl::real(18, "speed").output().unit("m/s")
+    pub SPEED: RealVar = VarDecl::real("speed").output().unit("m/s")
         .initial_depends_on(&["L", "E", "theta0", "psi0", "w", "seed", "turbulence_intensity"]).describe("Kite speed over the sphere");
-    pub CRASHED: BooleanVar = VarDecl::boolean(19, "crashed").output()
+    pub CRASHED: BooleanVar = VarDecl::boolean("crashed").output()
         .initial_depends_on(&[]).describe("True once the kite touched the ground (z <= 0) or left the model's domain");
-    pub U_DELAYED: RealVar = VarDecl::real(20, "u_delayed").output()
+    pub U_DELAYED: RealVar = VarDecl::real("u_delayed").output()
         .unit("1").initial_depends_on(&["u"]).describe("The delayed input u(t - tau) that acts from this communication point on (for tau = 0: the input of the step just finished)");
-    pub SEED: IntegerVar = VarDecl::integer(21, "seed").parameter().start_integer(1).min(0.0).max(2147483647.0)
+    pub SEED: IntegerVar = VarDecl::integer("seed").parameter().start_integer(1).min(0.0).max(2147483647.0)
         .describe("Seed of every random process (turbulence, gusts, sensor noise): the same seed gives the same run");
-    pub TURBULENCE_INTENSITY: RealVar = VarDecl::real(22, "turbulence_intensity").parameter().start(0.0).min(0.0).max(1.0)
+    pub TURBULENCE_INTENSITY: RealVar = VarDecl::real("turbulence_intensity").parameter().start(0.0).min(0.0).max(1.0)
         .unit("1").describe("Standard deviation of the wind speed relative to w (Ornstein-Uhlenbeck turbulence; 0.1 = 10 %)");
-    pub TURBULENCE_TIME_CONSTANT: RealVar = VarDecl::real(23, "turbulence_time_constant").parameter().start(2.0).min(0.01).max(1000.0).unit("s")
+    pub TURBULENCE_TIME_CONSTANT: RealVar = VarDecl::real("turbulence_time_constant").parameter().start(2.0).min(0.01).max(1000.0).unit("s")
         .describe("Correlation time of the turbulence");
-    pub GUST_AMPLITUDE: RealVar = VarDecl::real(24, "gust_amplitude").parameter().start(0.0).min(0.0).max(2.0)
+    pub GUST_AMPLITUDE: RealVar = VarDecl::real("gust_amplitude").parameter().start(0.0).min(0.0).max(2.0)
         .unit("1").describe("Amplitude of 1-cos gusts relative to w (0: no gusts)");
-    pub GUST_INTERVAL: RealVar = VarDecl::real(25, "gust_interval").parameter().start(10.0).min(0.1).max(10000.0).unit("s")
+    pub GUST_INTERVAL: RealVar = VarDecl::real("gust_interval").parameter().start(10.0).min(0.1).max(10000.0).unit("s")
         .describe("Mean time between gusts (Poisson)");
-    pub GUST_DURATION: RealVar = VarDecl::real(26, "gust_duration").parameter().start(2.0).min(0.01).max(100.0).unit("s")
+    pub GUST_DURATION: RealVar = VarDecl::real("gust_duration").parameter().start(2.0).min(0.01).max(100.0).unit("s")
         .describe("Length of a gust");
-    pub WIND_DIRECTION_RATE: RealVar = VarDecl::real(27, "wind_direction_rate").parameter().start(0.0).min(-1.0).max(1.0).unit("rad/s")
+    pub WIND_DIRECTION_RATE: RealVar = VarDecl::real("wind_direction_rate").parameter().start(0.0).min(-1.0).max(1.0).unit("rad/s")
         .describe("Rate at which the wind direction turns about e_z (the wind window rotates)");
-    pub NOISE_STD: RealVar = VarDecl::real(28, "noise_std").parameter().start(0.0).min(0.0).max(0.5).unit("rad")
+    pub NOISE_STD: RealVar = VarDecl::real("noise_std").parameter().start(0.0).min(0.0).max(0.5).unit("rad")
         .describe("Standard deviation of the Gaussian noise on theta_m and phi_m");
-    pub NOISE_BIAS_THETA: RealVar = VarDecl::real(29, "noise_bias_theta").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
+    pub NOISE_BIAS_THETA: RealVar = VarDecl::real("noise_bias_theta").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
         .describe("Constant bias of theta_m");
-    pub NOISE_BIAS_PHI: RealVar = VarDecl::real(30, "noise_bias_phi").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
+    pub NOISE_BIAS_PHI: RealVar = VarDecl::real("noise_bias_phi").parameter().start(0.0).min(-0.5).max(0.5).unit("rad")
         .describe("Constant bias of phi_m");
-    pub ENCODER_RESOLUTION: RealVar = VarDecl::real(31, "encoder_resolution").parameter().start(0.0).min(0.0).max(0.1).unit("rad")
+    pub ENCODER_RESOLUTION: RealVar = VarDecl::real("encoder_resolution").parameter().start(0.0).min(0.0).max(0.1).unit("rad")
         .describe("Quantisation step of theta_m and phi_m (0: none)");
-    pub MEASUREMENT_LATENCY: RealVar = VarDecl::real(32, "measurement_latency").parameter().start(0.0).min(0.0).max(1.0).unit("s")
+    pub MEASUREMENT_LATENCY: RealVar = VarDecl::real("measurement_latency").parameter().start(0.0).min(0.0).max(1.0).unit("s")
         .describe("Age of theta_m and phi_m: the true angles this long ago");
-    pub STEERING_LAG: RealVar = VarDecl::real(33, "steering_lag").parameter().start(0.0).min(0.0).max(5.0).unit("s")
+    pub STEERING_LAG: RealVar = VarDecl::real("steering_lag").parameter().start(0.0).min(0.0).max(5.0).unit("s")
         .describe("Time constant of the first-order lag from u(t - tau) to the effective steering (membrane inertia)");
-    pub STEERING_OFFSET: RealVar = VarDecl::real(34, "steering_offset").parameter().start(0.0).min(-1.0).max(1.0)
+    pub STEERING_OFFSET: RealVar = VarDecl::real("steering_offset").parameter().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Offset added to the effective steering (trim error)");
-    pub STEERING_ASYMMETRY: RealVar = VarDecl::real(35, "steering_asymmetry").parameter().start(0.0).min(-0.9).max(0.9)
+    pub STEERING_ASYMMETRY: RealVar = VarDecl::real("steering_asymmetry").parameter().start(0.0).min(-0.9).max(0.9)
         .unit("1").describe("Positive steering acts (1 + a) times, negative (1 - a) times");
-    pub STEERING_SATURATION: RealVar = VarDecl::real(36, "steering_saturation").parameter().start(0.0).min(0.0).max(10.0)
+    pub STEERING_SATURATION: RealVar = VarDecl::real("steering_saturation").parameter().start(0.0).min(0.0).max(10.0)
         .unit("1").describe("Saturation s of the turn-rate law, s tanh(x / s) (0: linear)");
-    pub GAIN_AIRSPEED_EXPONENT: RealVar = VarDecl::real(37, "gain_airspeed_exponent").parameter().start(0.0).min(-3.0).max(3.0)
+    pub GAIN_AIRSPEED_EXPONENT: RealVar = VarDecl::real("gain_airspeed_exponent").parameter().start(0.0).min(-3.0).max(3.0)
         .unit("1").describe("The turn-rate gain is g (w_bar / (w E))^n: 0 keeps g constant");
-    pub THETA_M: RealVar = VarDecl::real(38, "theta_m").output().unit("rad")
+    pub THETA_M: RealVar = VarDecl::real("theta_m").output().unit("rad")
         .initial_depends_on(&["theta0", "seed", "noise_std", "noise_bias_theta", "encoder_resolution"]).describe("Measured theta: delayed by the latency, biased, noisy, quantised");
-    pub PHI_M: RealVar = VarDecl::real(39, "phi_m").output().unit("rad")
+    pub PHI_M: RealVar = VarDecl::real("phi_m").output().unit("rad")
         .initial_depends_on(&["phi0", "seed", "noise_std", "noise_bias_phi", "encoder_resolution"]).describe("Measured phi: delayed by the latency, biased, noisy, quantised");
-    pub U_EFFECTIVE: RealVar = VarDecl::real(40, "u_effective").output()
+    pub U_EFFECTIVE: RealVar = VarDecl::real("u_effective").output()
         .unit("1").initial_depends_on(&["u", "steering_offset", "steering_asymmetry", "steering_saturation"]).describe("The effective steering after lag, asymmetry, offset and saturation");
-    pub WIND_SPEED: RealVar = VarDecl::real(41, "wind_speed").output().unit("m/s")
+    pub WIND_SPEED: RealVar = VarDecl::real("wind_speed").output().unit("m/s")
         .initial_depends_on(&["w", "seed", "turbulence_intensity"]).describe("The wind speed now (with turbulence and gusts)");
-    pub WIND_DIRECTION: RealVar = VarDecl::real(42, "wind_direction").output().unit("rad")
+    pub WIND_DIRECTION: RealVar = VarDecl::real("wind_direction").output().unit("rad")
         .initial_depends_on(&[]).describe("The wind direction now, from e_x about e_z");
 }
 
