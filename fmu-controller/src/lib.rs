@@ -31,39 +31,39 @@ fmi2_cosim::variables! {
         .describe("Measured heading psi (used only with use_measured_heading)");
     pub PSI_DOT: RealVar = VarDecl::real("psi_dot").input().start(0.0).unit("rad/s")
         .describe("Measured turn rate (used only with use_measured_heading)");
-    pub TS: RealVar = VarDecl::real("Ts").parameter().start(0.03).min(0.001).max(1.0).unit("s")
+    pub TS: RealVar = VarDecl::real("Ts").parameter().start(ControllerConfig::DEFAULT.ts).min(0.001).max(1.0).unit("s")
         .describe("Sample period: sample k runs at start time + k·Ts, in the communication step that holds it");
-    pub TAU_HAT: RealVar = VarDecl::real("tau_hat").parameter().start(0.18).min(0.0).max(5.0).unit("s")
+    pub TAU_HAT: RealVar = VarDecl::real("tau_hat").parameter().start(ControllerConfig::DEFAULT.tau_hat).min(0.0).max(5.0).unit("s")
         .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)");
-    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+    pub L: RealVar = VarDecl::real("L").parameter().start(ControllerConfig::DEFAULT.model.l).min(1.0).max(2000.0).unit("m")
         .describe("Tether length L (Eq. 1, 15)");
-    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
+    pub E: RealVar = VarDecl::real("E").parameter().start(ControllerConfig::DEFAULT.model.e).min(0.5).max(50.0)
         .unit("1").describe("Glide ratio E of the prediction model (Eq. 1a, 3)");
-    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+    pub G: RealVar = VarDecl::real("g").parameter().start(ControllerConfig::DEFAULT.model.g).min(0.001).max(100.0).unit("1/m")
         .describe("Steering gain g (Eq. 15, and the LMS start weight)");
-    pub W_HAT: RealVar = VarDecl::real("w_hat").parameter().start(7.0).min(0.1).max(50.0).unit("m/s")
+    pub W_HAT: RealVar = VarDecl::real("w_hat").parameter().start(ControllerConfig::DEFAULT.model.w).min(0.1).max(50.0).unit("m/s")
         .describe("Fixed wind-speed estimate of the prediction (Eq. 2)");
-    pub K_P: RealVar = VarDecl::real("k_p").parameter().start(16.0).min(0.0).max(1000.0)
+    pub K_P: RealVar = VarDecl::real("k_p").parameter().start(ControllerConfig::DEFAULT.k_p).min(0.0).max(1000.0)
         .unit("1/rad").describe("Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error");
-    pub M: RealVar = VarDecl::real("m").parameter().start(0.11).min(0.001).max(1.0).unit("rad")
+    pub M: RealVar = VarDecl::real("m").parameter().start(ControllerConfig::DEFAULT.guidance.m).min(0.001).max(1.0).unit("rad")
         .describe("Geodesic radius of the NLGL auxiliary circle");
-    pub DELTA: RealVar = VarDecl::real("delta").parameter().start(0.31).min(0.001).max(6.0).unit("rad")
+    pub DELTA: RealVar = VarDecl::real("delta").parameter().start(ControllerConfig::DEFAULT.guidance.delta).min(0.001).max(6.0).unit("rad")
         .describe("NLGL search window [s_k, s_k + delta] along the path (l_d / 7 for the default path)");
-    pub V_MIN: RealVar = VarDecl::real("v_min").parameter().start(0.0).min(0.0).max(100.0).unit("rad/s")
+    pub V_MIN: RealVar = VarDecl::real("v_min").parameter().start(ControllerConfig::DEFAULT.guidance.v_min).min(0.0).max(100.0).unit("rad/s")
         .describe("Least VTP speed along the unit-sphere path (Eq. 12)");
-    pub V_MAX: RealVar = VarDecl::real("v_max").parameter().start(2.1).min(0.0).max(100.0).unit("rad/s")
+    pub V_MAX: RealVar = VarDecl::real("v_max").parameter().start(ControllerConfig::DEFAULT.guidance.v_max).min(0.0).max(100.0).unit("rad/s")
         .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path");
-    pub U_MAX: RealVar = VarDecl::real("u_max").parameter().start(0.3).min(0.0).max(1.0)
+    pub U_MAX: RealVar = VarDecl::real("u_max").parameter().start(ControllerConfig::DEFAULT.u_max).min(0.0).max(1.0)
         .unit("1").describe("Input saturation");
-    pub F_C: RealVar = VarDecl::real("f_c").parameter().start(7.0).min(0.01).max(1000.0).unit("Hz")
+    pub F_C: RealVar = VarDecl::real("f_c").parameter().start(ControllerConfig::DEFAULT.f_c).min(0.01).max(1000.0).unit("Hz")
         .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))");
-    pub MU: RealVar = VarDecl::real("mu").parameter().start(0.05).min(0.0).max(1.9)
+    pub MU: RealVar = VarDecl::real("mu").parameter().start(ControllerConfig::DEFAULT.mu).min(0.0).max(1.9)
         .unit("1").describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample");
-    pub L_LMS: IntegerVar = VarDecl::integer("l_lms").parameter().start_integer(20).min(1.0).max(200.0)
+    pub L_LMS: IntegerVar = VarDecl::integer("l_lms").parameter().start_integer(ControllerConfig::DEFAULT.l_lms as i32).min(1.0).max(200.0)
         .describe("LMS filter length (look-back l_lms * Ts)");
-    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean("delay_compensation").parameter().start_boolean(true)
+    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean("delay_compensation").parameter().start_boolean(ControllerConfig::DEFAULT.delay_compensation)
         .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)");
-    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean("use_measured_heading").parameter().start_boolean(false)
+    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean("use_measured_heading").parameter().start_boolean(ControllerConfig::DEFAULT.use_measured_heading)
         .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
     pub PATH_FILE: StringVar = VarDecl::string(PathSpec::FILE).parameter().start_string("")
         .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight");
@@ -75,11 +75,11 @@ fmi2_cosim::variables! {
         .describe("Built-in figure-of-eight: geodesic width");
     pub PATH_HEIGHT: RealVar = VarDecl::real(PathSpec::SHAPE[3]).parameter().start(FigureEight::DEFAULT.height).min(0.01).max(1.4).unit("rad")
         .describe("Built-in figure-of-eight: geodesic height");
-    pub LMS_WARM_START: BooleanVar = VarDecl::boolean("lms_warm_start").parameter().start_boolean(true)
+    pub LMS_WARM_START: BooleanVar = VarDecl::boolean("lms_warm_start").parameter().start_boolean(ControllerConfig::DEFAULT.lms_warm_start)
         .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros");
-    pub OBSERVER_SIGMA: RealVar = VarDecl::real("observer_sigma").parameter().start(0.001).min(1e-6).max(1.0).unit("rad")
+    pub OBSERVER_SIGMA: RealVar = VarDecl::real("observer_sigma").parameter().start(ControllerConfig::DEFAULT.observer.sigma_measurement).min(1e-6).max(1.0).unit("rad")
         .describe("Heading observer: standard deviation of the theta and phi measurements");
-    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real("observer_q_heading").parameter().start(0.01).min(1e-9).max(100.0)
+    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real("observer_q_heading").parameter().start(ControllerConfig::DEFAULT.observer.q_heading).min(1e-9).max(100.0)
         .unit("rad2/s").describe("Heading observer: process noise density of psi, trust in the turn-rate law");
     pub U: RealVar = VarDecl::real("u").output()
         .discrete().unit("1").initial_depends_on(&[]).describe("Steering command u_k after saturation and the low-pass filter");
@@ -117,21 +117,21 @@ fmi2_cosim::variables! {
         .discrete().initial_depends_on(&[]).describe("Turn rate of the adaptive model at the current estimate");
     pub PATH_LENGTH: RealVar = VarDecl::real("path_length").output().unit("rad")
         .discrete().initial_depends_on(&["path_file", "path_theta_c", "path_phi_c", "path_width", "path_height"]).describe("Length l_d of the desired path");
-    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean("curvature_feedforward").parameter().start_boolean(false)
+    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean("curvature_feedforward").parameter().start_boolean(ControllerConfig::DEFAULT.curvature_feedforward)
         .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
     pub ONLINE_DELAY: BooleanVar = VarDecl::boolean("online_delay_identification").parameter().start_boolean(false)
         .describe("Kept for compatibility: true turns delay_search on (the search replaced the on-line Eq. 17 fit); false leaves delay_search as it is");
-    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer("prediction_extra").parameter().start_integer(0).min(0.0).max(50.0)
+    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer("prediction_extra").parameter().start_integer(ControllerConfig::DEFAULT.prediction_extra as i32).min(0.0).max(50.0)
         .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
-    pub OBSERVER_Q_WIND: RealVar = VarDecl::real("observer_q_wind").parameter().start(0.01).min(0.0).max(10.0)
+    pub OBSERVER_Q_WIND: RealVar = VarDecl::real("observer_q_wind").parameter().start(ControllerConfig::DEFAULT.observer.q_wind).min(0.0).max(10.0)
         .unit("1/s").describe("Heading observer: process noise density of the wind scale c (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does");
     pub W_EST: RealVar = VarDecl::real("w_est").output().unit("m/s")
         .discrete().initial_depends_on(&["w_hat"]).describe("The wind the prediction flies: c w_hat");
-    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean("delay_search").parameter().start_boolean(true)
+    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean("delay_search").parameter().start_boolean(ControllerConfig::DEFAULT.delay_search)
         .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts");
-    pub DELAY_MIN: RealVar = VarDecl::real("delay_min").parameter().start(0.0).min(0.0).max(5.0).unit("s")
+    pub DELAY_MIN: RealVar = VarDecl::real("delay_min").parameter().start(ControllerConfig::DEFAULT.delay_min).min(0.0).max(5.0).unit("s")
         .describe("Least delay the search considers");
-    pub DELAY_MAX: RealVar = VarDecl::real("delay_max").parameter().start(0.6).min(0.0).max(5.0).unit("s")
+    pub DELAY_MAX: RealVar = VarDecl::real("delay_max").parameter().start(ControllerConfig::DEFAULT.delay_max).min(0.0).max(5.0).unit("s")
         .describe("Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)");
     pub DELAY: RealVar = VarDecl::real("delay").output().unit("s")
         .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay in use: N_d Ts");

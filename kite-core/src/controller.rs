@@ -91,42 +91,47 @@ pub struct ControllerConfig {
 }
 
 impl Default for ControllerConfig {
-    /// The defaults of the `kite_controller` FMU (a test there checks they agree): the
-    /// paper's Tables I-II where it gives values, and the tuning the README explains.
     fn default() -> Self {
-        ControllerConfig {
-            ts: 0.03,
-            tau_hat: 0.18,
-            model: KiteParams {
-                l: 25.0,
-                e: 5.0,
-                g: 1.2,
-                w: 7.0,
-            },
-            k_p: 16.0,
-            guidance: GuidanceParams {
-                m: 0.11,
-                delta: 0.31,
-                v_min: 0.0,
-                v_max: 2.1,
-                ts: 0.03,
-            },
-            u_max: 0.3,
-            f_c: 7.0,
-            mu: 0.05,
-            l_lms: 20,
-            lms_warm_start: true,
-            delay_compensation: true,
-            curvature_feedforward: false,
-            delay_search: true,
-            delay_min: 0.0,
-            delay_max: 0.6,
-            delay_tuning: DelaySearchTuning::default(),
-            prediction_extra: 0,
-            use_measured_heading: false,
-            observer: ObserverTuning::default(),
-        }
+        Self::DEFAULT
     }
+}
+
+impl ControllerConfig {
+    /// The defaults, and the `kite_controller` FMU's start values (its table takes them
+    /// from here): the paper's Tables I-II where it gives values, and the tuning the
+    /// documentation explains.
+    pub const DEFAULT: ControllerConfig = ControllerConfig {
+        ts: 0.03,
+        tau_hat: 0.18,
+        model: KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        },
+        k_p: 16.0,
+        guidance: GuidanceParams {
+            m: 0.11,
+            delta: 0.31,
+            v_min: 0.0,
+            v_max: 2.1,
+            ts: 0.03,
+        },
+        u_max: 0.3,
+        f_c: 7.0,
+        mu: 0.05,
+        l_lms: 20,
+        lms_warm_start: true,
+        delay_compensation: true,
+        curvature_feedforward: false,
+        delay_search: true,
+        delay_min: 0.0,
+        delay_max: 0.6,
+        delay_tuning: DelaySearchTuning::DEFAULT,
+        prediction_extra: 0,
+        use_measured_heading: false,
+        observer: ObserverTuning::DEFAULT,
+    };
 }
 
 /// One sample's measurements.

@@ -88,17 +88,22 @@ pub struct DelaySearchTuning {
 
 impl Default for DelaySearchTuning {
     fn default() -> Self {
-        DelaySearchTuning {
-            window: 0.45,
-            every: 0.09,
-            memory: 3.0,
-            gain_memory: 10.0,
-            switch_threshold: 4.0,
-            sigma_gain: 0.5,
-            sigma_heading: 0.1,
-            sigma_wind_scale: 0.1,
-        }
+        Self::DEFAULT
     }
+}
+
+impl DelaySearchTuning {
+    /// The defaults (the FMU's start values where it exposes them).
+    pub const DEFAULT: DelaySearchTuning = DelaySearchTuning {
+        window: 0.45,
+        every: 0.09,
+        memory: 3.0,
+        gain_memory: 10.0,
+        switch_threshold: 4.0,
+        sigma_gain: 0.5,
+        sigma_heading: 0.1,
+        sigma_wind_scale: 0.1,
+    };
 }
 
 /// What the search keeps of one sample: the observer's estimate after its correction

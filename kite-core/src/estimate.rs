@@ -27,13 +27,18 @@ pub struct ObserverTuning {
 
 impl Default for ObserverTuning {
     fn default() -> Self {
-        ObserverTuning {
-            sigma_measurement: 1e-3,
-            q_position: 1e-6,
-            q_heading: 1e-2,
-            q_wind: 1e-2,
-        }
+        Self::DEFAULT
     }
+}
+
+impl ObserverTuning {
+    /// The defaults (the FMU's start values where it exposes them).
+    pub const DEFAULT: ObserverTuning = ObserverTuning {
+        sigma_measurement: 1e-3,
+        q_position: 1e-6,
+        q_heading: 1e-2,
+        q_wind: 1e-2,
+    };
 }
 
 /// An extended Kalman filter on `(θ, φ, ψ, c)`, `c` the scale of the wind estimate.
