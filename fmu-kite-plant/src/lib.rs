@@ -17,13 +17,13 @@ fmi2_cosim::variables! {
     pub static VARIABLES;
     pub U: RealVar = VarDecl::real("u").input().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Steering input (difference of the steering lines' lengths, normalised); acts tau later");
-    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
+    pub L: RealVar = VarDecl::real("L").parameter().start(KiteParams::PAPER.l).min(1.0).max(2000.0).unit("m")
         .describe("Tether length L (Eq. 1)");
-    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
+    pub E: RealVar = VarDecl::real("E").parameter().start(KiteParams::PAPER.e).min(0.5).max(50.0)
         .unit("1").describe("Glide ratio E (Eq. 1a, 2)");
-    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
+    pub G: RealVar = VarDecl::real("g").parameter().start(KiteParams::PAPER.g).min(0.001).max(100.0).unit("1/m")
         .describe("Steering gain g (Eq. 1c): turn rate = airspeed * g * u");
-    pub W: RealVar = VarDecl::real("w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
+    pub W: RealVar = VarDecl::real("w").parameter().start(KiteParams::PAPER.w).min(0.0).max(50.0).unit("m/s")
         .describe("Wind speed w along e_x (Eq. 2)");
     pub TAU: RealVar = VarDecl::real("tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
         .describe("Input delay tau (Eq. 1c)");

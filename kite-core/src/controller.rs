@@ -103,12 +103,7 @@ impl ControllerConfig {
     pub const DEFAULT: ControllerConfig = ControllerConfig {
         ts: 0.03,
         tau_hat: 0.18,
-        model: KiteParams {
-            l: 25.0,
-            e: 5.0,
-            g: 1.2,
-            w: 7.0,
-        },
+        model: KiteParams::PAPER,
         k_p: 16.0,
         guidance: GuidanceParams {
             m: 0.11,

@@ -20,6 +20,17 @@ pub struct KiteParams {
     pub w: f64,
 }
 
+impl KiteParams {
+    /// The kite of the paper's Table I: `L` = 25 m, `E` = 5, `g` = 1.2 1/m, `w` = 7 m/s;
+    /// the plant's and the controller's defaults.
+    pub const PAPER: KiteParams = KiteParams {
+        l: 25.0,
+        e: 5.0,
+        g: 1.2,
+        w: 7.0,
+    };
+}
+
 /// The kite's state: position angles θ, φ and heading ψ \[rad\].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KiteState {

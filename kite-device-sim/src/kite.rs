@@ -39,12 +39,7 @@ pub struct KiteOptions {
 
 impl Default for KiteOptions {
     fn default() -> Self {
-        let params = KiteParams {
-            l: 25.0,
-            e: 5.0,
-            g: 1.2,
-            w: 7.0,
-        };
+        let params = KiteParams::PAPER;
         KiteOptions {
             params,
             tau: 0.16,
