@@ -247,7 +247,7 @@ fn an_armed_command_is_slew_limited_and_the_motor_lags_it() {
     }
     // Then until the device echoes the last command: every command reaches it.
     let seq = host.seq;
-    got.extend(host.states_while(|g| !g.last().is_some_and(|s| s.command_seq == seq)));
+    got.extend(host.states_while(|g| g.last().is_none_or(|s| s.command_seq != seq)));
     let last = got.last().unwrap();
     assert_eq!(last.command_seq, seq);
     assert!(last.status.armed && !last.status.failsafe);
