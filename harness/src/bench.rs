@@ -151,18 +151,42 @@ pub fn throughput(system: &Path, stop: f64, repeats: usize) -> Result<Spread> {
     Ok(Spread::of(samples))
 }
 
+/// What [`flight`] measured.
+#[derive(Debug, Clone)]
+pub struct FlightFigures {
+    /// The flight loop's timing.
+    pub timing: LoopTiming,
+    /// Steps of the flight whose `link_ok` was false (a state or command older than
+    /// `stale_after`, 0.05 s).
+    pub stale_steps: usize,
+    /// Cross-track tracking of the real-time flight from the host's angles (after 10 s, or
+    /// a third of a shorter flight).
+    pub tracking: Option<kite_analysis::metrics::Metrics>,
+    /// The device simulator's ticks during the flight and the fail-safe rounds: run, and
+    /// skipped (a machine too busy for a tick), on its clock.
+    pub ticks: (usize, usize),
+    /// The fail-safe's reaction after the host's last command, on the device's clock [s].
+    pub reaction: Spread,
+    /// The wall time from a fault (stall, deaf, disconnect) to the adapter's fmi2Error [s].
+    pub losses: Vec<(&'static str, Spread)>,
+}
+
 /// The flight loop at 33 Hz over a pty: `harness/systems/fly.ssd` against the device
-/// simulator for `seconds` of wall-clock time, and the fail-safe's reaction time measured
-/// from the last command `repeats` times (the host goes silent after 0.3 s of u = 0.4; the
-/// time until the device reports fail-safe with u_applied = 0 and the motor within 0.02 of
-/// neutral, on the device's clock).
-pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
+/// simulator for `seconds` of wall-clock time (its timing, its stale steps, its tracking,
+/// the device's ticks), the fail-safe's reaction time measured from the last command
+/// `repeats` times (the host goes silent after 0.3 s of u = 0.4; the time until the device
+/// reports fail-safe with u_applied = 0 and the motor within 0.02 of neutral, on the
+/// device's clock), and `repeats` times each, the wall time from a device that stalls,
+/// stops reading commands (link_timeout 0.5 s) or hangs up to the adapter's fmi2Error.
+pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
     use kite_device_sim::{DeviceSim, SimOptions};
     let dir = tempfile::tempdir().map_err(|e| cosim_master::Error::io(std::env::temp_dir(), e))?;
     let sim_error = |e: kite_device_sim::DeviceSimError| cosim_master::Error::Usage(e.to_string());
+    let device_log = dir.path().join("device.csv");
     let mut sim_options = SimOptions::new(dir.path().join("station"));
     sim_options.verbose = false;
-    let sim = DeviceSim::start(sim_options).map_err(sim_error)?;
+    sim_options.log = Some(device_log.clone());
+    let sim = DeviceSim::start(sim_options.clone()).map_err(sim_error)?;
     let port = sim.link().display().to_string();
     let simulation = Simulation::load(SystemDef::load(crate::fly_system())?)?;
     let mut options = RunOptions::new(dir.path().join("fly.csv"));
@@ -181,7 +205,24 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
     }
     let timing = report
         .timing
+        .clone()
         .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))?;
+    let table = cosim_master::record::Table::read(&report.output)?;
+    let stale_steps = table
+        .column("hardware.link_ok")
+        .map_or(0, |ok| ok.iter().filter(|&&x| x != 1.0).count());
+    let tracking = match kite_analysis::metrics::path_of(&simulation, &options.params) {
+        Some(path) => {
+            // 10 s of settling, less for a short flight.
+            let evaluate = kite_analysis::metrics::EvaluateOptions {
+                plant: "hardware".into(),
+                settle: (options.stop.unwrap_or(seconds) / 3.0).min(10.0),
+                ..Default::default()
+            };
+            kite_analysis::metrics::evaluate(&table, &path?, &evaluate).ok()
+        }
+        None => None,
+    };
 
     let fmu = Fmu::load(crate::package::default_workspace().join("target/fmu/kite_hardware.fmu"))?;
     let var = |name: &str| {
@@ -190,10 +231,9 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
             .map(|v| v.value_reference)
     };
     let (port_vr, u_vr) = (var("port")?, var("u")?);
-    let mut reactions = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
+    let connect = |port: &str| -> Result<Instance> {
         let mut instance = Instance::new(&fmu, "bench", false, Echo::Nothing)?;
-        instance.set_string(port_vr, &port)?;
+        instance.set_string(port_vr, port)?;
         instance.setup_experiment(0.0, None)?;
         instance.enter_initialization_mode()?;
         instance.exit_initialization_mode()?;
@@ -201,6 +241,11 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
             instance.set_real(&[u_vr], &[0.4])?;
             instance.do_step(f64::from(k) * 0.03, 0.03)?;
         }
+        Ok(instance)
+    };
+    let mut reactions = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let instance = connect(&port)?;
         let neutral = sim
             .wait_until(std::time::Duration::from_secs(2), |s| {
                 s.failsafe && s.u_applied == 0.0 && s.motor_position.abs() < 0.02
@@ -213,6 +258,51 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<(LoopTiming, Spread)> {
         let last = neutral.last_command_time.unwrap_or(neutral.time);
         reactions.push(neutral.time - last);
         // Dropping the instance frees it: the port is released for the next round.
+        drop(instance);
     }
-    Ok((timing, Spread::of(reactions)))
+    sim.stop().map_err(sim_error)?;
+    let device = cosim_master::record::Table::read(&device_log)?;
+    let time = device.column("time").unwrap_or_default();
+    let skipped = time
+        .windows(2)
+        .map(|w| (((w[1] - w[0]) / 0.01).round() as usize).saturating_sub(1))
+        .sum();
+
+    let mut losses = Vec::new();
+    for fault in ["stall", "deaf", "disconnect"] {
+        let mut samples = Vec::with_capacity(repeats);
+        for _ in 0..repeats.max(1) {
+            let mut options = sim_options.clone();
+            options.log = None;
+            let sim = DeviceSim::start(options).map_err(sim_error)?;
+            let port = sim.link().display().to_string();
+            let mut instance = connect(&port)?;
+            sim.set_fault(fault.parse().map_err(|e: kite_device_sim::FaultError| {
+                cosim_master::Error::Usage(e.to_string())
+            })?)
+            .map_err(sim_error)?;
+            let began = Instant::now();
+            let mut t = 0.3;
+            while instance.do_step(t, 0.03).is_ok() {
+                t += 0.03;
+                if began.elapsed().as_secs_f64() > 10.0 {
+                    return Err(cosim_master::Error::Usage(format!(
+                        "{fault}: the adapter did not fail within 10 s"
+                    )));
+                }
+            }
+            samples.push(began.elapsed().as_secs_f64());
+            drop(instance);
+            sim.stop().map_err(sim_error)?;
+        }
+        losses.push((fault, Spread::of(samples)));
+    }
+    Ok(FlightFigures {
+        timing,
+        stale_steps,
+        tracking,
+        ticks: (time.len(), skipped),
+        reaction: Spread::of(reactions),
+        losses,
+    })
 }

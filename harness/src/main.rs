@@ -486,12 +486,33 @@ fn bench(
     }
     if flight_seconds > 0.0 {
         // First, while the machine is otherwise idle: this measures wall-clock timing.
-        let (timing, reaction) = harness::bench::flight(flight_seconds, repeats)?;
-        println!("flight loop (fly.ssd over a pty to the device simulator, 33 Hz, {flight_seconds} s): {timing}");
+        let figures = harness::bench::flight(flight_seconds, repeats)?;
+        println!(
+            "flight loop (fly.ssd over a pty to the device simulator, 33 Hz, {flight_seconds} s): {}; {} steps with link_ok false (stale_after 0.05 s)",
+            figures.timing, figures.stale_steps
+        );
+        match &figures.tracking {
+            Some(m) => println!(
+                "real-time flight's tracking from the host's angles: RMS {:.3} deg, max {:.3} deg, {} laps",
+                m.rms_deg, m.max_deg, m.laps
+            ),
+            None => println!("real-time flight's tracking: no metrics"),
+        }
+        let (ticks, skipped) = figures.ticks;
+        println!(
+            "device simulator during the flight and the fail-safe rounds: {ticks} ticks of 10 ms on its clock, {skipped} skipped (a machine too busy for them)"
+        );
+        let reaction = figures.reaction;
         println!(
             "fail-safe at neutral after the host's last command: median {:.3} s, min {:.3}, max {:.3} ({repeats} times; watchdog 0.2 s)",
             reaction.median, reaction.min, reaction.max
         );
+        for (fault, after) in &figures.losses {
+            println!(
+                "device {fault}: the adapter's fmi2Error after median {:.3} s, min {:.3}, max {:.3} ({repeats} times; link_timeout 0.5 s)",
+                after.median, after.min, after.max
+            );
+        }
     }
     let workspace = harness::package::default_workspace();
     let fmus = workspace.join("target/fmu");
