@@ -7,7 +7,7 @@ use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, System
 use kite_analysis::metrics::{self, EvaluateOptions, Metrics};
 use kite_core::path::{FigureEight, Path};
 use kite_core::sphere;
-use kitefmu_tests::flight::{self, assert_flies, params};
+use kitefmu_tests::flight::{self, assert_flies, assert_regression, params};
 
 /// Runs the shipped closed loop with `params` for `stop` seconds.
 fn fly(params: &[String], stop: f64, algorithm: Algorithm) -> (RunReport, Table, Option<Metrics>) {
@@ -17,7 +17,9 @@ fn fly(params: &[String], stop: f64, algorithm: Algorithm) -> (RunReport, Table,
 #[test]
 fn compensated_closed_loop_with_the_heading_estimated_from_position() {
     let (report, _, metrics) = fly(&[], 60.0, Algorithm::GaussSeidel);
-    assert_flies(&metrics, &report, 1.5, 4.0);
+    let m = assert_flies(&metrics, &report, 1.5, 4.0);
+    // Measured 0.268 / 0.476 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&m, 0.40, 0.71);
 }
 
 #[test]
@@ -27,7 +29,9 @@ fn compensated_closed_loop_with_the_measured_heading() {
         60.0,
         Algorithm::GaussSeidel,
     );
-    assert_flies(&metrics, &report, 1.0, 3.0);
+    let m = assert_flies(&metrics, &report, 1.0, 3.0);
+    // Measured 0.266 / 0.478 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&m, 0.40, 0.72);
 }
 
 #[test]
@@ -57,6 +61,8 @@ fn at_tau_0_18_the_compensated_loop_comes_close_to_the_delay_free_reference() {
         Algorithm::GaussSeidel,
     );
     let reference = assert_flies(&reference, &report, 1.5, 4.0);
+    // Measured 0.266 / 0.478 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&reference, 0.40, 0.72);
     let (report, _, delayed) = fly(&[], 60.0, Algorithm::GaussSeidel);
     let delayed = assert_flies(&delayed, &report, 1.5, 4.0);
     assert!(
@@ -179,9 +185,13 @@ fn path_file_case(extra: &[&str]) -> (RunReport, Option<Metrics>) {
 #[test]
 fn a_figure_of_eight_from_a_path_file_is_flown_within_the_same_bounds() {
     let (report, metrics) = path_file_case(&[]);
-    assert_flies(&metrics, &report, 1.5, 4.0);
+    let m = assert_flies(&metrics, &report, 1.5, 4.0);
+    // Measured 0.297 / 0.514 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&m, 0.45, 0.77);
     let (report, metrics) = path_file_case(&["controller.use_measured_heading=true"]);
-    assert_flies(&metrics, &report, 1.0, 3.0);
+    let m = assert_flies(&metrics, &report, 1.0, 3.0);
+    // Measured 0.295 / 0.513 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&m, 0.44, 0.77);
 }
 
 #[test]
@@ -224,9 +234,14 @@ fn a_step_of_two_samples_holds_one_command_and_still_flies() {
 #[test]
 fn the_inertial_kite_flies_the_default_figure_of_eight_with_the_same_controller() {
     let system = harness::systems_dir().join("closed_loop_dynamic.ssd");
-    for (heading, rms, max) in [("false", 1.5, 5.0), ("true", 1.0, 3.0)] {
+    // Regression bounds: measured 0.173 / 0.433 and 0.237 / 0.469 deg on 2026-12-16, 1.5x.
+    for (heading, rms, max, regression) in [
+        ("false", 1.5, 5.0, (0.26, 0.65)),
+        ("true", 1.0, 3.0, (0.36, 0.70)),
+    ] {
         let list = vec![format!("controller.use_measured_heading={heading}")];
         let (report, _, metrics) = flight::fly(&system, &list, 60.0, Algorithm::GaussSeidel);
-        assert_flies(&metrics, &report, rms, max);
+        let m = assert_flies(&metrics, &report, rms, max);
+        assert_regression(&m, regression.0, regression.1);
     }
 }

@@ -6,7 +6,9 @@
 
 use cosim_master::{Algorithm, Outcome, RunReport};
 use kite_analysis::metrics::Metrics;
-use kitefmu_tests::flight::{self, assert_flies_laps, gerono_eight, path_file, sinusoidal_eight};
+use kitefmu_tests::flight::{
+    self, assert_flies_laps, assert_regression, gerono_eight, path_file, sinusoidal_eight,
+};
 
 /// The least laps in 60 s on the tests' paths (the Gerono eight, 3.2 rad long, is flown 19
 /// times; the others 27-31).
@@ -102,6 +104,13 @@ fn a_plant_delay_other_than_tau_hat_is_found_and_flown_as_if_told() {
         for base in [&[][..], &gerono.params[..]] {
             let list = with(base, &[&format!("plant.tau={tau}")]);
             let m = flies_finding(&closed_loop(), &list, Algorithm::GaussSeidel, 1.0, 3.0, tau);
+            // Next to the 1.0 / 3.0 deg bars, regression bounds 1.5x the worst of the three
+            // delays measured on 2026-12-16: built-in eight 0.272 / 0.485, Gerono 0.389 / 0.972.
+            if base.is_empty() {
+                assert_regression(&m, 0.41, 0.73);
+            } else {
+                assert_regression(&m, 0.59, 1.46);
+            }
             let told = with(
                 &list,
                 &[
@@ -133,6 +142,13 @@ fn a_jacobi_master_adds_a_sample_and_the_search_counts_it() {
         for base in [&[][..], &sine.params[..]] {
             let list = with(base, &[&format!("plant.tau={tau}")]);
             let m = flies_finding(&closed_loop(), &list, Algorithm::Jacobi, 1.0, 3.0, tau + TS);
+            // Next to the bars, regression bounds 1.5x the worse of the two delays measured
+            // on 2026-12-16: built-in eight 0.265 / 0.471, sinusoidal eight 0.296 / 0.513.
+            if base.is_empty() {
+                assert_regression(&m, 0.40, 0.71);
+            } else {
+                assert_regression(&m, 0.45, 0.77);
+            }
             worse_without_compensation(&closed_loop(), &list, Algorithm::Jacobi, &m);
         }
     }
@@ -146,5 +162,7 @@ fn the_inertial_kite_with_an_unknown_delay_flies() {
     let list = vec!["plant.tau=0.27".to_string()];
     let (report, _, metrics) = flight::fly(&system, &list, 60.0, Algorithm::GaussSeidel);
     let m = assert_flies_laps(&metrics, &report, 1.5, 4.0, LAPS);
+    // Measured 0.207 / 0.519 deg on 2026-12-16: bound 1.5x.
+    assert_regression(&m, 0.31, 0.78);
     worse_without_compensation(&system, &list, Algorithm::GaussSeidel, &m);
 }

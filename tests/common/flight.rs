@@ -74,6 +74,20 @@ pub fn assert_flies_laps(
     m
 }
 
+/// A regression bound next to a bar (the bars stay as the issues set them): the flight's
+/// RMS and max within `rms`, `max`, each set at 1.5x the value measured on the date its
+/// caller states. The flights are bit-identical on one binary; the 50 % leave room for
+/// another machine's floating point and small changes of the controller; a larger change
+/// should re-measure them.
+pub fn assert_regression(m: &Metrics, rms: f64, max: f64) {
+    assert!(
+        m.rms_deg <= rms && m.max_deg <= max,
+        "regression bound: RMS {} (<= {rms}) and max {} (<= {max}) deg",
+        m.rms_deg,
+        m.max_deg
+    );
+}
+
 /// Lays plane coordinates `(across, up)` [rad] on the sphere around `(θ_c, φ_c)`.
 fn on_sphere(theta_c: f64, phi_c: f64, plane: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
     let centre = sphere::position(theta_c, phi_c);
