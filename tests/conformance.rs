@@ -808,6 +808,25 @@ isolated! {
 }
 
 isolated! {
+    /// Two copies of the same FMU (a system with two instances of it unpacks it twice) hand
+    /// out different handles, and one copy refuses the other's: a master that mixes them up
+    /// gets fmi2Error, not another instance.
+    fn two_copies_of_one_fmu_refuse_each_others_handles() {
+        let (a, b) = (load(), load());
+        let (first, second) = (initialized(&a), initialized(&b));
+        let ((api_a, c_a), (api_b, c_b)) = (first.raw(), second.raw());
+        assert_ne!(c_a, c_b);
+        let vr = vr(&a, "theta");
+        let mut x = f64::NAN;
+        unsafe {
+            assert_eq!((api_b.fmi2GetReal)(c_a, &vr, 1, &mut x), fmi2Error, "b served a's handle");
+            assert_eq!((api_a.fmi2GetReal)(c_b, &vr, 1, &mut x), fmi2Error, "a served b's handle");
+            assert_eq!((api_a.fmi2GetReal)(c_a, &vr, 1, &mut x), fmi2OK);
+        }
+    }
+}
+
+isolated! {
     /// fmi2DeSerializeFMUstate reuses a state handle it is given, as fmi2GetFMUstate does.
     fn deserialize_into_an_existing_state_reuses_it() {
         let fmu = load();

@@ -31,7 +31,7 @@ const TS: f64 = 0.03;
 /// A safety deadline, no bound on speed: a wait this long means the test hung.
 const HUNG: Duration = Duration::from_secs(10);
 
-/// The adapter's default link_timeout [s].
+/// The adapter's default link_timeout \[s\].
 const LINK_TIMEOUT: f64 = 0.5;
 
 /// The tests that run in real time (a device thread, paced steps, a real-time flight) run

@@ -80,7 +80,20 @@ unsafe fn guard<M: Model>(
     })
 }
 
-/// The registry's salt for this model's handles: a hash of its model identifier.
+/// A new FMU state, registered: its handle; the library's handles spent, an error.
+fn register_state<M: Model>(snapshot: Snapshot<M>, owner: usize) -> Result<fmi2FMUstate, String> {
+    let address = Box::into_raw(Box::new(snapshot));
+    match crate::registry::add_state(address as usize, owner, handle_salt::<M>()) {
+        Some(handle) => Ok(handle as fmi2FMUstate),
+        None => {
+            // SAFETY: never registered, so never handed out.
+            drop(unsafe { Box::from_raw(address) });
+            Err("this library has given out 2^32 handles and gives out no more".into())
+        }
+    }
+}
+
+/// The registry's hash of this model for its handles: of its model identifier.
 fn handle_salt<M: Model>() -> u64 {
     crate::codec::fnv1a64(
         crate::codec::FNV_OFFSET,
@@ -191,10 +204,23 @@ pub unsafe fn instantiate<M: Model>(
             Ok(()) => {
                 instance.log(Status::Ok, "fmi2Instantiate: instance created");
                 let address = Box::into_raw(Box::new(instance));
-                let handle = crate::registry::add_instance(address as usize, handle_salt::<M>());
-                // SAFETY: just made, not shared yet.
-                unsafe { (*address).handle = handle };
-                handle as fmi2Component
+                match crate::registry::add_instance(address as usize, handle_salt::<M>()) {
+                    Some(handle) => {
+                        // SAFETY: just made, not shared yet.
+                        unsafe { (*address).handle = handle };
+                        handle as fmi2Component
+                    }
+                    None => {
+                        // SAFETY: never registered, so never handed out.
+                        let instance = unsafe { Box::from_raw(address) };
+                        instance.log(
+                            Status::Error,
+                            "fmi2Instantiate: this library has given out 2^32 handles and \
+                             gives out no more (load the FMU again)",
+                        );
+                        std::ptr::null_mut()
+                    }
+                }
             }
             Err(message) => {
                 instance.log(Status::Error, &format!("fmi2Instantiate: {message}"));
@@ -490,9 +516,7 @@ pub unsafe fn get_fmu_state<M: Model>(c: fmi2Component, state: *mut fmi2FMUstate
         let slot = unsafe { state.as_mut() }.ok_or("argument FMUstate is NULL")?;
         let snapshot = inst.snapshot();
         if slot.is_null() {
-            let address = Box::into_raw(Box::new(snapshot)) as usize;
-            *slot = crate::registry::add_state(address, inst.handle, handle_salt::<M>())
-                as fmi2FMUstate;
+            *slot = register_state(snapshot, inst.handle)?;
         } else {
             let existing = unsafe { Instance::<M>::snapshot_of(*slot) }
                 .ok_or("*FMUstate is not a state of this FMU")?;
@@ -604,9 +628,7 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
             if let Some(existing) = unsafe { Instance::<M>::snapshot_of(*slot) } {
                 *existing = snapshot;
             } else {
-                let address = Box::into_raw(Box::new(snapshot)) as usize;
-                *slot = crate::registry::add_state(address, inst.handle, handle_salt::<M>())
-                    as fmi2FMUstate;
+                *slot = register_state(snapshot, inst.handle)?;
             }
             Ok(Status::Ok)
         },

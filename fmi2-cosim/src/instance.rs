@@ -211,6 +211,27 @@ impl Logger<'_> {
     }
 }
 
+/// The context of a model call, from the instance's fields (taken one by one, so that the
+/// model and the values can be borrowed mutably beside it).
+fn context_of<'a>(
+    start_time: f64,
+    resources: &'a Option<std::path::PathBuf>,
+    name: &'a CStr,
+    callbacks: &'a fmi2CallbackFunctions,
+    categories: &'a [bool; LOG_CATEGORIES.len()],
+) -> crate::Context<'a> {
+    crate::Context {
+        start_time,
+        resources: resources.as_deref(),
+        instance_name: name.to_str().unwrap_or("?"),
+        logger: Some(Logger {
+            name,
+            callbacks,
+            categories,
+        }),
+    }
+}
+
 fn category_index(name: &str) -> Option<usize> {
     LOG_CATEGORIES.iter().position(|(n, _)| *n == name)
 }
@@ -312,16 +333,13 @@ impl<M: Model> Instance<M> {
     pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
         if self.core.model_stale || self.model.is_none() {
             self.save_outputs();
-            let context = crate::Context {
-                start_time: self.core.start_time,
-                resources: self.resources.as_deref(),
-                instance_name: self.name.to_str().unwrap_or("?"),
-                logger: Some(Logger {
-                    name: &self.name,
-                    callbacks: &self.callbacks,
-                    categories: &self.categories,
-                }),
-            };
+            let context = context_of(
+                self.core.start_time,
+                &self.resources,
+                &self.name,
+                &self.callbacks,
+                &self.categories,
+            );
             let model = M::initialize(&mut self.values, &context)
                 .map_err(|e| format!("initialization failed: {e}"));
             self.keep_outputs_sound(model.is_err());
@@ -349,16 +367,13 @@ impl<M: Model> Instance<M> {
         call: impl FnOnce(&mut M, &mut Values, &crate::Context) -> Result<T, crate::ModelError>,
     ) -> Result<T, String> {
         self.save_outputs();
-        let context = crate::Context {
-            start_time: self.core.start_time,
-            resources: self.resources.as_deref(),
-            instance_name: self.name.to_str().unwrap_or("?"),
-            logger: Some(Logger {
-                name: &self.name,
-                callbacks: &self.callbacks,
-                categories: &self.categories,
-            }),
-        };
+        let context = context_of(
+            self.core.start_time,
+            &self.resources,
+            &self.name,
+            &self.callbacks,
+            &self.categories,
+        );
         let model = self
             .model
             .as_mut()

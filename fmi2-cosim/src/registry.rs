@@ -14,19 +14,29 @@ static INSTANCES: Mutex<BTreeMap<usize, usize>> = Mutex::new(BTreeMap::new());
 /// Handle to (state address, owning instance's handle).
 static STATES: Mutex<BTreeMap<usize, (usize, usize)>> = Mutex::new(BTreeMap::new());
 
-/// Counts the handles given out. A handle is this count in its upper 32 bits and the
-/// library's salt in the lower ones (a hash of the model identifier, aligned to 16): never
-/// NULL, never given out twice (2^32 instances and states), and never one of another FMU
-/// library's, so a master that mixes up its FMUs' handles is refused rather than served
-/// by the wrong instance.
+/// Counts the handles given out. A handle is this count in its upper 32 bits and a salt
+/// in the lower ones: never NULL, never given out twice by one library (after 2^32 - 1
+/// instances and states it gives out no more), and never one of another loaded FMU
+/// library's, also of another copy of the same FMU: the salt hashes the model identifier
+/// and the address of this counter, which differs in each loaded copy. A master that
+/// mixes up its FMUs' handles is refused rather than served by the wrong instance.
 static COUNT: AtomicUsize = AtomicUsize::new(1);
 
 #[cfg(not(target_pointer_width = "64"))]
 compile_error!("handles need 64-bit pointers (the FMI platforms linux64, win64, darwin64)");
 
-fn next_handle(salt: u64) -> usize {
+/// The next handle of a library whose model has the hash `model`; `None` once the count
+/// is spent.
+fn next_handle(model: u64) -> Option<usize> {
     let count = COUNT.fetch_add(1, Ordering::Relaxed) as u64;
-    ((count << 32) | (salt & 0xffff_fff0) | 0x8) as usize
+    if count > u64::from(u32::MAX) {
+        COUNT.store(usize::MAX / 2, Ordering::Relaxed);
+        return None;
+    }
+    let copy = &COUNT as *const AtomicUsize as u64;
+    let salt = crate::codec::fnv1a64(model, &copy.to_le_bytes());
+    // Bit 3 set: never NULL, even for a salt of zero.
+    Some(((count << 32) | (salt & 0xffff_fff0) | 0x8) as usize)
 }
 
 fn lock<T>(m: &'static Mutex<T>) -> MutexGuard<'static, T> {
@@ -34,11 +44,11 @@ fn lock<T>(m: &'static Mutex<T>) -> MutexGuard<'static, T> {
     m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-/// Registers an instance of the library salted `salt`; its handle.
-pub(crate) fn add_instance(address: usize, salt: u64) -> usize {
-    let handle = next_handle(salt);
+/// Registers an instance of the model hashed `model`; its handle (`None`: spent).
+pub(crate) fn add_instance(address: usize, model: u64) -> Option<usize> {
+    let handle = next_handle(model)?;
     lock(&INSTANCES).insert(handle, address);
-    handle
+    Some(handle)
 }
 
 /// The address of a live instance's handle.
@@ -63,11 +73,11 @@ pub(crate) fn remove_instance(handle: usize) -> Option<(usize, Vec<usize>)> {
     Some((address, addresses))
 }
 
-/// Registers a state made by the instance `owner`; its handle.
-pub(crate) fn add_state(address: usize, owner: usize, salt: u64) -> usize {
-    let handle = next_handle(salt);
+/// Registers a state made by the instance `owner`; its handle (`None`: spent).
+pub(crate) fn add_state(address: usize, owner: usize, model: u64) -> Option<usize> {
+    let handle = next_handle(model)?;
     lock(&STATES).insert(handle, (address, owner));
-    handle
+    Some(handle)
 }
 
 /// The address of a live state's handle.
@@ -86,21 +96,17 @@ mod tests {
 
     #[test]
     fn a_handle_is_never_valid_again_even_when_the_address_is() {
-        let first = add_instance(0xdead_0000, 0x1234_5678);
+        let first = add_instance(0xdead_0000, 0x1234_5678).unwrap();
         assert_eq!(instance(first), Some(0xdead_0000));
-        assert_eq!(
-            first & 0xffff_ffff,
-            0x1234_5678,
-            "the salt, aligned, low bits set"
-        );
-        let state = add_state(0xbeef_0000, first, 0x1234_5678);
+        assert_eq!(first & 0xf, 0x8, "bit 3 set, never NULL");
+        let state = add_state(0xbeef_0000, first, 0x1234_5678).unwrap();
         assert_eq!(
             remove_instance(first),
             Some((0xdead_0000, vec![0xbeef_0000]))
         );
-        assert_eq!(state_of(state), None, "freed with its instance");
+        assert_eq!(super::state(state), None, "freed with its instance");
         // A new instance at the same address gets a new handle; the old one stays dead.
-        let second = add_instance(0xdead_0000, 0x1234_5678);
+        let second = add_instance(0xdead_0000, 0x1234_5678).unwrap();
         assert_ne!(second, first);
         assert_eq!(instance(first), None);
         assert_eq!(instance(second), Some(0xdead_0000));
@@ -108,14 +114,10 @@ mod tests {
         assert_eq!(remove_instance(second).map(|(a, _)| a), Some(0xdead_0000));
     }
 
-    fn state_of(handle: usize) -> Option<usize> {
-        state(handle)
-    }
-
     #[test]
-    fn libraries_with_other_salts_never_share_a_handle() {
-        let ours = add_instance(0x10, 0xaaaa_aaa0);
-        let theirs = next_handle(0x5555_5550);
+    fn models_with_other_hashes_never_share_a_handle() {
+        let ours = add_instance(0x10, 0xaaaa_aaa0).unwrap();
+        let theirs = next_handle(0x5555_5550).unwrap();
         assert_ne!(ours & 0xffff_ffff, theirs & 0xffff_ffff);
         assert_eq!(instance(theirs), None);
         remove_instance(ours);

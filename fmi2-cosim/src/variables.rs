@@ -297,18 +297,16 @@ handle!(
 /// ```
 #[macro_export]
 macro_rules! variables {
-    ($vis:vis static $table:ident; $($entries:tt)+) => {
-        $crate::variables!(@entry [$vis $table] [0u32] [] $($entries)+);
-    };
-    // One entry: its handle at the next position, then the rest.
-    (@entry [$vis:vis $table:ident] [$position:expr] [$($decls:expr,)*]
-        $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; $($rest:tt)*) => {
-        $(#[$meta])* $hvis const $name: $crate::$handle = $crate::$handle::of(&$decl.at($position));
-        $crate::variables!(@entry [$vis $table] [$position + 1] [$($decls,)* $decl.at($position),] $($rest)*);
-    };
-    (@entry [$vis:vis $table:ident] [$position:expr] [$($decls:expr,)*]) => {
+    ($vis:vis static $table:ident; $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; )+) => {
+        /// The position of each variable in the table: its value reference.
+        #[allow(non_camel_case_types, clippy::upper_case_acronyms, dead_code)]
+        #[repr(u32)]
+        enum __VariablePosition { $( $name ),+ }
+        $( $(#[$meta])* $hvis const $name: $crate::$handle =
+            $crate::$handle::of(&$decl.at(__VariablePosition::$name as u32)); )+
         /// Every variable of this FMU, in value-reference order.
-        $vis static $table: &[$crate::VarDecl] = &[ $( $decls ),* ];
+        $vis static $table: &[$crate::VarDecl] =
+            &[ $( $decl.at(__VariablePosition::$name as u32) ),+ ];
     };
 }
 

@@ -165,9 +165,9 @@ pub struct FlightFigures {
     /// The device simulator's ticks during the flight and the fail-safe rounds: run, and
     /// skipped (a machine too busy for a tick), on its clock.
     pub ticks: (usize, usize),
-    /// The fail-safe's reaction after the host's last command, on the device's clock [s].
+    /// The fail-safe's reaction after the host's last command, on the device's clock \[s\].
     pub reaction: Spread,
-    /// The wall time from a fault (stall, deaf, disconnect) to the adapter's fmi2Error [s].
+    /// The wall time from a fault (stall, deaf, disconnect) to the adapter's fmi2Error \[s\].
     pub losses: Vec<(&'static str, Spread)>,
 }
 

@@ -138,10 +138,10 @@ struct DeviceSimArgs {
     /// Largest rate of change of the applied u [1/s].
     #[arg(long, default_value_t = 10.0)]
     slew_rate: f64,
-    /// Time constant of the steering motor \[s\].
+    /// Time constant of the steering motor [s].
     #[arg(long, default_value_t = 0.01)]
     motor_lag: f64,
-    /// The kite's own input delay \[s\].
+    /// The kite's own input delay [s].
     #[arg(long, default_value_t = 0.16)]
     kite_tau: f64,
     /// Wind speed [m/s].
@@ -150,20 +150,20 @@ struct DeviceSimArgs {
     /// Turbulence intensity of the wind (0.1 = 10 %).
     #[arg(long, default_value_t = 0.0)]
     turbulence: f64,
-    /// Standard deviation of the encoders' noise \[rad\].
+    /// Standard deviation of the encoders' noise [rad].
     #[arg(long, default_value_t = 0.0)]
     encoder_noise: f64,
     /// Encoder mounting: angle_1 = SIGN_1 theta + OFFSET_1 (the host's calibration
     /// undoes it: theta = (angle_1 - offset_1) sign_1).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     encoder_sign_1: f64,
-    /// See --encoder-sign-1 \[rad\].
+    /// See --encoder-sign-1 [rad].
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     encoder_offset_1: f64,
     /// Encoder mounting: angle_2 = SIGN_2 phi + OFFSET_2.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     encoder_sign_2: f64,
-    /// See --encoder-sign-2 \[rad\].
+    /// See --encoder-sign-2 [rad].
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     encoder_offset_2: f64,
     /// The identifier the device answers a Hello with.
@@ -187,13 +187,13 @@ struct DeviceSimArgs {
 struct SimulateArgs {
     /// The system structure file (.ssd); default: harness/systems/closed_loop.ssd.
     system: Option<PathBuf>,
-    /// Start time \[s\] (default: the system's DefaultExperiment, else 0).
+    /// Start time [s] (default: the system's DefaultExperiment, else 0).
     #[arg(long)]
     start: Option<f64>,
-    /// Stop time \[s\] (default: the system's DefaultExperiment, else the first FMU's).
+    /// Stop time [s] (default: the system's DefaultExperiment, else the first FMU's).
     #[arg(long)]
     stop: Option<f64>,
-    /// Communication step \[s\] (default: the system's fixed step, else the smallest
+    /// Communication step [s] (default: the system's fixed step, else the smallest
     /// stepSize of the FMUs).
     #[arg(long)]
     step: Option<f64>,
@@ -243,7 +243,7 @@ struct SweepArgs {
     /// A fixed override of every run: component.variable=value (repeatable).
     #[arg(long = "param", value_name = "COMPONENT.VARIABLE=VALUE")]
     params: Vec<String>,
-    /// Stop time \[s\] (default: the system's).
+    /// Stop time [s] (default: the system's).
     #[arg(long)]
     stop: Option<f64>,
     /// Worker threads (default: all cores).
@@ -286,7 +286,7 @@ struct IdentifyArgs {
     /// Ignore any psi_dot column: turn rates from finite differences of psi.
     #[arg(long)]
     no_psi_dot: bool,
-    /// The largest candidate delay \[samples\].
+    /// The largest candidate delay [samples].
     #[arg(long, default_value_t = 20)]
     n_max: usize,
     /// Wind speed w [m/s], with --glide-ratio: also fit the gain g = g_bar / w_bar.
