@@ -161,8 +161,9 @@ pub struct Instance<M: Model> {
     resources: Option<std::path::PathBuf>,
     /// The handle the master holds (the registry's), 0 until registered.
     pub(crate) handle: usize,
-    /// The outputs before the model call in progress, for [`Instance::keep_outputs_sound`].
-    outputs_before: Vec<Value>,
+    /// Each output's value reference and value before the model call in progress, for
+    /// [`Instance::keep_outputs_sound`] (allocated once: a step only copies into it).
+    outputs_before: Vec<(u32, Value)>,
 }
 
 /// The master's logger as a model sees it: the instance's name, the callbacks and the
@@ -209,6 +210,15 @@ impl Logger<'_> {
             );
         }
     }
+}
+
+/// Each output's value reference and value.
+fn outputs_of(values: &Values, table: &[VarDecl]) -> Vec<(u32, Value)> {
+    table
+        .iter()
+        .filter(|decl| decl.causality == Causality::Output)
+        .filter_map(|decl| Some((decl.vr, values.get(decl.vr)?.clone())))
+        .collect()
 }
 
 /// The context of a model call, from the instance's fields (taken one by one, so that the
@@ -272,7 +282,7 @@ impl<M: Model> Instance<M> {
             model: None,
             resources,
             handle: 0,
-            outputs_before: Vec::new(),
+            outputs_before: outputs_of(&Values::from_start(M::INFO.variables), M::INFO.variables),
         }
     }
 
@@ -393,12 +403,9 @@ impl<M: Model> Instance<M> {
 
     /// Notes every output before a model call that may fail.
     fn save_outputs(&mut self) {
-        self.outputs_before.clear();
-        for decl in M::INFO.variables {
-            if decl.causality == Causality::Output {
-                if let Some(value) = self.values.get(decl.vr) {
-                    self.outputs_before.push(value.clone());
-                }
+        for (vr, saved) in &mut self.outputs_before {
+            if let Some(value) = self.values.get(*vr) {
+                saved.clone_from(value);
             }
         }
     }
@@ -411,12 +418,8 @@ impl<M: Model> Instance<M> {
         if !failed || self.non_finite_output().is_none() {
             return;
         }
-        let outputs = M::INFO
-            .variables
-            .iter()
-            .filter(|decl| decl.causality == Causality::Output);
-        for (decl, value) in outputs.zip(std::mem::take(&mut self.outputs_before)) {
-            self.values.put(decl.vr, value);
+        for (vr, value) in &self.outputs_before {
+            self.values.put(*vr, value.clone());
         }
     }
 
