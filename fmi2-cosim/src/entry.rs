@@ -500,7 +500,7 @@ setter!(
 );
 
 fn require_state_capability<M: Model>() -> Result<(), String> {
-    if M::INFO.can_get_and_set_fmu_state {
+    if M::INFO.can_get_and_set_fmu_state && M::STATE.is_some() {
         Ok(())
     } else {
         Err(format!(

@@ -15,6 +15,12 @@ macro_rules! export_fmu {
             use $crate::entry as e;
             use $crate::ffi::*;
             type M = $model;
+            // canGetAndSetFMUstate says what the model can do.
+            const _: () = assert!(
+                <M as $crate::Model>::INFO.can_get_and_set_fmu_state
+                    == <M as $crate::Model>::STATE.is_some(),
+                "canGetAndSetFMUstate must be true exactly for a model with Model::STATE"
+            );
 
             #[no_mangle]
             pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {

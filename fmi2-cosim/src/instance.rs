@@ -564,14 +564,14 @@ impl<M: Model> Instance<M> {
             tag: instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT,
             core: self.core.clone(),
             values: self.values.clone(),
-            model: self.model.clone(),
+            model: duplicate(&self.model),
         }
     }
 
     pub(crate) fn restore(&mut self, snapshot: &Snapshot<M>) {
         self.core = snapshot.core.clone();
         self.values.assign(&snapshot.values);
-        self.model = snapshot.model.clone();
+        self.model = duplicate(&snapshot.model);
     }
 
     /// The bytes of a saved state: magic, format, model and GUID, payload, checksum.
@@ -581,7 +581,7 @@ impl<M: Model> Instance<M> {
             w.put_u8(*b);
         }
         w.put_u32(SERIAL_FORMAT);
-        w.put_u32(M::STATE_VERSION);
+        w.put_u32(state_version::<M>());
         w.put_str(M::INFO.model_identifier);
         w.put_str(&self.guid);
         let core = &snapshot.core;
@@ -595,8 +595,8 @@ impl<M: Model> Instance<M> {
         w.put_bool(core.model_stale);
         snapshot.values.save(&mut w);
         w.put_bool(snapshot.model.is_some());
-        if let Some(model) = &snapshot.model {
-            model.save_state(&mut w);
+        if let (Some(model), Some(ops)) = (&snapshot.model, M::STATE) {
+            (ops.save)(model, &mut w);
         }
         let checksum = fnv1a64(FNV_OFFSET, w.bytes());
         w.put_u64(checksum);
@@ -627,10 +627,10 @@ impl<M: Model> Instance<M> {
             )));
         }
         let version = r.get_u32().map_err(codec)?;
-        if version != M::STATE_VERSION {
+        if version != state_version::<M>() {
             return Err(format!(
                 "serialized state of layout version {version}, this build of {id} reads {}",
-                M::STATE_VERSION
+                state_version::<M>()
             ));
         }
         let other_id = r.get_str().map_err(codec)?;
@@ -692,7 +692,10 @@ impl<M: Model> Instance<M> {
             }
         }
         let model = if r.get_bool().map_err(codec)? {
-            Some(M::load_state(&mut r).map_err(codec)?)
+            let ops = M::STATE.ok_or_else(|| {
+                not_ours("it holds a model state, and this model has no FMU state".into())
+            })?;
+            Some((ops.load)(&mut r).map_err(codec)?)
         } else {
             None
         };
@@ -714,6 +717,18 @@ impl<M: Model> Instance<M> {
         let snapshot = (address as *mut Snapshot<M>).as_mut()?;
         (snapshot.tag == instance_tag(M::INFO.model_identifier) ^ SNAPSHOT_SALT).then_some(snapshot)
     }
+}
+
+/// A copy of the model, by its [`StateOps`] (none without them: the layer refuses FMU
+/// state for such a model before it gets here).
+fn duplicate<M: Model>(model: &Option<M>) -> Option<M> {
+    let ops = M::STATE?;
+    model.as_ref().map(ops.duplicate)
+}
+
+/// The model's state layout version (0 for a model without FMU state).
+fn state_version<M: Model>() -> u32 {
+    M::STATE.map_or(0, |ops| ops.version)
 }
 
 const SERIAL_MAGIC: &[u8; 8] = b"KITEFMU\x02";

@@ -30,7 +30,9 @@ pub mod xml;
 pub use codec::{CodecError, StateReader, StateWriter};
 pub use context::Context;
 pub use instance::Logger;
-pub use model::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome};
+pub use model::{
+    DefaultExperiment, Model, ModelError, ModelInfo, SaveState, StateOps, StepOutcome,
+};
 pub use values::{Value, Values};
 pub use variables::{
     validate_table, BooleanVar, Causality, Initial, IntegerVar, Kind, RealVar, Start, StringVar,

@@ -57,12 +57,14 @@ impl ModelError {
 }
 
 /// One model, bound to the FMI layer by `export_fmu!`.
-pub trait Model: Clone + Sized + 'static {
+pub trait Model: Sized + 'static {
     const INFO: ModelInfo;
 
-    /// The layout version of [`Model::save_state`]: bump it when the layout changes, so
-    /// that states serialized by an older build are refused rather than misread.
-    const STATE_VERSION: u32 = 1;
+    /// How the layer copies, saves and restores the model's state (FMU state): `None`, the
+    /// default, for a model that cannot (hardware); `Some(StateOps::OF)` for one that
+    /// implements [`SaveState`]. `canGetAndSetFMUstate` in [`ModelInfo`] must agree (the
+    /// export macro checks it at compile time).
+    const STATE: Option<StateOps<Self>> = None;
 
     /// Builds the model from the parameters and inputs in `values` at the context's start
     /// time and writes the initial outputs. Called whenever outputs are read during
@@ -107,10 +109,40 @@ pub trait Model: Clone + Sized + 'static {
     fn terminate(&mut self, _values: &mut Values, _context: &Context) -> Result<(), ModelError> {
         Ok(())
     }
+}
+
+/// A model whose state can be copied, saved and restored: a capability of its own, which
+/// a model without state (hardware) does not implement.
+pub trait SaveState: Clone {
+    /// The layout version of [`SaveState::save_state`]: bump it when the layout changes,
+    /// so that states serialized by an older build are refused rather than misread.
+    const STATE_VERSION: u32 = 1;
 
     /// Writes the model's whole state.
     fn save_state(&self, writer: &mut StateWriter);
 
-    /// Reads a state written by [`Model::save_state`]; any inconsistency is an error.
+    /// Reads a state written by [`SaveState::save_state`]; any inconsistency is an error.
     fn load_state(reader: &mut StateReader) -> Result<Self, CodecError>;
+}
+
+/// The FMU-state operations of one model, as the layer calls them.
+pub struct StateOps<M> {
+    /// [`SaveState::STATE_VERSION`].
+    pub version: u32,
+    /// A copy (`fmi2GetFMUstate`, `fmi2SetFMUstate`).
+    pub duplicate: fn(&M) -> M,
+    /// [`SaveState::save_state`].
+    pub save: fn(&M, &mut StateWriter),
+    /// [`SaveState::load_state`].
+    pub load: fn(&mut StateReader) -> Result<M, CodecError>,
+}
+
+impl<M: SaveState> StateOps<M> {
+    /// The operations of a model that implements [`SaveState`].
+    pub const OF: StateOps<M> = StateOps {
+        version: M::STATE_VERSION,
+        duplicate: M::clone,
+        save: M::save_state,
+        load: M::load_state,
+    };
 }

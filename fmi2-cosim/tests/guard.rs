@@ -20,6 +20,7 @@ fmi2_cosim::variables! {
 struct Bomb;
 
 impl Model for Bomb {
+    const STATE: Option<fmi2_cosim::StateOps<Self>> = Some(fmi2_cosim::StateOps::OF);
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "bomb",
         model_name: "bomb",
@@ -69,7 +70,11 @@ impl Model for Bomb {
         values.set_real(Y, x);
         Ok(StepOutcome::Complete)
     }
+}
+
+impl fmi2_cosim::SaveState for Bomb {
     fn save_state(&self, _: &mut StateWriter) {}
+
     fn load_state(_: &mut StateReader) -> Result<Self, CodecError> {
         Ok(Bomb)
     }

@@ -286,7 +286,7 @@ fn write_outputs(values: &mut Values, c: &ControlSample) {
 }
 
 impl Model for KiteController {
-    const STATE_VERSION: u32 = 5;
+    const STATE: Option<fmi2_cosim::StateOps<Self>> = Some(fmi2_cosim::StateOps::OF);
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_controller",
         model_name: "kite_controller",
@@ -434,6 +434,10 @@ impl Model for KiteController {
             StepOutcome::Warning(warnings.join("; "))
         })
     }
+}
+
+impl fmi2_cosim::SaveState for KiteController {
+    const STATE_VERSION: u32 = 5;
 
     fn save_state(&self, w: &mut StateWriter) {
         let c = &self.controller;
@@ -749,6 +753,7 @@ fmi2_cosim::export_fmu!(KiteController);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fmi2_cosim::SaveState;
 
     #[test]
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {

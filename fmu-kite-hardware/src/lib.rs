@@ -9,10 +9,7 @@
 pub mod link;
 pub mod pacing;
 
-use fmi2_cosim::{
-    CodecError, DefaultExperiment, Model, ModelError, ModelInfo, StateReader, StateWriter,
-    StepOutcome, Values, VarDecl,
-};
+use fmi2_cosim::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome, Values, VarDecl};
 use link::{Calibration, Link, LinkConfig, Received, Shared};
 use pacing::Pacer;
 use std::sync::Arc;
@@ -160,9 +157,9 @@ impl Settings {
     }
 }
 
-/// The hardware adapter. `Clone` only because the layer requires it of every model: the
-/// state cannot be saved (canGetAndSetFMUstate = false), so no copy is ever made.
-#[derive(Clone, Debug)]
+/// The hardware adapter. It has no FMU state (canGetAndSetFMUstate = false): hardware
+/// does not roll back, so the model is never copied.
+#[derive(Debug)]
 pub struct KiteHardware {
     settings: Settings,
     link: Option<Arc<Link>>,
@@ -414,14 +411,6 @@ impl Model for KiteHardware {
         };
         values.set_boolean(LINK_OK, false);
         result
-    }
-
-    fn save_state(&self, _writer: &mut StateWriter) {}
-
-    fn load_state(_reader: &mut StateReader) -> Result<Self, CodecError> {
-        Err(CodecError::Invalid(
-            "kite_hardware cannot restore a state: hardware does not roll back".into(),
-        ))
     }
 }
 

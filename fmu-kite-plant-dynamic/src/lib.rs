@@ -130,6 +130,7 @@ fn params(values: &Values) -> DynamicParams {
 }
 
 impl Model for KitePlantDynamic {
+    const STATE: Option<fmi2_cosim::StateOps<Self>> = Some(fmi2_cosim::StateOps::OF);
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_plant_dynamic",
         model_name: "kite_plant_dynamic",
@@ -206,7 +207,9 @@ impl Model for KitePlantDynamic {
         self.write_outputs(values);
         Ok(StepOutcome::Complete)
     }
+}
 
+impl fmi2_cosim::SaveState for KitePlantDynamic {
     fn save_state(&self, w: &mut StateWriter) {
         let p = &self.plant;
         let q = &p.params;
@@ -308,6 +311,7 @@ fmi2_cosim::export_fmu!(KitePlantDynamic);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fmi2_cosim::SaveState;
 
     #[test]
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {

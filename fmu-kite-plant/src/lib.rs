@@ -181,7 +181,7 @@ impl KitePlant {
 }
 
 impl Model for KitePlant {
-    const STATE_VERSION: u32 = 2;
+    const STATE: Option<fmi2_cosim::StateOps<Self>> = Some(fmi2_cosim::StateOps::OF);
     const INFO: ModelInfo = ModelInfo {
         model_identifier: "kite_plant",
         model_name: "kite_plant",
@@ -294,6 +294,10 @@ impl Model for KitePlant {
         self.write_outputs(values);
         Ok(StepOutcome::Complete)
     }
+}
+
+impl fmi2_cosim::SaveState for KitePlant {
+    const STATE_VERSION: u32 = 2;
 
     fn save_state(&self, w: &mut StateWriter) {
         let p = &self.plant;
@@ -472,6 +476,7 @@ fmi2_cosim::export_fmu!(KitePlant);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fmi2_cosim::SaveState;
 
     #[test]
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
