@@ -895,11 +895,8 @@ isolated! {
         let fmu = controller();
         let dir = kitefmu_tests::scratch();
         let file = dir.path().join("eight.csv");
-        let mut text = String::from("theta,phi\n");
-        for (theta, phi) in kitefmu_tests::flight::sinusoidal_eight(72) {
-            text.push_str(&format!("{theta},{phi}\n"));
-        }
-        std::fs::write(&file, text).unwrap();
+        let eight = kitefmu_tests::flight::sinusoidal_eight(72);
+        std::fs::write(&file, kitefmu_tests::flight::path_csv(&eight)).unwrap();
         let path = file.to_str().unwrap().to_string();
         let path_file = vr(&fmu, "path_file");
         let mut inst = instance(&fmu);

@@ -214,15 +214,6 @@ fn every_fmu_library_needs_at_most_glibc_2_17() {
     assert_eq!(checked, 4, "the four FMUs");
 }
 
-/// Writes `points` (θ, φ) as a path file.
-fn write_path(file: &std::path::Path, points: &[(f64, f64)]) {
-    let mut text = String::from("theta,phi\n");
-    for (theta, phi) in points {
-        text.push_str(&format!("{theta},{phi}\n"));
-    }
-    std::fs::write(file, text).unwrap();
-}
-
 /// The closed polygon's length on the unit sphere (great-circle arcs, Eq. 18's
 /// coordinates), computed here independently of the controller's path.
 fn polygon_length(points: &[(f64, f64)]) -> f64 {
@@ -277,13 +268,17 @@ fn a_path_file_shipped_in_the_fmu_is_found_wherever_the_master_runs() {
         kitefmu_tests::flight::sinusoidal_eight(400),
     );
     let file = dir.path().join("lap.csv");
-    write_path(&file, &shipped);
+    std::fs::write(&file, kitefmu_tests::flight::path_csv(&shipped)).unwrap();
     let fmu = dir.path().join("kite_controller.fmu");
     let packaged = kitefmu_tests::fmu_dir().join("kite_controller.fmu");
     harness::package::with_resources(&packaged, &fmu, std::slice::from_ref(&file)).unwrap();
     let elsewhere = dir.path().join("elsewhere");
     std::fs::create_dir(&elsewhere).unwrap();
-    write_path(&elsewhere.join("lap.csv"), &decoy);
+    std::fs::write(
+        elsewhere.join("lap.csv"),
+        kitefmu_tests::flight::path_csv(&decoy),
+    )
+    .unwrap();
     let (expected, other) = (polygon_length(&shipped), polygon_length(&decoy));
     assert!(
         (expected - other).abs() > 0.1 * expected,

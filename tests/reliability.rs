@@ -218,10 +218,7 @@ fn a_path_file_with_a_lap_given_twice_is_refused() {
     let dir = kitefmu_tests::scratch();
     let file = dir.path().join("twice.csv");
     let lap = kitefmu_tests::flight::sinusoidal_eight(60);
-    let mut text = String::from("theta,phi\n");
-    for (t, p) in lap.iter().chain(&lap) {
-        text.push_str(&format!("{t},{p}\n"));
-    }
+    let text = kitefmu_tests::flight::path_csv(&[lap.as_slice(), &lap].concat());
     std::fs::write(&file, text).unwrap();
     let file = file.display().to_string();
     let message = within(Duration::from_secs(5), move || {

@@ -126,6 +126,12 @@ impl std::fmt::Debug for Fmu {
 }
 
 impl Fmu {
+    /// The unpacked FMU's `resources` folder (FMI 2.0, 2.3: what `fmuResourceLocation`
+    /// names), whether or not the archive has one.
+    pub fn resources(&self) -> PathBuf {
+        self.root.join("resources")
+    }
+
     /// Loads a `.fmu` file (unzipped to a temporary directory) or an unpacked directory.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();

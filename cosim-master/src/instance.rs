@@ -175,7 +175,7 @@ impl Instance {
         let c_name =
             CString::new(name).map_err(|_| Error::Usage(format!("bad instance name {name:?}")))?;
         let guid = CString::new(guid).map_err(|_| Error::Usage("GUID with a NUL byte".into()))?;
-        let resources = CString::new(file_uri(&fmu.root.join("resources"))).unwrap_or_default();
+        let resources = CString::new(file_uri(&fmu.resources())).unwrap_or_default();
         // SAFETY: every pointer is valid for the call; callbacks and sink outlive the instance.
         let component = unsafe {
             (fmu.api.fmi2Instantiate)(

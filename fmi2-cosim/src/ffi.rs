@@ -51,34 +51,6 @@ pub type fmi2CallbackLogger = Option<
         ...
     ),
 >;
-/// A logger with only the five fixed arguments: what a Rust importer can define (stable
-/// Rust cannot define variadic functions).
-pub type fmi2CallbackLoggerFixed =
-    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
-
-/// A fixed-argument logger as the variadic `fmi2CallbackLogger`.
-///
-/// Sound on the System V x86-64 ABI (linux64, the platform of this workspace), where a
-/// variadic call passes the fixed arguments exactly as a plain call does; the callee sees
-/// the finished message, since the FMUs here pass no variadic arguments (`%` is escaped).
-#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
-pub fn logger_without_varargs(logger: fmi2CallbackLoggerFixed) -> fmi2CallbackLogger {
-    // SAFETY: both are function pointers of the same size; see above for the ABI.
-    Some(unsafe {
-        std::mem::transmute::<
-            fmi2CallbackLoggerFixed,
-            unsafe extern "C" fn(
-                fmi2ComponentEnvironment,
-                fmi2String,
-                fmi2Status,
-                fmi2String,
-                fmi2String,
-                ...
-            ),
-        >(logger)
-    })
-}
-
 pub type fmi2CallbackAllocateMemory = Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>;
 pub type fmi2CallbackFreeMemory = Option<unsafe extern "C" fn(*mut c_void)>;
 pub type fmi2StepFinished = Option<unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2Status)>;

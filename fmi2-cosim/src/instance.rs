@@ -342,39 +342,53 @@ impl<M: Model> Instance<M> {
     /// Builds the model from the current values if a value changed since it was built.
     pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
         if self.core.model_stale || self.model.is_none() {
-            self.save_outputs();
-            let context = context_of(
-                self.core.start_time,
-                &self.resources,
-                &self.name,
-                &self.callbacks,
-                &self.categories,
-            );
-            let model = M::initialize(&mut self.values, &context)
-                .map_err(|e| format!("initialization failed: {e}"));
-            self.keep_outputs_sound(model.is_err());
-            let model = model?;
-            // The guard of every step holds from the first outputs on.
-            if let Some((name, x)) = self.non_finite_output() {
-                self.keep_outputs_sound(true);
-                return Err(format!(
-                    "initialization left the output {name} = {x}: the model cannot start \
-                     from these parameters"
-                ));
-            }
+            let model = self.guarded(
+                |_, values, context| {
+                    M::initialize(values, context)
+                        .map_err(|e| format!("initialization failed: {e}"))
+                },
+                |name, x| {
+                    format!(
+                        "initialization left the output {name} = {x}: the model cannot start \
+                         from these parameters"
+                    )
+                },
+            )?;
             self.model = Some(model);
             self.core.model_stale = false;
         }
         self.model.as_mut().ok_or_else(|| "no model".to_string())
     }
 
-    /// Runs one call of the built model with its outputs guarded. The last guard of every
-    /// model: a call leaves finite outputs, also a step that is discarded (the master may
-    /// read them: fmi2GetReal would say fmi2OK). Where the call fails or leaves one that is
-    /// not finite, the outputs go back to their values before it.
+    /// Runs one call of the built model with its outputs guarded ([`Instance::guarded`]).
     pub(crate) fn guarded_call<T>(
         &mut self,
         call: impl FnOnce(&mut M, &mut Values, &crate::Context) -> Result<T, crate::ModelError>,
+    ) -> Result<T, String> {
+        self.guarded(
+            |model, values, context| {
+                let model = model
+                    .as_mut()
+                    .ok_or("no model: initialization did not end")?;
+                call(model, values, context).map_err(|e| e.to_string())
+            },
+            |name, x| {
+                format!(
+                    "the model left the output {name} = {x}: its state is not sound; the \
+                     outputs keep their values from before the call"
+                )
+            },
+        )
+    }
+
+    /// The last guard of every model call (initialization, steps, also a step that is
+    /// discarded: the master may read its outputs, fmi2GetReal would say fmi2OK): the call
+    /// must leave finite outputs. Where it fails or leaves one that is not finite, the
+    /// outputs go back to their values before it; `left` says what the call left.
+    fn guarded<T>(
+        &mut self,
+        call: impl FnOnce(&mut Option<M>, &mut Values, &crate::Context) -> Result<T, String>,
+        left: impl FnOnce(&str, f64) -> String,
     ) -> Result<T, String> {
         self.save_outputs();
         let context = context_of(
@@ -384,21 +398,14 @@ impl<M: Model> Instance<M> {
             &self.callbacks,
             &self.categories,
         );
-        let model = self
-            .model
-            .as_mut()
-            .ok_or("no model: initialization did not end")?;
-        let result = call(model, &mut self.values, &context).map_err(|e| e.to_string());
+        let result = call(&mut self.model, &mut self.values, &context);
         let non_finite = self.non_finite_output();
         self.keep_outputs_sound(result.is_err() || non_finite.is_some());
         let value = result?;
-        if let Some((name, x)) = non_finite {
-            return Err(format!(
-                "the model left the output {name} = {x}: its state is not sound; the outputs \
-                 keep their values from before the call"
-            ));
+        match non_finite {
+            Some((name, x)) => Err(left(name, x)),
+            None => Ok(value),
         }
-        Ok(value)
     }
 
     /// Notes every output before a model call that may fail.

@@ -95,9 +95,39 @@ unsafe extern "C" fn logger(
     log.lock().unwrap().push(text);
 }
 
+/// [`logger`] as the variadic `fmi2CallbackLogger` the FMU calls. Stable Rust cannot
+/// define a variadic function (a master uses a C one, as `cosim-master` does); for this
+/// test it is sound on the System V x86-64 ABI, where a variadic call passes the fixed
+/// arguments as a plain call does, and the FMU passes no variadic arguments (it escapes
+/// `%`).
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+fn as_variadic() -> fmi2CallbackLogger {
+    type Fixed = unsafe extern "C" fn(
+        fmi2ComponentEnvironment,
+        fmi2String,
+        fmi2Status,
+        fmi2String,
+        fmi2String,
+    );
+    // SAFETY: both are function pointers of the same size; see above for the ABI.
+    Some(unsafe {
+        std::mem::transmute::<
+            Fixed,
+            unsafe extern "C" fn(
+                fmi2ComponentEnvironment,
+                fmi2String,
+                fmi2Status,
+                fmi2String,
+                fmi2String,
+                ...
+            ),
+        >(logger)
+    })
+}
+
 fn callbacks(log: &Mutex<Vec<String>>) -> fmi2CallbackFunctions {
     fmi2CallbackFunctions {
-        logger: logger_without_varargs(logger),
+        logger: as_variadic(),
         allocateMemory: None,
         freeMemory: None,
         stepFinished: None,

@@ -84,7 +84,7 @@ impl fmt::Display for Metrics {
 pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<Result<Path>> {
     let controller = simulation.component_of("kite_controller")?.to_string();
     let fmu = simulation.fmu_of(&controller)?;
-    let resources = Some(fmu.root.join("resources")).filter(|r| r.is_dir());
+    let resources = Some(fmu.resources()).filter(|r| r.is_dir());
     let context = fmi2_cosim::Context::with_resources(0.0, resources.as_deref());
     Some((|| {
         let spec =

@@ -143,6 +143,15 @@ pub fn gerono_eight(n: usize) -> Vec<(f64, f64)> {
     )
 }
 
+/// The text of a path file: the header `theta,phi`, then the points in flight order.
+pub fn path_csv(points: &[(f64, f64)]) -> String {
+    let mut text = String::from("theta,phi\n");
+    for (theta, phi) in points {
+        text.push_str(&format!("{theta},{phi}\n"));
+    }
+    text
+}
+
 /// A path file in a scratch directory and the overrides that fly it from an engaged
 /// start at arc length `s0` (the kite on the path, heading along it).
 pub struct PathFile {
@@ -157,10 +166,7 @@ pub struct PathFile {
 pub fn path_file(points: &[(f64, f64)], s0: f64) -> PathFile {
     let dir = crate::scratch();
     let file = dir.path().join("eight.csv");
-    let mut text = String::from("theta,phi\n");
-    for (t, p) in points {
-        text.push_str(&format!("{t},{p}\n"));
-    }
+    let text = path_csv(points);
     std::fs::write(&file, &text).unwrap();
     let path = Path::from_csv(&text).unwrap();
     let start = path.engaged_state(s0, 5.0);
