@@ -1,8 +1,8 @@
-//! A small, explicit binary encoding for FMU states (little endian, length-prefixed).
-//!
-//! Kept by hand rather than through a serde format so that the serialized bytes are a
-//! documented, versioned layout and every read is bounds-checked: random bytes are an error,
-//! never a panic or an allocation of a length that the input does not contain.
+//! The envelope of serialized FMU states (little endian, length-prefixed): the layer's own
+//! part (magic, versions, identifier, GUID, clock, variable values, checksum) is written
+//! field by field here; the model's part inside it is its serde derive ([`crate::state`]).
+//! Every read is bounds-checked: random bytes are an error, never a panic or an
+//! allocation of a length that the input does not contain.
 
 /// Why bytes could not be decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

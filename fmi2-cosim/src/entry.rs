@@ -569,7 +569,7 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
             let size = unsafe { size.as_mut() }.ok_or("argument size is NULL")?;
             let snapshot = unsafe { Instance::<M>::snapshot_of(state) }
                 .ok_or("FMUstate is NULL or not a state of this FMU")?;
-            *size = inst.serialize(snapshot).len();
+            *size = inst.serialize(snapshot)?.len();
             Ok(Status::Ok)
         },
     )
@@ -589,7 +589,7 @@ pub unsafe fn serialize_fmu_state<M: Model>(
             require_state_capability::<M>()?;
             let snapshot = unsafe { Instance::<M>::snapshot_of(state) }
                 .ok_or("FMUstate is NULL or not a state of this FMU")?;
-            let serialized = inst.serialize(snapshot);
+            let serialized = inst.serialize(snapshot)?;
             if bytes.is_null() {
                 return Err("argument serializedState is NULL".into());
             }

@@ -582,7 +582,7 @@ impl<M: Model> Instance<M> {
     }
 
     /// The bytes of a saved state: magic, format, model and GUID, payload, checksum.
-    pub(crate) fn serialize(&self, snapshot: &Snapshot<M>) -> Vec<u8> {
+    pub(crate) fn serialize(&self, snapshot: &Snapshot<M>) -> Result<Vec<u8>, String> {
         let mut w = StateWriter::new();
         for b in SERIAL_MAGIC {
             w.put_u8(*b);
@@ -603,11 +603,11 @@ impl<M: Model> Instance<M> {
         snapshot.values.save(&mut w);
         w.put_bool(snapshot.model.is_some());
         if let (Some(model), Some(ops)) = (&snapshot.model, M::STATE) {
-            (ops.save)(model, &mut w);
+            (ops.save)(model, &mut w)?;
         }
         let checksum = fnv1a64(FNV_OFFSET, w.bytes());
         w.put_u64(checksum);
-        w.into_bytes()
+        Ok(w.into_bytes())
     }
 
     pub(crate) fn deserialize(&self, bytes: &[u8]) -> Result<Snapshot<M>, String> {
@@ -741,7 +741,7 @@ fn state_version<M: Model>() -> u32 {
 const SERIAL_MAGIC: &[u8; 8] = b"KITEFMU\x02";
 const SERIAL_FORMAT: u32 = 1;
 
-fn check_range(decl: &VarDecl, value: &Value) -> Result<(), String> {
+pub(crate) fn check_range(decl: &VarDecl, value: &Value) -> Result<(), String> {
     let name = decl.name;
     let number = match value {
         Value::Real(x) => {

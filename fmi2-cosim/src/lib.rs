@@ -22,6 +22,7 @@ pub mod ffi;
 pub mod instance;
 pub mod model;
 mod registry;
+pub mod state;
 pub mod units;
 pub mod values;
 pub mod variables;
@@ -35,6 +36,6 @@ pub use model::{
 };
 pub use values::{Value, Values};
 pub use variables::{
-    validate_table, BooleanVar, Causality, Initial, IntegerVar, Kind, RealVar, Start, StringVar,
-    VarDecl, Variability,
+    validate_table, Binding, BooleanVar, Causality, Initial, IntegerVar, Kind, RealVar, Start,
+    StringVar, VarDecl, Variability,
 };

@@ -112,17 +112,23 @@ pub trait Model: Sized + 'static {
 }
 
 /// A model whose state can be copied, saved and restored: a capability of its own, which
-/// a model without state (hardware) does not implement.
-pub trait SaveState: Clone {
-    /// The layout version of [`SaveState::save_state`]: bump it when the layout changes,
-    /// so that states serialized by an older build are refused rather than misread.
+/// a model without state (hardware) does not implement. The saved bytes are the model's
+/// serde derive (postcard) inside the layer's envelope; on every restore the layer checks
+/// that each number is finite, then calls [`SaveState::check_restored`].
+pub trait SaveState: Clone + serde::Serialize + serde::de::DeserializeOwned {
+    /// The layout version of the saved state: bump it when a saved field changes, so
+    /// that states serialized by an older build are refused rather than misread.
     const STATE_VERSION: u32 = 1;
 
-    /// Writes the model's whole state.
-    fn save_state(&self, writer: &mut StateWriter);
+    /// The fields (paths such as `plant.wind.gust_start`) that may hold ±∞; NaN never
+    /// passes, and every other number must be finite.
+    const MAY_BE_INFINITE: &'static [&'static str] = &[];
 
-    /// Reads a state written by [`SaveState::save_state`]; any inconsistency is an error.
-    fn load_state(reader: &mut StateReader) -> Result<Self, CodecError>;
+    /// Checks a decoded state (its numbers already known finite) for what a state the
+    /// model reached itself always satisfies; the error says what is wrong.
+    fn check_restored(&self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// The FMU-state operations of one model, as the layer calls them.
@@ -131,9 +137,9 @@ pub struct StateOps<M> {
     pub version: u32,
     /// A copy (`fmi2GetFMUstate`, `fmi2SetFMUstate`).
     pub duplicate: fn(&M) -> M,
-    /// [`SaveState::save_state`].
-    pub save: fn(&M, &mut StateWriter),
-    /// [`SaveState::load_state`].
+    /// Writes the state.
+    pub save: fn(&M, &mut StateWriter) -> Result<(), String>,
+    /// Reads and checks a state.
     pub load: fn(&mut StateReader) -> Result<M, CodecError>,
 }
 
@@ -142,7 +148,7 @@ impl<M: SaveState> StateOps<M> {
     pub const OF: StateOps<M> = StateOps {
         version: M::STATE_VERSION,
         duplicate: M::clone,
-        save: M::save_state,
-        load: M::load_state,
+        save: crate::state::save::<M>,
+        load: crate::state::load::<M>,
     };
 }

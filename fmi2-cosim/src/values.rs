@@ -81,6 +81,22 @@ impl Values {
         }
     }
 
+    /// Checks every parameter and input against its declared range (finite Reals, min and
+    /// max), as setting it through the FMI functions would.
+    pub fn check_declared_ranges(&self, table: &[crate::VarDecl]) -> Result<(), String> {
+        for decl in table {
+            if matches!(
+                decl.causality,
+                crate::Causality::Parameter | crate::Causality::Input
+            ) {
+                if let Some(value) = self.get(decl.vr) {
+                    crate::instance::check_range(decl, value)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     pub fn real(&self, var: RealVar) -> f64 {
         match self.values.get(var.0 as usize) {
             Some(Value::Real(x)) => *x,

@@ -295,8 +295,74 @@ handle!(
 /// assert_eq!((U.0, U2.0), (0, 1));
 /// assert_eq!(VARIABLES[1].name, "u2");
 /// ```
+///
+/// With a `bind` header, a declaration may also name the model field it stands for:
+/// `=> parameter a.b` binds a parameter to a field of the parameters type (its start value
+/// is then that field of the header's default: one source), `=> output c` an output to a
+/// field of the outputs type. The macro writes `read_parameters`, `write_parameters`,
+/// `write_outputs` and `BOUND` (the value references bound) from these lines, so that no
+/// hand-kept list repeats the table. String parameters keep an explicit `start_string`.
+///
+/// ```
+/// #[derive(Clone, Debug, PartialEq)]
+/// struct Config { gain: f64, taps: usize, on: bool }
+/// const DEFAULT: Config = Config { gain: 2.0, taps: 4, on: true };
+/// #[derive(Default)]
+/// struct Out { y: f64 }
+/// fmi2_cosim::variables! {
+///     pub static VARIABLES;
+///     bind parameters: Config = DEFAULT;
+///     bind outputs: Out;
+///     pub GAIN: RealVar = fmi2_cosim::VarDecl::real("gain").parameter() => parameter gain;
+///     pub TAPS: IntegerVar = fmi2_cosim::VarDecl::integer("taps").parameter() => parameter taps;
+///     pub ON: BooleanVar = fmi2_cosim::VarDecl::boolean("on").parameter() => parameter on;
+///     pub Y: RealVar = fmi2_cosim::VarDecl::real("y").output() => output y;
+/// }
+/// let mut values = fmi2_cosim::Values::from_start(VARIABLES);
+/// let mut config = Config { gain: 0.0, taps: 0, on: false };
+/// read_parameters(&values, &mut config);
+/// assert_eq!(config, DEFAULT);
+/// write_outputs(&mut values, &Out { y: 3.5 });
+/// assert_eq!(values.real(Y), 3.5);
+/// assert_eq!(BOUND, &[0, 1, 2, 3]);
+/// ```
 #[macro_export]
 macro_rules! variables {
+    (
+        $vis:vis static $table:ident;
+        bind parameters: $parameters:ty = $defaults:expr;
+        bind outputs: $outputs:ty;
+        $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr
+            $(=> $bind:ident $($field:ident).+)?; )+
+    ) => {
+        $crate::variables! {
+            $vis static $table;
+            $( $(#[$meta])* $hvis $name : $handle =
+                $crate::__bound_start!($handle, $decl $(, $bind, {
+                    // Through a reference: a field of a type with a destructor (String).
+                    const DEFAULTS: &$parameters = &$defaults;
+                    DEFAULTS $(.$field)+
+                })?); )+
+        }
+        /// Reads the bound parameters from `values` into `into` (generated from the table).
+        #[allow(dead_code)]
+        fn read_parameters(values: &$crate::Values, into: &mut $parameters) {
+            $( $( $crate::__bind!(read $bind values $name into $($field).+); )? )+
+        }
+        /// Writes the bound parameters of `from` into `values` (generated from the table).
+        #[allow(dead_code)]
+        fn write_parameters(values: &mut $crate::Values, from: &$parameters) {
+            $( $( $crate::__bind!(write $bind values $name from $($field).+); )? )+
+        }
+        /// Writes the bound outputs of `from` into `values` (generated from the table).
+        #[allow(dead_code)]
+        fn write_outputs(values: &mut $crate::Values, from: &$outputs) {
+            $( $( $crate::__bind!(output $bind values $name from $($field).+); )? )+
+        }
+        /// The value references of the variables bound to a model field.
+        #[allow(dead_code)]
+        const BOUND: &[u32] = &[ $( $( $crate::__bind!(vr $bind $name), )? )+ ];
+    };
     ($vis:vis static $table:ident; $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; )+) => {
         /// The position of each variable in the table: its value reference.
         #[allow(non_camel_case_types, clippy::upper_case_acronyms, dead_code)]
@@ -308,6 +374,120 @@ macro_rules! variables {
         $vis static $table: &[$crate::VarDecl] =
             &[ $( $decl.at(__VariablePosition::$name as u32) ),+ ];
     };
+}
+
+/// A bound parameter's start value from the defaults (see [`variables!`]).
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __bound_start {
+    ($handle:ident, $decl:expr) => {
+        $decl
+    };
+    ($handle:ident, $decl:expr, output, $default:expr) => {
+        $decl
+    };
+    (RealVar, $decl:expr, parameter, $default:expr) => {
+        $decl.start($default)
+    };
+    (IntegerVar, $decl:expr, parameter, $default:expr) => {
+        $decl.start_integer($default as i32)
+    };
+    (BooleanVar, $decl:expr, parameter, $default:expr) => {
+        $decl.start_boolean($default)
+    };
+    (StringVar, $decl:expr, parameter, $default:expr) => {
+        $decl
+    };
+}
+
+/// One binding's statement in the functions [`variables!`] generates.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __bind {
+    (read parameter $values:ident $var:ident $into:ident $($field:ident).+) => {
+        $into.$($field).+ = $crate::Binding::read($var, $values)
+    };
+    (write parameter $values:ident $var:ident $from:ident $($field:ident).+) => {
+        $crate::Binding::write($var, $values, &$from.$($field).+)
+    };
+    (output output $values:ident $var:ident $from:ident $($field:ident).+) => {
+        $crate::Binding::write($var, $values, &$from.$($field).+)
+    };
+    (read output $($rest:tt)*) => {};
+    (write output $($rest:tt)*) => {};
+    (output parameter $($rest:tt)*) => {};
+    (vr $bind:ident $var:ident) => { $var.0 };
+}
+
+/// How a model field bound to a variable ([`variables!`]) is read from and written to
+/// the variable's value. Integer fields of unsigned type read a negative value as 0 and
+/// write one beyond `i32::MAX` as `i32::MAX` (the table's ranges keep both from happening).
+pub trait Binding<T> {
+    fn read(self, values: &crate::Values) -> T;
+    fn write(self, values: &mut crate::Values, value: &T);
+}
+
+impl Binding<f64> for RealVar {
+    fn read(self, values: &crate::Values) -> f64 {
+        values.real(self)
+    }
+    fn write(self, values: &mut crate::Values, value: &f64) {
+        values.set_real(self, *value);
+    }
+}
+
+impl Binding<bool> for BooleanVar {
+    fn read(self, values: &crate::Values) -> bool {
+        values.boolean(self)
+    }
+    fn write(self, values: &mut crate::Values, value: &bool) {
+        values.set_boolean(self, *value);
+    }
+}
+
+impl Binding<i32> for IntegerVar {
+    fn read(self, values: &crate::Values) -> i32 {
+        values.integer(self)
+    }
+    fn write(self, values: &mut crate::Values, value: &i32) {
+        values.set_integer(self, *value);
+    }
+}
+
+impl Binding<usize> for IntegerVar {
+    fn read(self, values: &crate::Values) -> usize {
+        usize::try_from(values.integer(self)).unwrap_or(0)
+    }
+    fn write(self, values: &mut crate::Values, value: &usize) {
+        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
+    }
+}
+
+impl Binding<u32> for IntegerVar {
+    fn read(self, values: &crate::Values) -> u32 {
+        u32::try_from(values.integer(self)).unwrap_or(0)
+    }
+    fn write(self, values: &mut crate::Values, value: &u32) {
+        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
+    }
+}
+
+impl Binding<u64> for IntegerVar {
+    fn read(self, values: &crate::Values) -> u64 {
+        u64::try_from(values.integer(self)).unwrap_or(0)
+    }
+    fn write(self, values: &mut crate::Values, value: &u64) {
+        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
+    }
+}
+
+impl Binding<String> for StringVar {
+    fn read(self, values: &crate::Values) -> String {
+        values.string(self)
+    }
+    fn write(self, values: &mut crate::Values, value: &String) {
+        values.set_string(self, value);
+    }
 }
 
 /// Checks a table against the FMI 2.0 rules and this layer's conventions.

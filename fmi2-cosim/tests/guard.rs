@@ -16,7 +16,7 @@ fmi2_cosim::variables! {
     Y: RealVar = VarDecl::real("y").output();
 }
 
-#[derive(Clone)]
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 struct Bomb;
 
 impl Model for Bomb {
@@ -72,13 +72,7 @@ impl Model for Bomb {
     }
 }
 
-impl fmi2_cosim::SaveState for Bomb {
-    fn save_state(&self, _: &mut StateWriter) {}
-
-    fn load_state(_: &mut StateReader) -> Result<Self, CodecError> {
-        Ok(Bomb)
-    }
-}
+impl fmi2_cosim::SaveState for Bomb {}
 
 /// Appends each message to the `Mutex<Vec<String>>` that `env` points at.
 unsafe extern "C" fn logger(

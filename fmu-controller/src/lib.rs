@@ -7,22 +7,14 @@
 //! its start); the outputs afterwards hold the last sample's `u_k` and internals. A Gauss-Seidel master
 //! that steps the controller before the plant therefore adds no sample of loop delay.
 
-use fmi2_cosim::{
-    CodecError, DefaultExperiment, Model, ModelError, ModelInfo, StateReader, StateWriter,
-    StepOutcome, Values, VarDecl,
-};
+use fmi2_cosim::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome, Values, VarDecl};
 use kite_core::controller::{ControlSample, Controller, ControllerConfig, Measurement};
-use kite_core::delay_search::WindowSample;
-use kite_core::estimate::{HeadingObserver, ObserverTuning};
-use kite_core::guidance::{Guidance, GuidanceParams};
-use kite_core::lms::{InputHistory, TurnRateLms};
-use kite_core::model::{KiteParams, KiteState};
 use kite_core::path::{FigureEight, Path, PathError, PathSpec};
-use kite_core::sphere::Vec3;
-use kite_core::steering::LowPass;
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
+    bind parameters: Setup = Setup::DEFAULT;
+    bind outputs: ControlSample;
     pub THETA: RealVar = VarDecl::real("theta").input().start(0.5).unit("rad")
         .describe("Measured theta (angle from the wind axis), at the start of the step");
     pub PHI: RealVar = VarDecl::real("phi").input().start(0.0).unit("rad")
@@ -31,114 +23,114 @@ fmi2_cosim::variables! {
         .describe("Measured heading psi (used only with use_measured_heading)");
     pub PSI_DOT: RealVar = VarDecl::real("psi_dot").input().start(0.0).unit("rad/s")
         .describe("Measured turn rate (used only with use_measured_heading)");
-    pub TS: RealVar = VarDecl::real("Ts").parameter().start(ControllerConfig::DEFAULT.ts).min(0.001).max(1.0).unit("s")
-        .describe("Sample period: sample k runs at start time + k·Ts, in the communication step that holds it");
-    pub TAU_HAT: RealVar = VarDecl::real("tau_hat").parameter().start(ControllerConfig::DEFAULT.tau_hat).min(0.0).max(5.0).unit("s")
-        .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)");
-    pub L: RealVar = VarDecl::real("L").parameter().start(ControllerConfig::DEFAULT.model.l).min(1.0).max(2000.0).unit("m")
-        .describe("Tether length L (Eq. 1, 15)");
-    pub E: RealVar = VarDecl::real("E").parameter().start(ControllerConfig::DEFAULT.model.e).min(0.5).max(50.0)
-        .unit("1").describe("Glide ratio E of the prediction model (Eq. 1a, 3)");
-    pub G: RealVar = VarDecl::real("g").parameter().start(ControllerConfig::DEFAULT.model.g).min(0.001).max(100.0).unit("1/m")
-        .describe("Steering gain g (Eq. 15, and the LMS start weight)");
-    pub W_HAT: RealVar = VarDecl::real("w_hat").parameter().start(ControllerConfig::DEFAULT.model.w).min(0.1).max(50.0).unit("m/s")
-        .describe("Fixed wind-speed estimate of the prediction (Eq. 2)");
-    pub K_P: RealVar = VarDecl::real("k_p").parameter().start(ControllerConfig::DEFAULT.k_p).min(0.0).max(1000.0)
-        .unit("1/rad").describe("Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error");
-    pub M: RealVar = VarDecl::real("m").parameter().start(ControllerConfig::DEFAULT.guidance.m).min(0.001).max(1.0).unit("rad")
-        .describe("Geodesic radius of the NLGL auxiliary circle");
-    pub DELTA: RealVar = VarDecl::real("delta").parameter().start(ControllerConfig::DEFAULT.guidance.delta).min(0.001).max(6.0).unit("rad")
-        .describe("NLGL search window [s_k, s_k + delta] along the path (l_d / 7 for the default path)");
-    pub V_MIN: RealVar = VarDecl::real("v_min").parameter().start(ControllerConfig::DEFAULT.guidance.v_min).min(0.0).max(100.0).unit("rad/s")
-        .describe("Least VTP speed along the unit-sphere path (Eq. 12)");
-    pub V_MAX: RealVar = VarDecl::real("v_max").parameter().start(ControllerConfig::DEFAULT.guidance.v_max).min(0.0).max(100.0).unit("rad/s")
-        .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path");
-    pub U_MAX: RealVar = VarDecl::real("u_max").parameter().start(ControllerConfig::DEFAULT.u_max).min(0.0).max(1.0)
-        .unit("1").describe("Input saturation");
-    pub F_C: RealVar = VarDecl::real("f_c").parameter().start(ControllerConfig::DEFAULT.f_c).min(0.01).max(1000.0).unit("Hz")
-        .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))");
-    pub MU: RealVar = VarDecl::real("mu").parameter().start(ControllerConfig::DEFAULT.mu).min(0.0).max(1.9)
-        .unit("1").describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample");
-    pub L_LMS: IntegerVar = VarDecl::integer("l_lms").parameter().start_integer(ControllerConfig::DEFAULT.l_lms as i32).min(1.0).max(200.0)
-        .describe("LMS filter length (look-back l_lms * Ts)");
-    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean("delay_compensation").parameter().start_boolean(ControllerConfig::DEFAULT.delay_compensation)
-        .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)");
-    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean("use_measured_heading").parameter().start_boolean(ControllerConfig::DEFAULT.use_measured_heading)
-        .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi");
+    pub TS: RealVar = VarDecl::real("Ts").parameter().min(0.001).max(1.0).unit("s")
+        .describe("Sample period: sample k runs at start time + k·Ts, in the communication step that holds it") => parameter config.ts;
+    pub TAU_HAT: RealVar = VarDecl::real("tau_hat").parameter().min(0.0).max(5.0).unit("s")
+        .describe("Nominal input delay: the delay search's starting guess (without the search, N_d = tau_hat / Ts samples are predicted)") => parameter config.tau_hat;
+    pub L: RealVar = VarDecl::real("L").parameter().min(1.0).max(2000.0).unit("m")
+        .describe("Tether length L (Eq. 1, 15)") => parameter config.model.l;
+    pub E: RealVar = VarDecl::real("E").parameter().min(0.5).max(50.0)
+        .unit("1").describe("Glide ratio E of the prediction model (Eq. 1a, 3)") => parameter config.model.e;
+    pub G: RealVar = VarDecl::real("g").parameter().min(0.001).max(100.0).unit("1/m")
+        .describe("Steering gain g (Eq. 15, and the LMS start weight)") => parameter config.model.g;
+    pub W_HAT: RealVar = VarDecl::real("w_hat").parameter().min(0.1).max(50.0).unit("m/s")
+        .describe("Fixed wind-speed estimate of the prediction (Eq. 2)") => parameter config.model.w;
+    pub K_P: RealVar = VarDecl::real("k_p").parameter().min(0.0).max(1000.0)
+        .unit("1/rad").describe("Proportional gain K_P (Eq. 15): geodesic curvature per rad of velocity-angle error") => parameter config.k_p;
+    pub M: RealVar = VarDecl::real("m").parameter().min(0.001).max(1.0).unit("rad")
+        .describe("Geodesic radius of the NLGL auxiliary circle") => parameter config.guidance.m;
+    pub DELTA: RealVar = VarDecl::real("delta").parameter().min(0.001).max(6.0).unit("rad")
+        .describe("NLGL search window [s_k, s_k + delta] along the path (l_d / 7 for the default path)") => parameter config.guidance.delta;
+    pub V_MIN: RealVar = VarDecl::real("v_min").parameter().min(0.0).max(100.0).unit("rad/s")
+        .describe("Least VTP speed along the unit-sphere path (Eq. 12)") => parameter config.guidance.v_min;
+    pub V_MAX: RealVar = VarDecl::real("v_max").parameter().min(0.0).max(100.0).unit("rad/s")
+        .describe("Greatest VTP speed along the unit-sphere path (Eq. 12): l_d / (35 Ts) for the default path") => parameter config.guidance.v_max;
+    pub U_MAX: RealVar = VarDecl::real("u_max").parameter().min(0.0).max(1.0)
+        .unit("1").describe("Input saturation") => parameter config.u_max;
+    pub F_C: RealVar = VarDecl::real("f_c").parameter().min(0.01).max(1000.0).unit("Hz")
+        .describe("Cut-off of the first-order Butterworth output filter (below 1/(2 Ts))") => parameter config.f_c;
+    pub MU: RealVar = VarDecl::real("mu").parameter().min(0.0).max(1.9)
+        .unit("1").describe("Step size of the normalised LMS (Eq. 8): fraction of the error corrected per sample") => parameter config.mu;
+    pub L_LMS: IntegerVar = VarDecl::integer("l_lms").parameter().min(1.0).max(200.0)
+        .describe("LMS filter length (look-back l_lms * Ts)") => parameter config.l_lms;
+    pub DELAY_COMPENSATION: BooleanVar = VarDecl::boolean("delay_compensation").parameter()
+        .describe("Steer on the state predicted N_d samples ahead (false: on the current estimate)") => parameter config.delay_compensation;
+    pub USE_MEASURED_HEADING: BooleanVar = VarDecl::boolean("use_measured_heading").parameter()
+        .describe("Use the psi and psi_dot inputs instead of estimating the heading from theta and phi") => parameter config.use_measured_heading;
     pub PATH_FILE: StringVar = VarDecl::string(PathSpec::FILE).parameter().start_string("")
-        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight");
-    pub PATH_THETA_C: RealVar = VarDecl::real(PathSpec::SHAPE[0]).parameter().start(FigureEight::DEFAULT.theta_c).min(0.01).max(1.56).unit("rad")
-        .describe("Built-in figure-of-eight: centre theta");
-    pub PATH_PHI_C: RealVar = VarDecl::real(PathSpec::SHAPE[1]).parameter().start(FigureEight::DEFAULT.phi_c).min(-1.5).max(1.5).unit("rad")
-        .describe("Built-in figure-of-eight: centre phi");
-    pub PATH_WIDTH: RealVar = VarDecl::real(PathSpec::SHAPE[2]).parameter().start(FigureEight::DEFAULT.width).min(0.01).max(1.4).unit("rad")
-        .describe("Built-in figure-of-eight: geodesic width");
-    pub PATH_HEIGHT: RealVar = VarDecl::real(PathSpec::SHAPE[3]).parameter().start(FigureEight::DEFAULT.height).min(0.01).max(1.4).unit("rad")
-        .describe("Built-in figure-of-eight: geodesic height");
-    pub LMS_WARM_START: BooleanVar = VarDecl::boolean("lms_warm_start").parameter().start_boolean(ControllerConfig::DEFAULT.lms_warm_start)
-        .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros");
-    pub OBSERVER_SIGMA: RealVar = VarDecl::real("observer_sigma").parameter().start(ControllerConfig::DEFAULT.observer.sigma_measurement).min(1e-6).max(1.0).unit("rad")
-        .describe("Heading observer: standard deviation of the theta and phi measurements");
-    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real("observer_q_heading").parameter().start(ControllerConfig::DEFAULT.observer.q_heading).min(1e-9).max(100.0)
-        .unit("rad2/s").describe("Heading observer: process noise density of psi, trust in the turn-rate law");
+        .describe("CSV path file (header theta,phi; radians; flight order; closed; >= 20 points): absolute, or relative to the FMU's resources folder (a file shipped inside the .fmu) and else to the working directory; empty: the built-in figure-of-eight") => parameter path.file;
+    pub PATH_THETA_C: RealVar = VarDecl::real(PathSpec::SHAPE[0]).parameter().min(0.01).max(1.56).unit("rad")
+        .describe("Built-in figure-of-eight: centre theta") => parameter path.shape.theta_c;
+    pub PATH_PHI_C: RealVar = VarDecl::real(PathSpec::SHAPE[1]).parameter().min(-1.5).max(1.5).unit("rad")
+        .describe("Built-in figure-of-eight: centre phi") => parameter path.shape.phi_c;
+    pub PATH_WIDTH: RealVar = VarDecl::real(PathSpec::SHAPE[2]).parameter().min(0.01).max(1.4).unit("rad")
+        .describe("Built-in figure-of-eight: geodesic width") => parameter path.shape.width;
+    pub PATH_HEIGHT: RealVar = VarDecl::real(PathSpec::SHAPE[3]).parameter().min(0.01).max(1.4).unit("rad")
+        .describe("Built-in figure-of-eight: geodesic height") => parameter path.shape.height;
+    pub LMS_WARM_START: BooleanVar = VarDecl::boolean("lms_warm_start").parameter()
+        .describe("Start the LMS weights at [g, 0, ...] (Eq. 5) instead of zeros") => parameter config.lms_warm_start;
+    pub OBSERVER_SIGMA: RealVar = VarDecl::real("observer_sigma").parameter().min(1e-6).max(1.0).unit("rad")
+        .describe("Heading observer: standard deviation of the theta and phi measurements") => parameter config.observer.sigma_measurement;
+    pub OBSERVER_Q_HEADING: RealVar = VarDecl::real("observer_q_heading").parameter().min(1e-9).max(100.0)
+        .unit("rad2/s").describe("Heading observer: process noise density of psi, trust in the turn-rate law") => parameter config.observer.q_heading;
     pub U: RealVar = VarDecl::real("u").output()
-        .discrete().unit("1").initial_depends_on(&[]).describe("Steering command u_k after saturation and the low-pass filter");
+        .discrete().unit("1").initial_depends_on(&[]).describe("Steering command u_k after saturation and the low-pass filter") => output u;
     pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Current velocity angle estimate (Eq. 3)");
+        .discrete().initial_depends_on(&[]).describe("Current velocity angle estimate (Eq. 3)") => output gamma;
     pub GAMMA_DES: RealVar = VarDecl::real("gamma_des").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Desired velocity angle towards the VTP (Eq. 13)");
+        .discrete().initial_depends_on(&[]).describe("Desired velocity angle towards the VTP (Eq. 13)") => output gamma_des;
     pub GAMMA_HAT: RealVar = VarDecl::real("gamma_hat").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Velocity angle of the predicted state (Eq. 14)");
+        .discrete().initial_depends_on(&[]).describe("Velocity angle of the predicted state (Eq. 14)") => output gamma_hat;
     pub THETA_HAT: RealVar = VarDecl::real("theta_hat").output().unit("rad")
-        .discrete().initial_depends_on(&["theta"]).describe("Predicted theta N_d samples ahead (the current estimate without compensation)");
+        .discrete().initial_depends_on(&["theta"]).describe("Predicted theta N_d samples ahead (the current estimate without compensation)") => output theta_hat;
     pub PHI_HAT: RealVar = VarDecl::real("phi_hat").output().unit("rad")
-        .discrete().initial_depends_on(&["phi"]).describe("Predicted phi N_d samples ahead");
+        .discrete().initial_depends_on(&["phi"]).describe("Predicted phi N_d samples ahead") => output phi_hat;
     pub PSI_HAT: RealVar = VarDecl::real("psi_hat").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Predicted psi N_d samples ahead");
+        .discrete().initial_depends_on(&[]).describe("Predicted psi N_d samples ahead") => output psi_hat;
     pub S_VTP: RealVar = VarDecl::real("s_vtp").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Arc length of the virtual target point, in [0, l_d)");
+        .discrete().initial_depends_on(&[]).describe("Arc length of the virtual target point, in [0, l_d)") => output s_vtp;
     pub CROSS_TRACK: RealVar = VarDecl::real("cross_track").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Signed geodesic distance of the current estimate from the path");
+        .discrete().initial_depends_on(&[]).describe("Signed geodesic distance of the current estimate from the path") => output cross_track;
     pub LMS_ERROR: RealVar = VarDecl::real("lms_error").output().unit("rad/s")
-        .discrete().initial_depends_on(&[]).describe("LMS error e_k of the corrected turn rate (Eq. 7)");
+        .discrete().initial_depends_on(&[]).describe("LMS error e_k of the corrected turn rate (Eq. 7)") => output lms_error;
     pub N_D: IntegerVar = VarDecl::integer("n_d").output()
-        .initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("Delay in samples N_d");
+        .initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("Delay in samples N_d") => output n_d;
     pub U_RAW: RealVar = VarDecl::real("u_raw").output()
-        .discrete().unit("1").initial_depends_on(&[]).describe("Command of Eq. 15 after saturation, before the filter");
+        .discrete().unit("1").initial_depends_on(&[]).describe("Command of Eq. 15 after saturation, before the filter") => output u_raw;
     pub SATURATED: BooleanVar = VarDecl::boolean("saturated").output()
-        .initial_depends_on(&[]).describe("Eq. 15 reached u_max at this sample");
+        .initial_depends_on(&[]).describe("Eq. 15 reached u_max at this sample") => output saturated;
     pub THETA_EST: RealVar = VarDecl::real("theta_est").output().unit("rad")
-        .discrete().initial_depends_on(&["theta"]).describe("Current estimate of theta");
+        .discrete().initial_depends_on(&["theta"]).describe("Current estimate of theta") => output theta_est;
     pub PHI_EST: RealVar = VarDecl::real("phi_est").output().unit("rad")
-        .discrete().initial_depends_on(&["phi"]).describe("Current estimate of phi");
+        .discrete().initial_depends_on(&["phi"]).describe("Current estimate of phi") => output phi_est;
     pub PSI_EST: RealVar = VarDecl::real("psi_est").output().unit("rad")
-        .discrete().initial_depends_on(&[]).describe("Current estimate of psi (observer, or the input with use_measured_heading)");
+        .discrete().initial_depends_on(&[]).describe("Current estimate of psi (observer, or the input with use_measured_heading)") => output psi_est;
     pub PSI_DOT_EST: RealVar = VarDecl::real("psi_dot_est").output().unit("rad/s")
-        .discrete().initial_depends_on(&[]).describe("Turn rate of the adaptive model at the current estimate");
+        .discrete().initial_depends_on(&[]).describe("Turn rate of the adaptive model at the current estimate") => output psi_dot_est;
     pub PATH_LENGTH: RealVar = VarDecl::real("path_length").output().unit("rad")
         .discrete().initial_depends_on(&["path_file", "path_theta_c", "path_phi_c", "path_width", "path_height"]).describe("Length l_d of the desired path");
-    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean("curvature_feedforward").parameter().start_boolean(ControllerConfig::DEFAULT.curvature_feedforward)
-        .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)");
+    pub CURVATURE_FEEDFORWARD: BooleanVar = VarDecl::boolean("curvature_feedforward").parameter()
+        .describe("Add u_ff = kappa_g / (L g), the path's curvature at the point nearest the predicted position (Sec. V)") => parameter config.curvature_feedforward;
     pub ONLINE_DELAY: BooleanVar = VarDecl::boolean("online_delay_identification").parameter().start_boolean(false)
         .describe("Kept for compatibility: true turns delay_search on (the search replaced the on-line Eq. 17 fit); false leaves delay_search as it is");
-    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer("prediction_extra").parameter().start_integer(ControllerConfig::DEFAULT.prediction_extra as i32).min(0.0).max(50.0)
-        .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)");
-    pub OBSERVER_Q_WIND: RealVar = VarDecl::real("observer_q_wind").parameter().start(ControllerConfig::DEFAULT.observer.q_wind).min(0.0).max(10.0)
-        .unit("1/s").describe("Heading observer: process noise density of the wind scale c (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does");
+    pub PREDICTION_EXTRA: IntegerVar = VarDecl::integer("prediction_extra").parameter().min(0.0).max(50.0)
+        .describe("Samples the prediction looks beyond N_d, the commands not yet given held at the last one (0: the paper's prediction)") => parameter config.prediction_extra;
+    pub OBSERVER_Q_WIND: RealVar = VarDecl::real("observer_q_wind").parameter().min(0.0).max(10.0)
+        .unit("1/s").describe("Heading observer: process noise density of the wind scale c (wind = c w_hat, estimated from the speed along the path); 0 keeps w_hat fixed as the paper does") => parameter config.observer.q_wind;
     pub W_EST: RealVar = VarDecl::real("w_est").output().unit("m/s")
-        .discrete().initial_depends_on(&["w_hat"]).describe("The wind the prediction flies: c w_hat");
-    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean("delay_search").parameter().start_boolean(ControllerConfig::DEFAULT.delay_search)
-        .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts");
-    pub DELAY_MIN: RealVar = VarDecl::real("delay_min").parameter().start(ControllerConfig::DEFAULT.delay_min).min(0.0).max(5.0).unit("s")
-        .describe("Least delay the search considers");
-    pub DELAY_MAX: RealVar = VarDecl::real("delay_max").parameter().start(ControllerConfig::DEFAULT.delay_max).min(0.0).max(5.0).unit("s")
-        .describe("Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)");
+        .discrete().initial_depends_on(&["w_hat"]).describe("The wind the prediction flies: c w_hat") => output w_est;
+    pub DELAY_SEARCH: BooleanVar = VarDecl::boolean("delay_search").parameter()
+        .describe("Find the effective loop delay on-line (candidates delay_min..delay_max scored by how well each explains the measured positions over the last 0.45 s, at least 8 samples) and predict that far; false: N_d = tau_hat / Ts") => parameter config.delay_search;
+    pub DELAY_MIN: RealVar = VarDecl::real("delay_min").parameter().min(0.0).max(5.0).unit("s")
+        .describe("Least delay the search considers") => parameter config.delay_min;
+    pub DELAY_MAX: RealVar = VarDecl::real("delay_max").parameter().min(0.0).max(5.0).unit("s")
+        .describe("Greatest delay the search considers (a warning is logged when the best delay sits at either end of the range)") => parameter config.delay_max;
     pub DELAY: RealVar = VarDecl::real("delay").output().unit("s")
-        .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay in use: N_d Ts");
+        .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay in use: N_d Ts") => output delay;
     pub DELAY_CONFIDENCE: RealVar = VarDecl::real("delay_confidence").output()
-        .discrete().unit("1").initial_depends_on(&["delay_search", "online_delay_identification"]).describe("The search's posterior probability of the delay in use, 0 to 1 (1 without the search)");
+        .discrete().unit("1").initial_depends_on(&["delay_search", "online_delay_identification"]).describe("The search's posterior probability of the delay in use, 0 to 1 (1 without the search)") => output delay_confidence;
     pub DELAY_BEST: RealVar = VarDecl::real("delay_best").output().unit("s")
-        .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay the search scores best now; it becomes the delay in use when it wins by a clear margin");
+        .discrete().initial_depends_on(&["Ts", "tau_hat", "delay_search", "online_delay_identification", "delay_min", "delay_max"]).describe("The delay the search scores best now; it becomes the delay in use when it wins by a clear margin") => output delay_best;
 }
 
 const DOCUMENTATION: &str = r#"
@@ -182,7 +174,7 @@ local basis is derived from Eq. 18 (the paper's Eq. 19 has a typo in e_theta).</
 "#;
 
 /// The controller FMU's model.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KiteController {
     controller: Controller,
     /// The start time: sample `k` falls at `start_time + k·Ts` (`controller.k` of them ran).
@@ -197,92 +189,48 @@ pub struct KiteController {
     ignored_warned: bool,
 }
 
-fn config(values: &Values) -> ControllerConfig {
-    ControllerConfig {
-        ts: values.real(TS),
-        tau_hat: values.real(TAU_HAT),
-        model: KiteParams {
-            l: values.real(L),
-            e: values.real(E),
-            g: values.real(G),
-            w: values.real(W_HAT),
+/// What the controller is built from: the fields its parameters bind to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Setup {
+    pub config: ControllerConfig,
+    pub path: PathSpec,
+}
+
+impl Setup {
+    /// The library's defaults: the parameters' start values.
+    pub const DEFAULT: Setup = Setup {
+        config: ControllerConfig::DEFAULT,
+        path: PathSpec {
+            file: String::new(),
+            shape: FigureEight::DEFAULT,
         },
-        k_p: values.real(K_P),
-        guidance: GuidanceParams {
-            m: values.real(M),
-            delta: values.real(DELTA),
-            v_min: values.real(V_MIN),
-            v_max: values.real(V_MAX),
-            ts: values.real(TS),
-        },
-        u_max: values.real(U_MAX),
-        f_c: values.real(F_C),
-        mu: values.real(MU),
-        l_lms: values.integer(L_LMS).max(1) as usize,
-        lms_warm_start: values.boolean(LMS_WARM_START),
-        delay_compensation: values.boolean(DELAY_COMPENSATION),
-        curvature_feedforward: values.boolean(CURVATURE_FEEDFORWARD),
-        delay_search: values.boolean(DELAY_SEARCH) || values.boolean(ONLINE_DELAY),
-        delay_min: values.real(DELAY_MIN),
-        delay_max: values.real(DELAY_MAX),
-        delay_tuning: Default::default(),
-        prediction_extra: values.integer(PREDICTION_EXTRA).max(0) as usize,
-        use_measured_heading: values.boolean(USE_MEASURED_HEADING),
-        observer: ObserverTuning {
-            sigma_measurement: values.real(OBSERVER_SIGMA),
-            q_heading: values.real(OBSERVER_Q_HEADING),
-            q_wind: values.real(OBSERVER_Q_WIND),
-            ..ObserverTuning::default()
-        },
+    };
+
+    /// The setup the parameter values in `values` give.
+    fn of(values: &Values) -> Setup {
+        let mut setup = Setup::DEFAULT;
+        read_parameters(values, &mut setup);
+        // The compatibility alias turns the search on; the guidance samples with Ts.
+        setup.config.delay_search |= values.boolean(ONLINE_DELAY);
+        setup.config.guidance.ts = setup.config.ts;
+        setup
     }
-}
 
-fn path(values: &Values, context: &fmi2_cosim::Context) -> Result<Path, ModelError> {
-    let spec = PathSpec {
-        file: values.string(PATH_FILE),
-        shape: FigureEight {
-            theta_c: values.real(PATH_THETA_C),
-            phi_c: values.real(PATH_PHI_C),
-            width: values.real(PATH_WIDTH),
-            height: values.real(PATH_HEIGHT),
-        },
-    };
-    let what = if spec.file.is_empty() {
-        "built-in path".to_string()
-    } else {
-        format!("path_file \"{}\"", spec.file)
-    };
-    // A relative path file is looked up in the FMU's resources folder first (one shipped
-    // inside the .fmu), then in the working directory.
-    spec.build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
-        .map_err(|e| match e {
-            PathError::File(why) => ModelError(format!("{what}: {why}")),
-            e => ModelError(format!("{what}: {e}")),
-        })
-}
-
-fn write_outputs(values: &mut Values, c: &ControlSample) {
-    values.set_real(U, c.u);
-    values.set_real(GAMMA, c.gamma);
-    values.set_real(GAMMA_DES, c.gamma_des);
-    values.set_real(GAMMA_HAT, c.gamma_hat);
-    values.set_real(THETA_HAT, c.theta_hat);
-    values.set_real(PHI_HAT, c.phi_hat);
-    values.set_real(PSI_HAT, c.psi_hat);
-    values.set_real(S_VTP, c.s_vtp);
-    values.set_real(CROSS_TRACK, c.cross_track);
-    values.set_real(LMS_ERROR, c.lms_error);
-    values.set_integer(N_D, c.n_d as i32);
-    values.set_real(U_RAW, c.u_raw);
-    values.set_boolean(SATURATED, c.saturated);
-    values.set_real(THETA_EST, c.theta_est);
-    values.set_real(PHI_EST, c.phi_est);
-    values.set_real(PSI_EST, c.psi_est);
-    values.set_real(PSI_DOT_EST, c.psi_dot_est);
-    values.set_real(W_EST, c.w_est);
-    values.set_real(DELAY, c.delay);
-    values.set_real(DELAY_CONFIDENCE, c.delay_confidence);
-    values.set_real(DELAY_BEST, c.delay_best);
+    fn path(&self, context: &fmi2_cosim::Context) -> Result<Path, ModelError> {
+        let spec = &self.path;
+        let what = if spec.file.is_empty() {
+            "built-in path".to_string()
+        } else {
+            format!("path_file \"{}\"", spec.file)
+        };
+        // A relative path file is looked up in the FMU's resources folder first (one shipped
+        // inside the .fmu), then in the working directory.
+        spec.build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
+            .map_err(|e| match e {
+                PathError::File(why) => ModelError(format!("{what}: {why}")),
+                e => ModelError(format!("{what}: {e}")),
+            })
+    }
 }
 
 impl Model for KiteController {
@@ -303,8 +251,10 @@ impl Model for KiteController {
     };
 
     fn initialize(values: &mut Values, context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
-        let controller = Controller::new(config(values), path(values, context)?)
-            .map_err(|e| ModelError(e.to_string()))?;
+        let setup = Setup::of(values);
+        let path = setup.path(context)?;
+        let controller =
+            Controller::new(setup.config, path).map_err(|e| ModelError(e.to_string()))?;
         let delay = controller.n_d as f64 * controller.config.ts;
         let idle = ControlSample {
             theta_est: values.real(THETA),
@@ -437,314 +387,23 @@ impl Model for KiteController {
 }
 
 impl fmi2_cosim::SaveState for KiteController {
-    const STATE_VERSION: u32 = 5;
+    const STATE_VERSION: u32 = 6;
 
-    fn save_state(&self, w: &mut StateWriter) {
-        let c = &self.controller;
-        let cfg = &c.config;
-        for x in [
-            cfg.ts,
-            cfg.tau_hat,
-            cfg.model.l,
-            cfg.model.e,
-            cfg.model.g,
-            cfg.model.w,
-            cfg.k_p,
-            cfg.guidance.m,
-            cfg.guidance.delta,
-            cfg.guidance.v_min,
-            cfg.guidance.v_max,
-            cfg.u_max,
-            cfg.f_c,
-            cfg.mu,
-            cfg.observer.sigma_measurement,
-            cfg.observer.q_position,
-            cfg.observer.q_heading,
-            cfg.observer.q_wind,
-            cfg.delay_min,
-            cfg.delay_max,
-        ] {
-            w.put_f64(x);
-        }
-        w.put_u64(cfg.l_lms as u64);
-        w.put_u64(cfg.prediction_extra as u64);
-        for b in [
-            cfg.lms_warm_start,
-            cfg.delay_compensation,
-            cfg.use_measured_heading,
-            cfg.curvature_feedforward,
-            cfg.delay_search,
-        ] {
-            w.put_bool(b);
-        }
-        let points: Vec<f64> = c
-            .path
-            .samples()
-            .iter()
-            .flat_map(|p| [p.x, p.y, p.z])
-            .collect();
-        w.put_f64_slice(&points);
-        w.put_f64(c.path.length());
-        w.put_bool(c.guidance.s.is_some());
-        w.put_f64(c.guidance.s.unwrap_or(0.0));
-        w.put_f64_slice(&c.lms.weights);
-        w.put_f64_slice(&c.history.as_vec());
-        let (x, y) = c.filter.state();
-        w.put_f64(x);
-        w.put_f64(y);
-        w.put_bool(c.observer.is_some());
-        if let Some(o) = &c.observer {
-            for x in [o.state.theta, o.state.phi, o.state.psi, o.wind_scale] {
-                w.put_f64(x);
-            }
-            w.put_f64_slice(o.covariance.as_slice());
-        }
-        w.put_bool(c.previous.is_some());
-        let p = c.previous.unwrap_or(Measurement {
-            theta: 0.0,
-            phi: 0.0,
-            psi: 0.0,
-            psi_dot: 0.0,
-        });
-        for x in [p.theta, p.phi, p.psi, p.psi_dot] {
-            w.put_f64(x);
-        }
-        w.put_u64(c.k);
-        w.put_u64(c.fixes);
-        w.put_u64(c.samples_since_previous as u64);
-        w.put_u64(c.n_d as u64);
-        w.put_u64(c.lms_paused_until);
-        w.put_f64(self.start_time);
-        w.put_bool(self.edge_warned);
-        w.put_bool(self.long_step_warned);
-        w.put_bool(self.ignored_warned);
-        w.put_bool(c.search.is_some());
-        if let Some(s) = &c.search {
-            w.put_f64_slice(&s.scores);
-            w.put_f64_slice(&s.gains);
-            w.put_f64(s.noise_variance);
-            w.put_u64(s.in_use as u64);
-            w.put_u64(s.since as u64);
-            w.put_u64(s.evaluations);
-            w.put_u64(s.switches);
-            w.put_u64(s.samples.len() as u64);
-            for sample in &s.samples {
-                w.put_f64_slice(sample.state.as_slice());
-                w.put_f64_slice(sample.covariance.as_slice());
-                w.put_bool(sample.measured.is_some());
-                let (theta, phi) = sample.measured.unwrap_or_default();
-                w.put_f64(theta);
-                w.put_f64(phi);
-                w.put_f64(sample.turn);
-            }
-        }
-    }
-
-    fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
-        let invalid = |what: &str| CodecError::Invalid(what.to_string());
-        let mut f = || r.get_finite();
-        let numbers: Vec<f64> = (0..20).map(|_| f()).collect::<Result<_, _>>()?;
-        let [ts, tau_hat, l, e, g, w_hat, k_p, m, delta, v_min, v_max, u_max, f_c, mu, sigma, q_position, q_heading, q_wind, delay_min, delay_max] =
-            numbers[..]
-        else {
-            return Err(invalid("controller parameters"));
+    fn check_restored(&self) -> Result<(), String> {
+        // The configuration is one the parameters give, each within its declared range:
+        // written into the table and read back, it comes out the same (the fields no
+        // parameter sets keep the library's defaults).
+        let setup = Setup {
+            config: self.controller.config.clone(),
+            ..Setup::DEFAULT
         };
-        // The model's copies of its parameters, as the table declares them (q_position
-        // is no parameter: the observer's fixed tuning).
-        let declared = |var: fmi2_cosim::RealVar, x: f64| VARIABLES[var.0 as usize].declared(x);
-        for (var, x) in [
-            (TS, ts),
-            (TAU_HAT, tau_hat),
-            (L, l),
-            (E, e),
-            (G, g),
-            (W_HAT, w_hat),
-            (K_P, k_p),
-            (M, m),
-            (DELTA, delta),
-            (V_MIN, v_min),
-            (V_MAX, v_max),
-            (U_MAX, u_max),
-            (F_C, f_c),
-            (MU, mu),
-            (OBSERVER_SIGMA, sigma),
-            (OBSERVER_Q_HEADING, q_heading),
-            (OBSERVER_Q_WIND, q_wind),
-            (DELAY_MIN, delay_min),
-            (DELAY_MAX, delay_max),
-        ] {
-            declared(var, x)?;
+        let mut values = Values::from_start(VARIABLES);
+        write_parameters(&mut values, &setup);
+        values.check_declared_ranges(VARIABLES)?;
+        if Setup::of(&values).config != setup.config {
+            return Err("the controller's configuration is not one its parameters give".into());
         }
-        if q_position != ObserverTuning::default().q_position {
-            return Err(invalid("the observer's position noise"));
-        }
-        let count = |var: fmi2_cosim::IntegerVar, n: u64| {
-            let decl = &VARIABLES[var.0 as usize];
-            decl.declared(n as f64)?;
-            usize::try_from(n).map_err(|_| invalid(decl.name))
-        };
-        let l_lms = count(L_LMS, r.get_u64()?)?;
-        let prediction_extra = count(PREDICTION_EXTRA, r.get_u64()?)?;
-        let (
-            lms_warm_start,
-            delay_compensation,
-            use_measured_heading,
-            curvature_feedforward,
-            delay_search,
-        ) = (
-            r.get_bool()?,
-            r.get_bool()?,
-            r.get_bool()?,
-            r.get_bool()?,
-            r.get_bool()?,
-        );
-        let config = ControllerConfig {
-            ts,
-            tau_hat,
-            model: KiteParams { l, e, g, w: w_hat },
-            k_p,
-            guidance: GuidanceParams {
-                m,
-                delta,
-                v_min,
-                v_max,
-                ts,
-            },
-            u_max,
-            f_c,
-            mu,
-            l_lms,
-            lms_warm_start,
-            delay_compensation,
-            curvature_feedforward,
-            delay_search,
-            delay_min,
-            delay_max,
-            delay_tuning: Default::default(),
-            prediction_extra,
-            use_measured_heading,
-            observer: ObserverTuning {
-                sigma_measurement: sigma,
-                q_position,
-                q_heading,
-                q_wind,
-            },
-        };
-        let coordinates = r.get_f64_vec()?;
-        let points: Vec<Vec3> = coordinates
-            .chunks_exact(3)
-            .map(|c| Vec3::new(c[0], c[1], c[2]))
-            .collect();
-        let length = r.get_finite()?;
-        let path = Path::from_samples(points, length).ok_or_else(|| invalid("path"))?;
-        let mut controller = Controller::new(config, path).map_err(|e| CodecError::Invalid(e.0))?;
-        let has_vtp = r.get_bool()?;
-        let s = r.get_finite()?;
-        controller.guidance = Guidance {
-            s: has_vtp.then_some(s),
-        };
-        let weights = r.get_f64_vec()?;
-        if weights.len() != l_lms || weights.iter().any(|w| !w.is_finite()) {
-            return Err(invalid("LMS weights"));
-        }
-        controller.lms = TurnRateLms::new(weights, mu);
-        let history = r.get_f64_vec()?;
-        if history.len() != controller.history.capacity() || history.iter().any(|u| !u.is_finite())
-        {
-            return Err(invalid("input history"));
-        }
-        controller.history = InputHistory::from_vec(history);
-        let filter_state = (r.get_finite()?, r.get_finite()?);
-        controller.filter = LowPass::new(f_c, ts, 0.0).ok_or_else(|| invalid("filter"))?;
-        controller.filter.set_state(filter_state);
-        controller.observer = if r.get_bool()? {
-            let state = KiteState {
-                theta: r.get_finite()?,
-                phi: r.get_finite()?,
-                psi: r.get_finite()?,
-            };
-            let wind_scale = r.get_finite()?;
-            let covariance = r.get_f64_vec()?;
-            if covariance.len() != 16
-                || covariance.iter().any(|x| !x.is_finite())
-                || !(0.2..=5.0).contains(&wind_scale)
-            {
-                return Err(invalid("observer covariance"));
-            }
-            let mut observer = HeadingObserver::new(controller.config.observer, 0.0, 0.0, 0.0, 1.0);
-            observer.state = state;
-            observer.wind_scale = wind_scale;
-            observer.covariance.copy_from_slice(&covariance);
-            Some(observer)
-        } else {
-            None
-        };
-        let has_previous = r.get_bool()?;
-        let previous = Measurement {
-            theta: r.get_finite()?,
-            phi: r.get_finite()?,
-            psi: r.get_finite()?,
-            psi_dot: r.get_finite()?,
-        };
-        controller.previous = has_previous.then_some(previous);
-        controller.k = r.get_u64()?;
-        controller.fixes = r.get_u64()?;
-        controller.samples_since_previous = usize::try_from(r.get_u64()?)
-            .map_err(|_| invalid("samples since the previous measurement"))?;
-        let n_d = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
-        controller.lms_paused_until = r.get_u64()?;
-        let start_time = r.get_finite()?;
-        let edge_warned = r.get_bool()?;
-        let long_step_warned = r.get_bool()?;
-        let ignored_warned = r.get_bool()?;
-        let has_search = r.get_bool()?;
-        if has_search != controller.search.is_some() {
-            return Err(invalid("delay search"));
-        }
-        if let Some(search) = controller.search.as_mut() {
-            search.scores = r.get_f64_vec()?;
-            search.gains = r.get_f64_vec()?;
-            search.noise_variance = r.get_finite()?;
-            search.in_use = usize::try_from(r.get_u64()?).map_err(|_| invalid("N_d"))?;
-            // Any count: it is only compared with the samples between evaluations.
-            search.since = usize::try_from(r.get_u64()?).unwrap_or(usize::MAX);
-            search.evaluations = r.get_u64()?;
-            search.switches = r.get_u64()?;
-            let count = r.get_u64()?;
-            if count > (search.window + 1) as u64 {
-                return Err(invalid("delay search window"));
-            }
-            search.samples.clear();
-            for _ in 0..count {
-                let state = r.get_f64_vec()?;
-                let covariance = r.get_f64_vec()?;
-                let measured = r.get_bool()?;
-                let (theta, phi) = (r.get_finite()?, r.get_finite()?);
-                let turn = r.get_finite()?;
-                let sample = WindowSample::from_slices(
-                    &state,
-                    &covariance,
-                    measured.then_some((theta, phi)),
-                    turn,
-                )
-                .ok_or_else(|| invalid("delay search sample"))?;
-                search.samples.push_back(sample);
-            }
-            search.check().map_err(invalid)?;
-            if search.in_use != n_d {
-                return Err(invalid("N_d is not the delay search's delay in use"));
-            }
-        } else if n_d != kite_core::predict::delay_samples(tau_hat, ts) {
-            return Err(invalid("N_d is not tau_hat / Ts"));
-        }
-        controller.n_d = n_d;
-        Ok(KiteController {
-            controller,
-            start_time,
-            edge_warned,
-            long_step_warned,
-            ignored_warned,
-        })
+        self.controller.check_restored()
     }
 }
 
@@ -753,7 +412,9 @@ fmi2_cosim::export_fmu!(KiteController);
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fmi2_cosim::SaveState;
+    use fmi2_cosim::{StateReader, StateWriter};
+
+    const STATE: fmi2_cosim::StateOps<KiteController> = fmi2_cosim::StateOps::OF;
 
     #[test]
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
@@ -766,9 +427,21 @@ mod tests {
     #[test]
     fn the_fmus_start_values_are_the_libraries_defaults() {
         assert_eq!(
-            config(&Values::from_start(VARIABLES)),
+            Setup::of(&Values::from_start(VARIABLES)).config,
             ControllerConfig::default()
         );
+    }
+
+    #[test]
+    fn every_parameter_and_output_is_bound_but_the_alias_and_the_path_length() {
+        use fmi2_cosim::Causality;
+        let unbound: Vec<&str> = VARIABLES
+            .iter()
+            .filter(|d| matches!(d.causality, Causality::Parameter | Causality::Output))
+            .filter(|d| !BOUND.contains(&d.vr))
+            .map(|d| d.name)
+            .collect();
+        assert_eq!(unbound, ["path_length", "online_delay_identification"]);
     }
 
     /// The controller flying kite_core's plant through the model's FMI binding.
@@ -945,11 +618,11 @@ mod tests {
         let search = flight.model.controller.search.as_ref().unwrap();
         assert!(search.switches > 0 && search.since > search.window);
         let mut w = StateWriter::new();
-        flight.model.save_state(&mut w);
+        (STATE.save)(&flight.model, &mut w).unwrap();
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
         let mut restored = flight.clone();
-        restored.model = KiteController::load_state(&mut r).unwrap();
+        restored.model = (STATE.load)(&mut r).unwrap();
         r.finish().unwrap();
         assert_eq!(restored.model, flight.model);
         flight.fly(1, 3.0);
@@ -1052,9 +725,44 @@ mod tests {
             edit(model.controller.search.as_mut().unwrap());
             model.controller.n_d = model.controller.search.as_ref().unwrap().in_use;
             let mut w = StateWriter::new();
-            model.save_state(&mut w);
+            (STATE.save)(&model, &mut w).unwrap();
             let bytes = w.into_bytes();
-            let err = KiteController::load_state(&mut StateReader::new(&bytes)).unwrap_err();
+            let err = (STATE.load)(&mut StateReader::new(&bytes)).unwrap_err();
+            assert!(err.to_string().contains(what), "{what}: {err}");
+        }
+    }
+
+    /// A NaN or an infinity anywhere in a saved state is refused, and the error names the
+    /// field; so is a configuration that no parameter values give.
+    #[test]
+    fn a_state_with_a_non_finite_number_or_a_foreign_configuration_is_refused() {
+        let mut flight = Flight::new(0.18, |_| {});
+        flight.fly(1, 1.5);
+        type Edit = fn(&mut Controller);
+        let edits: [(&str, Edit); 5] = [
+            ("controller.lms.weights[1] = NaN", |c| {
+                c.lms.weights[1] = f64::NAN
+            }),
+            ("controller.observer.covariance[5] = inf", |c| {
+                c.observer.as_mut().unwrap().covariance[5] = f64::INFINITY
+            }),
+            ("controller.previous.psi_dot = NaN", |c| {
+                c.previous.as_mut().unwrap().psi_dot = f64::NAN
+            }),
+            ("\"L\" = 5000 is above its max 2000", |c| {
+                c.config.model.l = 5000.0
+            }),
+            ("not one its parameters give", |c| {
+                c.config.observer.q_position *= 2.0
+            }),
+        ];
+        for (what, edit) in edits {
+            let mut model = flight.model.clone();
+            edit(&mut model.controller);
+            let mut w = StateWriter::new();
+            (STATE.save)(&model, &mut w).unwrap();
+            let bytes = w.into_bytes();
+            let err = (STATE.load)(&mut StateReader::new(&bytes)).unwrap_err();
             assert!(err.to_string().contains(what), "{what}: {err}");
         }
     }

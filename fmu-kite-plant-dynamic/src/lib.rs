@@ -2,65 +2,63 @@
 //! [`kite_core::dynamic::DynamicPlant`]. Its inputs and outputs are the kinematic plant's,
 //! so the same system files fly it.
 
-use fmi2_cosim::{
-    CodecError, DefaultExperiment, Model, ModelError, ModelInfo, StateReader, StateWriter,
-    StepOutcome, Values, VarDecl,
-};
-use kite_core::delay::InputDelay;
-use kite_core::dynamic::{DynamicParams, DynamicPlant, DynamicState};
+use fmi2_cosim::{DefaultExperiment, Model, ModelError, ModelInfo, StepOutcome, Values, VarDecl};
+use kite_core::dynamic::{DynamicParams, DynamicPlant};
 use kite_core::model::{domain_exit, KiteState};
-use kite_core::plant::Advance;
+use kite_core::plant::{Advance, PlantOutputs};
 use std::f64::consts::PI;
 
 fmi2_cosim::variables! {
     pub static VARIABLES;
+    bind parameters: Setup = Setup::DEFAULT;
+    bind outputs: PlantOutputs;
     pub U: RealVar = VarDecl::real("u").input().start(0.0).min(-1.0).max(1.0)
         .unit("1").describe("Steering input; rolls the lift vector tau later");
-    pub L: RealVar = VarDecl::real("L").parameter().start(25.0).min(1.0).max(2000.0).unit("m")
-        .describe("Tether length");
-    pub MASS: RealVar = VarDecl::real("mass").parameter().start(1.0).min(0.01).max(10000.0)
-        .unit("kg").describe("Kite mass");
-    pub AREA: RealVar = VarDecl::real("area").parameter().start(3.0).min(0.01).max(10000.0)
-        .unit("m2").describe("Projected kite area");
-    pub C_L: RealVar = VarDecl::real("c_l").parameter().start(0.8).min(0.01).max(3.0)
-        .unit("1").describe("Lift coefficient");
-    pub E: RealVar = VarDecl::real("E").parameter().start(5.0).min(0.5).max(50.0)
-        .unit("1").describe("Lift-to-drag ratio");
-    pub G: RealVar = VarDecl::real("g").parameter().start(1.2).min(0.001).max(100.0).unit("1/m")
-        .describe("Steering gain: the roll gives the path a curvature g u");
-    pub RHO: RealVar = VarDecl::real("rho").parameter().start(1.225).min(0.1).max(2.0)
-        .unit("kg/m3").describe("Air density");
-    pub GRAVITY: RealVar = VarDecl::real("gravity").parameter().start(9.81).min(0.0).max(30.0)
-        .unit("m/s2").describe("Gravitational acceleration (0: none)");
-    pub W: RealVar = VarDecl::real("w").parameter().start(7.0).min(0.0).max(50.0).unit("m/s")
-        .describe("Wind speed at the reference height, along e_x");
-    pub SHEAR_EXPONENT: RealVar = VarDecl::real("shear_exponent").parameter().start(0.0).min(0.0).max(1.0)
-        .unit("1").describe("Exponent of the power-law wind profile w (z / z_ref)^alpha (0: uniform)");
-    pub REFERENCE_HEIGHT: RealVar = VarDecl::real("reference_height").parameter().start(10.0).min(0.1).max(1000.0).unit("m")
-        .describe("Reference height z_ref of the wind profile");
-    pub TAU: RealVar = VarDecl::real("tau").parameter().start(0.18).min(0.0).max(5.0).unit("s")
-        .describe("Input delay tau");
-    pub THETA0: RealVar = VarDecl::real("theta0").parameter().start(0.4).min(0.01).max(1.56).unit("rad")
-        .describe("Initial theta");
-    pub PHI0: RealVar = VarDecl::real("phi0").parameter().start(0.0).min(-1.5).max(1.5).unit("rad")
-        .describe("Initial phi");
-    pub PSI0: RealVar = VarDecl::real("psi0").parameter().start(0.0).min(-PI).max(PI).unit("rad")
-        .describe("Initial velocity angle (the kite starts at the kinematic speed w E cos theta0)");
-    pub SUBSTEPS: IntegerVar = VarDecl::integer("substeps").parameter().start_integer(20).min(1.0).max(10000.0)
-        .describe("RK4 sub-steps per communication step");
-    pub THETA: RealVar = VarDecl::real("theta").output().unit("rad").initial_depends_on(&["theta0"]).describe("Angle from the wind axis e_x (Eq. 18)");
-    pub PHI: RealVar = VarDecl::real("phi").output().unit("rad").initial_depends_on(&["phi0"]).describe("Angle of the tether's yz-projection from the vertical (Eq. 18)");
-    pub PSI: RealVar = VarDecl::real("psi").output().unit("rad").initial_depends_on(&["L", "E", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Heading of the nose: into the tangential apparent wind");
-    pub PSI_DOT: RealVar = VarDecl::real("psi_dot").output().unit("rad/s").initial_depends_on(&["u", "L", "mass", "area", "c_l", "E", "g", "rho", "gravity", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Rate of the heading");
-    pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad").initial_depends_on(&["E", "w", "theta0", "phi0", "psi0"]).describe("Velocity angle, from +theta towards -phi (Eq. 3's convention)");
+    pub L: RealVar = VarDecl::real("L").parameter().min(1.0).max(2000.0).unit("m")
+        .describe("Tether length") => parameter params.l;
+    pub MASS: RealVar = VarDecl::real("mass").parameter().min(0.01).max(10000.0)
+        .unit("kg").describe("Kite mass") => parameter params.mass;
+    pub AREA: RealVar = VarDecl::real("area").parameter().min(0.01).max(10000.0)
+        .unit("m2").describe("Projected kite area") => parameter params.area;
+    pub C_L: RealVar = VarDecl::real("c_l").parameter().min(0.01).max(3.0)
+        .unit("1").describe("Lift coefficient") => parameter params.c_l;
+    pub E: RealVar = VarDecl::real("E").parameter().min(0.5).max(50.0)
+        .unit("1").describe("Lift-to-drag ratio") => parameter params.e;
+    pub G: RealVar = VarDecl::real("g").parameter().min(0.001).max(100.0).unit("1/m")
+        .describe("Steering gain: the roll gives the path a curvature g u") => parameter params.g;
+    pub RHO: RealVar = VarDecl::real("rho").parameter().min(0.1).max(2.0)
+        .unit("kg/m3").describe("Air density") => parameter params.rho;
+    pub GRAVITY: RealVar = VarDecl::real("gravity").parameter().min(0.0).max(30.0)
+        .unit("m/s2").describe("Gravitational acceleration (0: none)") => parameter params.gravity;
+    pub W: RealVar = VarDecl::real("w").parameter().min(0.0).max(50.0).unit("m/s")
+        .describe("Wind speed at the reference height, along e_x") => parameter params.w;
+    pub SHEAR_EXPONENT: RealVar = VarDecl::real("shear_exponent").parameter().min(0.0).max(1.0)
+        .unit("1").describe("Exponent of the power-law wind profile w (z / z_ref)^alpha (0: uniform)") => parameter params.shear_exponent;
+    pub REFERENCE_HEIGHT: RealVar = VarDecl::real("reference_height").parameter().min(0.1).max(1000.0).unit("m")
+        .describe("Reference height z_ref of the wind profile") => parameter params.reference_height;
+    pub TAU: RealVar = VarDecl::real("tau").parameter().min(0.0).max(5.0).unit("s")
+        .describe("Input delay tau") => parameter tau;
+    pub THETA0: RealVar = VarDecl::real("theta0").parameter().min(0.01).max(1.56).unit("rad")
+        .describe("Initial theta") => parameter start.theta;
+    pub PHI0: RealVar = VarDecl::real("phi0").parameter().min(-1.5).max(1.5).unit("rad")
+        .describe("Initial phi") => parameter start.phi;
+    pub PSI0: RealVar = VarDecl::real("psi0").parameter().min(-PI).max(PI).unit("rad")
+        .describe("Initial velocity angle (the kite starts at the kinematic speed w E cos theta0)") => parameter start.psi;
+    pub SUBSTEPS: IntegerVar = VarDecl::integer("substeps").parameter().min(1.0).max(10000.0)
+        .describe("RK4 sub-steps per communication step") => parameter substeps;
+    pub THETA: RealVar = VarDecl::real("theta").output().unit("rad").initial_depends_on(&["theta0"]).describe("Angle from the wind axis e_x (Eq. 18)") => output theta;
+    pub PHI: RealVar = VarDecl::real("phi").output().unit("rad").initial_depends_on(&["phi0"]).describe("Angle of the tether's yz-projection from the vertical (Eq. 18)") => output phi;
+    pub PSI: RealVar = VarDecl::real("psi").output().unit("rad").initial_depends_on(&["L", "E", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Heading of the nose: into the tangential apparent wind") => output psi;
+    pub PSI_DOT: RealVar = VarDecl::real("psi_dot").output().unit("rad/s").initial_depends_on(&["u", "L", "mass", "area", "c_l", "E", "g", "rho", "gravity", "w", "shear_exponent", "reference_height", "theta0", "phi0", "psi0"]).describe("Rate of the heading") => output psi_dot;
+    pub GAMMA: RealVar = VarDecl::real("gamma").output().unit("rad").initial_depends_on(&["E", "w", "theta0", "phi0", "psi0"]).describe("Velocity angle, from +theta towards -phi (Eq. 3's convention)") => output gamma;
     pub X: RealVar = VarDecl::real("x").output().unit("m").initial_depends_on(&["L", "theta0"]).describe("Position along e_x (downwind)");
     pub Y: RealVar = VarDecl::real("y").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Position along e_y");
     pub Z: RealVar = VarDecl::real("z").output().unit("m").initial_depends_on(&["L", "theta0", "phi0"]).describe("Height");
-    pub SPEED: RealVar = VarDecl::real("speed").output().unit("m/s").initial_depends_on(&["L", "E", "w", "theta0", "phi0", "psi0"]).describe("Kite speed");
+    pub SPEED: RealVar = VarDecl::real("speed").output().unit("m/s").initial_depends_on(&["L", "E", "w", "theta0", "phi0", "psi0"]).describe("Kite speed") => output speed;
     pub CRASHED: BooleanVar = VarDecl::boolean("crashed").output().initial_depends_on(&[]).describe("True once the kite touched the ground or left the domain");
-    pub U_DELAYED: RealVar = VarDecl::real("u_delayed").output().unit("1").initial_depends_on(&["u"]).describe("The delayed input that acts from this communication point on");
-    pub THETA_M: RealVar = VarDecl::real("theta_m").output().unit("rad").initial_depends_on(&["theta0"]).describe("Measured theta (exact)");
-    pub PHI_M: RealVar = VarDecl::real("phi_m").output().unit("rad").initial_depends_on(&["phi0"]).describe("Measured phi (exact)");
+    pub U_DELAYED: RealVar = VarDecl::real("u_delayed").output().unit("1").initial_depends_on(&["u"]).describe("The delayed input that acts from this communication point on") => output u_delayed;
+    pub THETA_M: RealVar = VarDecl::real("theta_m").output().unit("rad").initial_depends_on(&["theta0"]).describe("Measured theta (exact)") => output theta_m;
+    pub PHI_M: RealVar = VarDecl::real("phi_m").output().unit("rad").initial_depends_on(&["phi0"]).describe("Measured phi (exact)") => output phi_m;
 }
 
 const DOCUMENTATION: &str = r#"
@@ -83,8 +81,53 @@ theta &gt;= pi/2) ends the step with fmi2Discard. RK4 sub-steps are at most
 step needing more than 1 000 000 of them (longer than 5 000 s) is refused.</p>
 "#;
 
-/// The inertial plant FMU's model.
+/// What the inertial plant is built from: the fields its parameters bind to.
 #[derive(Clone, Debug, PartialEq)]
+pub struct Setup {
+    pub params: DynamicParams,
+    /// The input delay τ \[s\].
+    pub tau: f64,
+    /// The start position and heading.
+    pub start: KiteState,
+    /// RK4 sub-steps per communication step.
+    pub substeps: u32,
+}
+
+impl Setup {
+    /// The parameters' start values: a 3 m² kite of 1 kg on 25 m, at θ = 0.4 rad.
+    pub const DEFAULT: Setup = Setup {
+        params: DynamicParams {
+            l: 25.0,
+            mass: 1.0,
+            area: 3.0,
+            c_l: 0.8,
+            e: 5.0,
+            g: 1.2,
+            rho: 1.225,
+            gravity: 9.81,
+            w: 7.0,
+            shear_exponent: 0.0,
+            reference_height: 10.0,
+        },
+        tau: 0.18,
+        start: KiteState {
+            theta: 0.4,
+            phi: 0.0,
+            psi: 0.0,
+        },
+        substeps: 20,
+    };
+
+    /// The setup the parameter values in `values` give.
+    fn of(values: &Values) -> Setup {
+        let mut setup = Setup::DEFAULT;
+        read_parameters(values, &mut setup);
+        setup
+    }
+}
+
+/// The inertial plant FMU's model.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KitePlantDynamic {
     plant: DynamicPlant,
     crashed: bool,
@@ -93,39 +136,11 @@ pub struct KitePlantDynamic {
 impl KitePlantDynamic {
     fn write_outputs(&self, values: &mut Values) {
         let o = self.plant.outputs();
-        for (var, x) in [
-            (THETA, o.theta),
-            (PHI, o.phi),
-            (PSI, o.psi),
-            (PSI_DOT, o.psi_dot),
-            (GAMMA, o.gamma),
-            (X, o.xyz[0]),
-            (Y, o.xyz[1]),
-            (Z, o.xyz[2]),
-            (SPEED, o.speed),
-            (U_DELAYED, o.u_delayed),
-            (THETA_M, o.theta_m),
-            (PHI_M, o.phi_m),
-        ] {
-            values.set_real(var, x);
-        }
+        write_outputs(values, &o);
+        values.set_real(X, o.xyz[0]);
+        values.set_real(Y, o.xyz[1]);
+        values.set_real(Z, o.xyz[2]);
         values.set_boolean(CRASHED, self.crashed);
-    }
-}
-
-fn params(values: &Values) -> DynamicParams {
-    DynamicParams {
-        l: values.real(L),
-        mass: values.real(MASS),
-        area: values.real(AREA),
-        c_l: values.real(C_L),
-        e: values.real(E),
-        g: values.real(G),
-        rho: values.real(RHO),
-        gravity: values.real(GRAVITY),
-        w: values.real(W),
-        shear_exponent: values.real(SHEAR_EXPONENT),
-        reference_height: values.real(REFERENCE_HEIGHT),
     }
 }
 
@@ -147,24 +162,21 @@ impl Model for KitePlantDynamic {
     };
 
     fn initialize(values: &mut Values, context: &fmi2_cosim::Context) -> Result<Self, ModelError> {
-        let start = KiteState {
-            theta: values.real(THETA0),
-            phi: values.real(PHI0),
-            psi: values.real(PSI0),
-        };
-        if let Some(exit) = domain_exit(&start) {
+        let setup = Setup::of(values);
+        if let Some(exit) = domain_exit(&setup.start) {
             return Err(ModelError(format!(
                 "the initial position {}",
                 exit.describe()
             )));
         }
-        let substeps = u32::try_from(values.integer(SUBSTEPS))
-            .map_err(|_| ModelError::new("substeps must be positive"))?;
+        if setup.substeps == 0 {
+            return Err(ModelError::new("substeps must be positive"));
+        }
         let plant = DynamicPlant::new(
-            params(values),
-            values.real(TAU),
-            substeps,
-            &start,
+            setup.params,
+            setup.tau,
+            setup.substeps,
+            &setup.start,
             context.start_time,
             values.real(U),
         );
@@ -210,99 +222,25 @@ impl Model for KitePlantDynamic {
 }
 
 impl fmi2_cosim::SaveState for KitePlantDynamic {
-    fn save_state(&self, w: &mut StateWriter) {
-        let p = &self.plant;
-        let q = &p.params;
-        w.put_f64_slice(&[
-            q.l,
-            q.mass,
-            q.area,
-            q.c_l,
-            q.e,
-            q.g,
-            q.rho,
-            q.gravity,
-            q.w,
-            q.shear_exponent,
-            q.reference_height,
-            p.state.theta,
-            p.state.phi,
-            p.state.theta_dot,
-            p.state.phi_dot,
-            p.time,
-            p.delay.tau(),
-            p.delay.initial(),
-        ]);
-        w.put_u32(p.substeps);
-        let held = p.delay.held_flat();
-        w.put_f64_slice(&held);
-        w.put_bool(self.crashed);
-    }
+    const STATE_VERSION: u32 = 2;
 
-    fn load_state(r: &mut StateReader) -> Result<Self, CodecError> {
-        let invalid = |what: &str| CodecError::Invalid(what.to_string());
-        let numbers = r.get_f64_vec()?;
-        let [l, mass, area, c_l, e, g, rho, gravity, w, shear_exponent, reference_height, theta, phi, theta_dot, phi_dot, time, tau, initial] =
-            numbers[..]
-        else {
-            return Err(invalid("inertial plant state"));
+    fn check_restored(&self) -> Result<(), String> {
+        // The parameters the plant holds, each within its declared range (the start
+        // state is spent: any value is its).
+        let p = &self.plant;
+        let setup = Setup {
+            params: p.params,
+            tau: p.delay.tau(),
+            substeps: p.substeps,
+            ..Setup::DEFAULT
         };
-        if numbers.iter().any(|x| !x.is_finite()) {
-            return Err(invalid("inertial plant state"));
+        let mut values = Values::from_start(VARIABLES);
+        write_parameters(&mut values, &setup);
+        values.check_declared_ranges(VARIABLES)?;
+        if Setup::of(&values) != setup {
+            return Err("the plant's parameters are not ones its variables give".into());
         }
-        // The model's copies of its parameters, as the table declares them.
-        for (var, x) in [
-            (L, l),
-            (MASS, mass),
-            (AREA, area),
-            (C_L, c_l),
-            (E, e),
-            (G, g),
-            (RHO, rho),
-            (GRAVITY, gravity),
-            (W, w),
-            (SHEAR_EXPONENT, shear_exponent),
-            (REFERENCE_HEIGHT, reference_height),
-            (TAU, tau),
-        ] {
-            VARIABLES[var.0 as usize].declared(x)?;
-        }
-        let substeps = r.get_u32()?;
-        if !(1..=10_000).contains(&substeps) {
-            return Err(invalid("sub-steps outside [1, 10000]"));
-        }
-        let delay = InputDelay::from_saved(tau, initial, &r.get_f64_vec()?).map_err(invalid)?;
-        let plant = DynamicPlant {
-            params: DynamicParams {
-                l,
-                mass,
-                area,
-                c_l,
-                e,
-                g,
-                rho,
-                gravity,
-                w,
-                shear_exponent,
-                reference_height,
-            },
-            substeps,
-            state: DynamicState {
-                theta,
-                phi,
-                theta_dot,
-                phi_dot,
-            },
-            delay,
-            time,
-        };
-        plant
-            .check()
-            .map_err(|e| CodecError::Invalid(format!("inertial plant state: {e}")))?;
-        Ok(KitePlantDynamic {
-            plant,
-            crashed: r.get_bool()?,
-        })
+        p.check().map_err(|e| format!("inertial plant state: {e}"))
     }
 }
 
@@ -311,7 +249,9 @@ fmi2_cosim::export_fmu!(KitePlantDynamic);
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fmi2_cosim::SaveState;
+
+    const STATE: fmi2_cosim::StateOps<KitePlantDynamic> = fmi2_cosim::StateOps::OF;
+    use fmi2_cosim::{StateReader, StateWriter};
 
     #[test]
     fn the_one_declaration_is_valid_and_equals_the_committed_model_description() {
@@ -338,10 +278,10 @@ mod tests {
                 .unwrap();
         }
         let mut w = StateWriter::new();
-        model.save_state(&mut w);
+        (STATE.save)(&model, &mut w).unwrap();
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
-        assert_eq!(KitePlantDynamic::load_state(&mut r).unwrap(), model);
+        assert_eq!((STATE.load)(&mut r).unwrap(), model);
         r.finish().unwrap();
     }
 }

@@ -44,6 +44,7 @@ pub const DOMAIN_MARGIN: f64 = 0.01;
 
 /// The controller's parameters.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ControllerConfig {
     /// Sample period `T_s` \[s\].
     pub ts: f64,
@@ -131,6 +132,7 @@ impl ControllerConfig {
 
 /// One sample's measurements.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Measurement {
     /// θ \[rad\].
     pub theta: f64,
@@ -232,6 +234,7 @@ pub struct ConfigError(pub String);
 
 /// The controller's state.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Controller {
     /// Parameters.
     pub config: ControllerConfig,
@@ -386,6 +389,67 @@ impl Controller {
             samples_since_previous: 1,
             lms_paused_until: 0,
         })
+    }
+
+    /// Checks a controller restored from a saved state (its numbers known finite): what
+    /// [`Controller::new`] derives from the configuration and the path is what a fresh
+    /// controller derives, and every part keeps the invariants a running controller keeps.
+    pub fn check_restored(&self) -> Result<(), String> {
+        let fresh = Controller::new(self.config.clone(), self.path.clone())
+            .map_err(|e| format!("controller configuration: {e}"))?;
+        if fresh.config != self.config {
+            return Err("controller configuration: the guidance's Ts is not Ts".into());
+        }
+        if self.lms.len() != self.config.l_lms || self.lms.mu != self.config.mu {
+            return Err(format!(
+                "LMS weights: {} of step size {}, the configuration says {} of {}",
+                self.lms.len(),
+                self.lms.mu,
+                self.config.l_lms,
+                self.config.mu
+            ));
+        }
+        if !self.history.is_full() || self.history.capacity() != fresh.history.capacity() {
+            return Err("input history: not the length the configuration needs".into());
+        }
+        if !self.filter.same_filter(&fresh.filter) {
+            return Err("output filter: not the configuration's f_c and Ts".into());
+        }
+        if let Some(observer) = &self.observer {
+            if observer.tuning != self.config.observer {
+                return Err("observer: not the configuration's tuning".into());
+            }
+            if !(0.2..=5.0).contains(&observer.wind_scale) {
+                return Err(format!(
+                    "observer covariance: wind scale {} outside [0.2, 5]",
+                    observer.wind_scale
+                ));
+            }
+        }
+        match (&self.search, &fresh.search) {
+            (Some(search), Some(made)) => {
+                let same_range = (search.model, search.ts, search.tuning)
+                    == (made.model, made.ts, made.tuning)
+                    && (
+                        search.n_min,
+                        search.n_max,
+                        search.stride,
+                        search.window,
+                        search.every,
+                    ) == (made.n_min, made.n_max, made.stride, made.window, made.every);
+                if !same_range {
+                    return Err("delay search: not the configuration's candidates".into());
+                }
+                search.check()?;
+                if search.in_use != self.n_d {
+                    return Err("N_d is not the delay search's delay in use".into());
+                }
+            }
+            (None, None) if self.n_d == fresh.n_d => {}
+            (None, None) => return Err("N_d is not tau_hat / Ts".into()),
+            _ => return Err("delay search: present only if the configuration has it".into()),
+        }
+        Ok(())
     }
 
     /// The turn-law model for prediction: L, E and ŵ (g is carried by the LMS weights).

@@ -12,6 +12,7 @@ pub const TIME_EPS: f64 = 1e-9;
 
 /// A buffer of held inputs, answering `u(t - τ)`.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct InputDelay {
     tau: f64,
     /// The value of `u` for all times before the first held input.
@@ -45,29 +46,28 @@ impl InputDelay {
         self.held.iter().copied()
     }
 
-    /// The held inputs as `[t_0, u_0, t_1, u_1, ...]`, for saving a state.
-    pub fn held_flat(&self) -> Vec<f64> {
-        self.held.iter().flat_map(|&(t, u)| [t, u]).collect()
-    }
-
-    /// Rebuilds a buffer from a saved state (`held` as [`InputDelay::held_flat`] gives
-    /// it); the error says what is inconsistent.
-    pub fn from_saved(tau: f64, initial: f64, held: &[f64]) -> Result<Self, &'static str> {
-        if !(tau.is_finite() && tau >= 0.0 && initial.is_finite()) {
+    /// Checks what a restored buffer must satisfy: τ finite and >= 0, every number finite,
+    /// the held inputs in time order.
+    pub fn check(&self) -> Result<(), &'static str> {
+        if !(self.tau.is_finite() && self.tau >= 0.0 && self.initial.is_finite()) {
             return Err("delay or initial input not finite and >= 0");
         }
-        if !held.len().is_multiple_of(2) || held.iter().any(|x| !x.is_finite()) {
+        if self
+            .held
+            .iter()
+            .any(|(t, u)| !(t.is_finite() && u.is_finite()))
+        {
             return Err("input history not pairs of finite numbers");
         }
-        let held: VecDeque<(f64, f64)> = held.chunks_exact(2).map(|c| (c[0], c[1])).collect();
-        if held
+        if self
+            .held
             .iter()
-            .zip(held.iter().skip(1))
+            .zip(self.held.iter().skip(1))
             .any(|(a, b)| b.0 <= a.0)
         {
             return Err("input history out of time order");
         }
-        Ok(InputDelay { tau, initial, held })
+        Ok(())
     }
 
     /// Holds `u` from `t` on. An input at the same time as the last one replaces it.
@@ -168,15 +168,19 @@ mod tests {
     }
 
     #[test]
-    fn a_saved_buffer_restores_and_bad_ones_are_refused() {
+    fn a_restored_buffer_is_checked() {
         let mut d = InputDelay::new(0.18, 0.1);
         for k in 0..5 {
             d.hold(k as f64 * 0.03, k as f64);
         }
-        assert_eq!(InputDelay::from_saved(0.18, 0.1, &d.held_flat()), Ok(d));
-        assert!(InputDelay::from_saved(0.18, 0.0, &[0.0, 1.0, 0.0]).is_err());
-        assert!(InputDelay::from_saved(0.18, 0.0, &[0.1, 1.0, 0.0, 2.0]).is_err());
-        assert!(InputDelay::from_saved(-1.0, 0.0, &[]).is_err());
+        assert_eq!(d.check(), Ok(()));
+        let mut out_of_order = d.clone();
+        out_of_order.held.swap(1, 2);
+        assert!(out_of_order.check().is_err());
+        let mut nan = d.clone();
+        nan.held[3].1 = f64::NAN;
+        assert!(nan.check().is_err());
+        assert!(InputDelay::new(-1.0, 0.0).check().is_err());
     }
 
     #[test]

@@ -67,6 +67,7 @@ impl Fit {
 
 /// The search's tuning, in seconds where it is a time.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DelaySearchTuning {
     /// Length of the sliding window \[s\].
     pub window: f64,
@@ -109,6 +110,7 @@ impl DelaySearchTuning {
 /// What the search keeps of one sample: the observer's estimate after its correction
 /// and the measurement, if the sample had one.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct WindowSample {
     /// `(θ, φ, ψ, c)`.
     pub state: Vector4<f64>,
@@ -144,6 +146,7 @@ impl WindowSample {
 
 /// The on-line delay search (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DelaySearch {
     /// The model: L, E and `ŵ` (its `g` is the gain prior).
     pub model: KiteParams,

@@ -32,6 +32,7 @@ pub const MAX_SUBSTEP: f64 = 0.005;
 
 /// The inertial kite's parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DynamicParams {
     /// Tether length L \[m\].
     pub l: f64,
@@ -59,6 +60,7 @@ pub struct DynamicParams {
 
 /// The state: position angles and their rates.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DynamicState {
     /// θ \[rad\].
     pub theta: f64,
@@ -336,6 +338,7 @@ mod tests {
 /// The inertial kite over time, with the input delay of Eq. 1c and the crash detection of
 /// [`crate::plant::Plant`].
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DynamicPlant {
     /// Parameters.
     pub params: DynamicParams,
@@ -381,6 +384,7 @@ impl DynamicPlant {
                 return Err(format!("{name} = {x} is outside its range"));
             }
         }
+        self.delay.check()?;
         Ok(())
     }
 

@@ -12,6 +12,7 @@ use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2, Vector4};
 
 /// The observer's noise model.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ObserverTuning {
     /// Standard deviation of the θ and φ measurements \[rad\].
     pub sigma_measurement: f64,
@@ -48,6 +49,7 @@ impl ObserverTuning {
 /// explain the speed by bending ψ. With `q_wind > 0` it estimates `c` from the speed along
 /// the path instead.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct HeadingObserver {
     /// The estimate.
     pub state: KiteState,

@@ -19,6 +19,7 @@ const STRIDE: usize = 8;
 
 /// The guidance parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct GuidanceParams {
     /// Geodesic radius of the auxiliary circle `m` \[rad\].
     pub m: f64,
@@ -47,6 +48,7 @@ pub struct Target {
 
 /// The NLGL state: the last VTP's arc length.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Guidance {
     /// `s_k`, or `None` before the first sample.
     pub s: Option<f64>,

@@ -19,6 +19,7 @@ const EPSILON: f64 = 1e-4;
 
 /// The FIR turn-rate model with its LMS adaptation.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TurnRateLms {
     /// Weights `ĥ` [1/m per unit input].
     pub weights: Vec<f64>,
@@ -65,6 +66,7 @@ impl TurnRateLms {
 
 /// The inputs the controller has commanded, newest first: `history[j] = u_{k-1-j}`.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct InputHistory {
     inputs: VecDeque<f64>,
     capacity: usize,
@@ -83,6 +85,11 @@ impl InputHistory {
     pub fn push(&mut self, u: f64) {
         self.inputs.push_front(u);
         self.inputs.truncate(self.capacity);
+    }
+
+    /// Whether it holds as many inputs as it keeps (always, unless restored from bad bytes).
+    pub fn is_full(&self) -> bool {
+        self.inputs.len() == self.capacity && self.capacity >= 1
     }
 
     /// How many inputs it keeps.
@@ -105,19 +112,6 @@ impl InputHistory {
     /// j-th interval of the prediction.
     pub fn regressor(&self, lag: usize, l: usize) -> Vec<f64> {
         (0..l).map(|i| self.ago(lag + i)).collect()
-    }
-
-    /// All kept inputs, newest first.
-    pub fn as_vec(&self) -> Vec<f64> {
-        self.inputs.iter().copied().collect()
-    }
-
-    /// Rebuilds a history from [`InputHistory::as_vec`].
-    pub fn from_vec(inputs: Vec<f64>) -> Self {
-        let capacity = inputs.len().max(1);
-        let mut history = InputHistory::new(capacity, 0.0);
-        history.inputs = inputs.into();
-        history
     }
 }
 

@@ -9,6 +9,7 @@ use std::f64::consts::FRAC_PI_2;
 
 /// The parameters of Eq. 1-2.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct KiteParams {
     /// Tether length `L` \[m\].
     pub l: f64,
@@ -33,6 +34,7 @@ impl KiteParams {
 
 /// The kite's state: position angles θ, φ and heading ψ \[rad\].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct KiteState {
     /// θ \[rad\].
     pub theta: f64,

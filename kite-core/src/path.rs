@@ -197,11 +197,43 @@ impl PathSpec {
 
 /// A closed path resampled by arc length.
 #[derive(Clone, Debug, PartialEq)]
+/// Saved as its samples and length only; a restored path is rebuilt (and checked) by
+/// [`Path::from_samples`].
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "SavedPath", into = "SavedPath"))]
 pub struct Path {
     /// `points[i] = c̄_d(i ds)`, unit vectors, `i < SAMPLES`; the last joins the first.
     points: Vec<Vec3>,
     ds: f64,
     length: f64,
+}
+
+/// What a saved [`Path`] holds.
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SavedPath {
+    points: Vec<Vec3>,
+    length: f64,
+}
+
+#[cfg(feature = "serde")]
+impl From<Path> for SavedPath {
+    fn from(path: Path) -> Self {
+        SavedPath {
+            points: path.points,
+            length: path.length,
+        }
+    }
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<SavedPath> for Path {
+    type Error = &'static str;
+
+    fn try_from(saved: SavedPath) -> Result<Self, Self::Error> {
+        Path::from_samples(saved.points, saved.length)
+            .ok_or("a path of unit vectors as long as its length")
+    }
 }
 
 impl Path {

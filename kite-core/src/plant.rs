@@ -51,6 +51,7 @@ pub const MIN_AIRSPEED_RATIO: f64 = 0.05;
 
 /// The steering's imperfections (all zero: Eq. 1c).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SteeringParams {
     /// Time constant of the first-order lag from `u(t - τ)` to the effective steering \[s\].
     pub lag: f64,
@@ -124,6 +125,7 @@ impl Disturbances {
 
 /// The kite plant's state over time.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Plant {
     /// Model parameters (`w` is the mean wind speed).
     pub params: KiteParams,
@@ -361,6 +363,7 @@ impl Plant {
             finite(name, x)?;
         }
         finite("time", self.time)?;
+        self.delay.check()?;
         finite("delta", self.delta)?;
         finite("direction", self.direction)?;
         finite("theta_m", self.measured.0)?;

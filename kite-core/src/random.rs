@@ -8,6 +8,7 @@
 
 /// One stream of uniform and Gaussian numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Stream {
     key: u64,
     /// How many 64-bit words were drawn.

@@ -11,6 +11,7 @@ const PHI_STREAM: u64 = 4;
 
 /// The sensors' parameters (all zero: exact measurements).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SensorParams {
     /// Standard deviation of the noise on θ and φ \[rad\].
     pub noise_std: f64,
@@ -26,6 +27,7 @@ pub struct SensorParams {
 
 /// The sensors' state.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Sensors {
     /// Parameters.
     pub params: SensorParams,

@@ -22,6 +22,7 @@ pub fn proportional(
 /// bilinear transform with the cut-off pre-warped so the discrete filter has its -3 dB
 /// point exactly at `f_c`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct LowPass {
     b: f64,
     a: f64,
@@ -56,6 +57,11 @@ impl LowPass {
     /// The filter's state `(x_{k-1}, y_{k-1})`.
     pub fn state(&self) -> (f64, f64) {
         (self.last_input, self.last_output)
+    }
+
+    /// Whether `other` has this filter's coefficients (whatever their states).
+    pub fn same_filter(&self, other: &LowPass) -> bool {
+        (self.b, self.a) == (other.b, other.a)
     }
 
     /// Restores a state returned by [`LowPass::state`].

@@ -22,6 +22,7 @@ const GUST_STREAM: u64 = 2;
 
 /// The wind's parameters (all disturbances zero: a constant wind `w` along `e_x`).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct WindParams {
     /// Mean speed `w` [m/s].
     pub w: f64,
@@ -56,6 +57,7 @@ impl WindParams {
 
 /// The wind's state.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Wind {
     /// Parameters.
     pub params: WindParams,

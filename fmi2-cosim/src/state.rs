@@ -1,0 +1,418 @@
+//! A model's saved state, derived with serde: postcard bytes inside the layer's envelope
+//! (magic, format, layout version, GUID, checksum; see `Instance::serialize`), and on
+//! every restore a check that each number in the decoded state is finite before the
+//! model's own [`SaveState::check_restored`] runs.
+//!
+//! Postcard bounds every allocation by what the bytes hold (serde pre-allocates at most a
+//! cautious size hint), so a crafted length prefix is an error, not an allocation.
+
+use serde::ser::{self, Serialize};
+
+use crate::codec::{CodecError, StateReader, StateWriter};
+use crate::model::SaveState;
+
+/// Writes the model's state as one length-prefixed postcard record.
+pub(crate) fn save<M: SaveState>(model: &M, writer: &mut StateWriter) -> Result<(), String> {
+    let bytes = postcard::to_allocvec(model).map_err(|e| format!("the state: {e}"))?;
+    writer.put_bytes(&bytes);
+    Ok(())
+}
+
+/// Reads a state written by [`save`]: decoded whole, every number finite (but for the
+/// fields the model names in [`SaveState::MAY_BE_INFINITE`]), then checked by the model.
+pub(crate) fn load<M: SaveState>(reader: &mut StateReader) -> Result<M, CodecError> {
+    let bytes = reader.get_bytes()?;
+    let (model, rest): (M, &[u8]) = postcard::take_from_bytes(&bytes)
+        .map_err(|e| CodecError::Invalid(format!("the model's state: {e}")))?;
+    if !rest.is_empty() {
+        return Err(CodecError::Invalid(format!(
+            "{} bytes after the model's state",
+            rest.len()
+        )));
+    }
+    check_finite(&model, M::MAY_BE_INFINITE).map_err(CodecError::Invalid)?;
+    model.check_restored().map_err(CodecError::Invalid)?;
+    Ok(model)
+}
+
+/// Checks that every `f64` and `f32` in `value` is finite; a field whose path (such as
+/// `plant.wind.gust_start`) is in `may_be_infinite` may also be ±∞. NaN never passes.
+/// The error names the first offending field.
+pub fn check_finite<T: Serialize + ?Sized>(
+    value: &T,
+    may_be_infinite: &[&str],
+) -> Result<(), String> {
+    let mut check = FiniteCheck {
+        path: Vec::new(),
+        may_be_infinite,
+    };
+    value.serialize(&mut check).map_err(|e| e.0)
+}
+
+/// A serializer that writes nothing and only looks at the numbers, tracking the field
+/// path for the error message.
+struct FiniteCheck<'a> {
+    path: Vec<String>,
+    may_be_infinite: &'a [&'a str],
+}
+
+#[derive(Debug)]
+struct NotFinite(String);
+
+impl std::fmt::Display for NotFinite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NotFinite {}
+
+impl ser::Error for NotFinite {
+    fn custom<T: std::fmt::Display>(msg: T) -> Self {
+        NotFinite(msg.to_string())
+    }
+}
+
+impl FiniteCheck<'_> {
+    fn number(&self, x: f64) -> Result<(), NotFinite> {
+        let path = self.path.join(".");
+        if x.is_finite() || (x.is_infinite() && self.may_be_infinite.contains(&path.as_str())) {
+            Ok(())
+        } else {
+            Err(NotFinite(format!(
+                "{} = {x} is not finite",
+                if path.is_empty() { "a number" } else { &path }
+            )))
+        }
+    }
+
+    /// Serializes `value` with `segment` appended to the path.
+    fn within<T: Serialize + ?Sized>(
+        &mut self,
+        segment: String,
+        value: &T,
+    ) -> Result<(), NotFinite> {
+        self.path.push(segment);
+        let result = value.serialize(&mut *self);
+        self.path.pop();
+        result
+    }
+}
+
+/// Sequence and map elements are numbered in the path (`covariance[3]`).
+struct Elements<'c, 'a> {
+    check: &'c mut FiniteCheck<'a>,
+    index: usize,
+}
+
+impl Elements<'_, '_> {
+    fn element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        let index = self.index;
+        self.index += 1;
+        let Some(last) = self.check.path.last_mut() else {
+            return self.check.within(format!("[{index}]"), value);
+        };
+        // The parent's segment names the element while it is looked at.
+        let parent = last.len();
+        last.push_str(&format!("[{index}]"));
+        let result = value.serialize(&mut *self.check);
+        if let Some(last) = self.check.path.last_mut() {
+            last.truncate(parent);
+        }
+        result
+    }
+}
+
+impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
+    type Ok = ();
+    type Error = NotFinite;
+    type SerializeSeq = Elements<'c, 'a>;
+    type SerializeTuple = Elements<'c, 'a>;
+    type SerializeTupleStruct = Elements<'c, 'a>;
+    type SerializeTupleVariant = Elements<'c, 'a>;
+    type SerializeMap = Elements<'c, 'a>;
+    type SerializeStruct = Self;
+    type SerializeStructVariant = Self;
+
+    fn serialize_f64(self, v: f64) -> Result<(), NotFinite> {
+        self.number(v)
+    }
+    fn serialize_f32(self, v: f32) -> Result<(), NotFinite> {
+        self.number(f64::from(v))
+    }
+    fn serialize_bool(self, _: bool) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_i8(self, _: i8) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_i16(self, _: i16) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_i32(self, _: i32) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_i64(self, _: i64) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_u8(self, _: u8) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_u16(self, _: u16) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_u32(self, _: u32) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_u64(self, _: u64) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_char(self, _: char) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_str(self, _: &str) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_bytes(self, _: &[u8]) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_none(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), NotFinite> {
+        value.serialize(self)
+    }
+    fn serialize_unit(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_unit_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+    ) -> Result<(), NotFinite> {
+        Ok(())
+    }
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        value: &T,
+    ) -> Result<(), NotFinite> {
+        value.serialize(self)
+    }
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        _: u32,
+        variant: &'static str,
+        value: &T,
+    ) -> Result<(), NotFinite> {
+        self.within(variant.to_string(), value)
+    }
+    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
+        Ok(Elements {
+            check: self,
+            index: 0,
+        })
+    }
+    fn serialize_tuple(self, _: usize) -> Result<Elements<'c, 'a>, NotFinite> {
+        Ok(Elements {
+            check: self,
+            index: 0,
+        })
+    }
+    fn serialize_tuple_struct(
+        self,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Elements<'c, 'a>, NotFinite> {
+        Ok(Elements {
+            check: self,
+            index: 0,
+        })
+    }
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Elements<'c, 'a>, NotFinite> {
+        Ok(Elements {
+            check: self,
+            index: 0,
+        })
+    }
+    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
+        Ok(Elements {
+            check: self,
+            index: 0,
+        })
+    }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self, NotFinite> {
+        Ok(self)
+    }
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self, NotFinite> {
+        Ok(self)
+    }
+}
+
+impl ser::SerializeSeq for Elements<'_, '_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        self.element(value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeTuple for Elements<'_, '_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        self.element(value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeTupleStruct for Elements<'_, '_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        self.element(value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeTupleVariant for Elements<'_, '_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        self.element(value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeMap for Elements<'_, '_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_key<T: Serialize + ?Sized>(&mut self, key: &T) -> Result<(), NotFinite> {
+        self.element(key)
+    }
+    fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+        self.element(value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeStruct for &mut FiniteCheck<'_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        value: &T,
+    ) -> Result<(), NotFinite> {
+        self.within(key.to_string(), value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeStructVariant for &mut FiniteCheck<'_> {
+    type Ok = ();
+    type Error = NotFinite;
+    fn serialize_field<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        value: &T,
+    ) -> Result<(), NotFinite> {
+        self.within(key.to_string(), value)
+    }
+    fn end(self) -> Result<(), NotFinite> {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(serde::Serialize)]
+    struct Inner {
+        x: f64,
+        list: Vec<(f64, f64)>,
+        maybe: Option<f64>,
+    }
+
+    #[derive(serde::Serialize)]
+    struct Outer {
+        count: u32,
+        inner: Inner,
+        never: f64,
+    }
+
+    fn outer(list: Vec<(f64, f64)>, maybe: Option<f64>, never: f64) -> Outer {
+        Outer {
+            count: 3,
+            inner: Inner {
+                x: 1.0,
+                list,
+                maybe,
+            },
+            never,
+        }
+    }
+
+    #[test]
+    fn finite_numbers_pass_and_the_first_bad_one_is_named_by_its_path() {
+        assert_eq!(
+            check_finite(&outer(vec![(1.0, 2.0)], Some(0.5), 0.0), &[]),
+            Ok(())
+        );
+        assert_eq!(
+            check_finite(&outer(vec![(1.0, 2.0), (3.0, f64::NAN)], None, 0.0), &[]),
+            Err("inner.list[1][1] = NaN is not finite".to_string())
+        );
+        assert_eq!(
+            check_finite(&outer(vec![], Some(f64::NEG_INFINITY), 0.0), &[]),
+            Err("inner.maybe = -inf is not finite".to_string())
+        );
+        // The path is restored after a sequence: the field after it is named right.
+        assert_eq!(
+            check_finite(&outer(vec![(1.0, 2.0)], None, f64::INFINITY), &[]),
+            Err("never = inf is not finite".to_string())
+        );
+    }
+
+    #[test]
+    fn only_named_fields_may_be_infinite_and_never_nan() {
+        let allowed = ["never"];
+        assert_eq!(
+            check_finite(&outer(vec![], None, f64::INFINITY), &allowed),
+            Ok(())
+        );
+        assert!(check_finite(&outer(vec![], None, f64::NAN), &allowed).is_err());
+        assert!(check_finite(&outer(vec![], Some(f64::INFINITY), 0.0), &allowed).is_err());
+    }
+}
