@@ -42,8 +42,8 @@ pub struct Target {
     pub point: Vec3,
     /// The desired velocity angle, Eq. 13 \[rad\].
     pub gamma_des: f64,
-    /// How many intersections of the circle with the window were found (0: Eq. 10 used).
-    pub intersections: usize,
+    /// Whether the circle cuts the path in the window (false: Eq. 10 used).
+    pub intersected: bool,
 }
 
 /// The NLGL state: the last VTP's arc length.
@@ -61,13 +61,10 @@ impl Guidance {
         let s_k = self
             .s
             .unwrap_or_else(|| path.closest_in(a, 0.0, path.length()).0);
-        let roots = intersections(path, a, params.m, s_k, s_k + params.delta);
-        let candidate = match roots
-            .iter()
-            .copied()
-            .min_by(|x, y| (x - s_k).abs().total_cmp(&(y - s_k).abs()))
-        {
-            // Eq. 11: the intersection closest to s_k.
+        // Eq. 11: the intersection closest to s_k, the first one ahead of it (the roots
+        // come in increasing order, all at or after s_k).
+        let first = roots(path, a, params.m, s_k, s_k + params.delta).next();
+        let candidate = match first {
             Some(s) => s,
             // Eq. 10: no intersection, the closest point of the window.
             None => path.closest_in(a, s_k, s_k + params.delta).0,
@@ -83,40 +80,58 @@ impl Guidance {
             s,
             point,
             gamma_des: sphere::heading_towards(a, &point),
-            intersections: roots.len(),
+            intersected: first.is_some(),
         }
     }
 }
 
 /// The arc lengths in `[from, to]` where the path is at geodesic distance `m` from `a`.
 pub fn intersections(path: &Path, a: &Vec3, m: f64, from: f64, to: f64) -> Vec<f64> {
+    roots(path, a, m, from, to).collect()
+}
+
+/// The roots of [`intersections`] in increasing order, found as they are needed: a scan
+/// every [`STRIDE`] samples for a change of side of the circle, then a secant refinement
+/// on the geodesic distance in the interval where it changed.
+fn roots<'a>(
+    path: &'a Path,
+    a: &'a Vec3,
+    m: f64,
+    from: f64,
+    to: f64,
+) -> impl Iterator<Item = f64> + 'a {
     let step = path.spacing() * STRIDE as f64;
     let n = (((to - from) / step).ceil() as usize).max(1);
     let step = (to - from) / n as f64;
-    let f = |s: f64| sphere::distance(&path.point(s), a) - m;
-    let mut roots = Vec::new();
-    let mut previous = f(from);
-    for k in 1..=n {
+    let f = move |s: f64| sphere::distance(&path.point(s), a) - m;
+    // Inside the circle (geodesic distance below m) is p · a > cos m for unit vectors: the
+    // scan needs no arctangent, only the refinement does.
+    let cos_m = m.cos();
+    let inside = move |s: f64| path.point(s).dot(a) > cos_m;
+    let mut was_inside = inside(from);
+    (1..=n).filter_map(move |k| {
         let s = from + k as f64 * step;
-        let value = f(s);
-        if (previous < 0.0) != (value < 0.0) {
-            // Linear interpolation, then one secant step: the distance is smooth in s.
-            let mut s0 = s - step;
-            let mut s1 = s0 + step * previous / (previous - value);
-            for _ in 0..2 {
-                let (f0, f1) = (f(s0), f(s1));
-                if f1 == f0 {
-                    break;
-                }
-                let next = s1 - f1 * (s1 - s0) / (f1 - f0);
-                s0 = s1;
-                s1 = next.clamp(s - step, s);
-            }
-            roots.push(s1);
+        let now_inside = inside(s);
+        if now_inside == was_inside {
+            return None;
         }
-        previous = value;
-    }
-    roots
+        was_inside = now_inside;
+        // At the scan's own points, as a scan of f itself would have them.
+        let (previous, value) = (f(from + (k - 1) as f64 * step), f(s));
+        // Linear interpolation, then secant steps: the distance is smooth in s.
+        let mut s0 = s - step;
+        let mut s1 = s0 + step * previous / (previous - value);
+        for _ in 0..2 {
+            let (f0, f1) = (f(s0), f(s1));
+            if f1 == f0 {
+                break;
+            }
+            let next = s1 - f1 * (s1 - s0) / (f1 - f0);
+            s0 = s1;
+            s1 = next.clamp(s - step, s);
+        }
+        Some(s1)
+    })
 }
 
 #[cfg(test)]
@@ -180,7 +195,7 @@ mod tests {
         let target = guidance.step(&path, &params, &a);
         // Eq. 9 starts at s = 0.2 (the kite is on the path); the window then holds only
         // the forward intersection.
-        assert_eq!(target.intersections, 1);
+        assert!(target.intersected);
         assert!((sphere::distance(&target.point, &a) - m).abs() < 1e-9);
         assert!(target.s > 0.2);
         let (theta, phi) = sphere::angles(&a);
@@ -202,7 +217,7 @@ mod tests {
         // At the centre, 0.3 rad from every point: no intersection.
         let mut guidance = Guidance { s: Some(1.0) };
         let target = guidance.step(&path, &params, &c);
-        assert_eq!(target.intersections, 0);
+        assert!(!target.intersected);
         assert!(
             (target.s - (1.0 + 0.03)).abs() < 1e-12,
             "limited to v_max T_s: {}",

@@ -540,37 +540,58 @@ impl Path {
 
     /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there.
     ///
-    /// A coarse pass every `COARSE_STRIDE` samples, a fine pass around its best, then a
-    /// parabola through the neighbours; distances are compared by chord length, which
-    /// orders points as the geodesic distance does and costs no trigonometry.
+    /// A coarse pass over every `COARSE_STRIDE`-th sample of the path, a fine pass over
+    /// the samples around its best, then a parabola through the neighbours. The passes
+    /// read the stored samples (no interpolation) on the path's own grid, so the answer
+    /// does not depend on where the window starts, and a window that holds the minimum
+    /// finds it at the same place whatever its size. Distances are compared by chord
+    /// length, which orders points as the geodesic distance does and costs no trigonometry.
     pub fn closest_in(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {
+        let to = to.min(from + self.length);
         let chord = |s: f64| (self.point(s) - p).norm_squared();
-        let best_on = |from: f64, to: f64, step: f64| {
-            let n = (((to - from) / step).ceil() as usize).max(1);
-            let step = (to - from) / n as f64;
-            let mut best = (from, chord(from));
-            for k in 1..=n {
-                let s = from + k as f64 * step;
-                let d = chord(s);
-                if d < best.1 {
-                    best = (s, d);
-                }
+        let at = |i: i64| (self.sample(i) - p).norm_squared();
+        // The samples inside the window; its ends count as candidates too.
+        let first = (from / self.ds).ceil() as i64;
+        let last = (to / self.ds).floor() as i64;
+        let (mut best_s, mut best) = (from, chord(from));
+        let end = chord(to);
+        if end < best {
+            (best_s, best) = (to, end);
+        }
+        if first > last {
+            return (best_s, sphere::distance(&self.point(best_s), p));
+        }
+        let stride = COARSE_STRIDE as i64;
+        let mut coarse = (first, at(first));
+        let mut i = first.div_euclid(stride) * stride + stride;
+        while i <= last {
+            let d = at(i);
+            if d < coarse.1 {
+                coarse = (i, d);
             }
-            (best.0, step)
-        };
-        let (coarse, coarse_step) = best_on(from, to, self.ds * COARSE_STRIDE as f64);
-        let (mut best_s, step) = best_on(
-            (coarse - coarse_step).max(from),
-            (coarse + coarse_step).min(to),
-            self.ds,
-        );
-        if best_s > from + step && best_s < to - step {
-            let (l, c, r) = (chord(best_s - step), chord(best_s), chord(best_s + step));
-            let curvature = l - 2.0 * c + r;
-            if curvature > 0.0 {
-                let offset = (0.5 * (l - r) / curvature).clamp(-1.0, 1.0) * step;
-                if chord(best_s + offset) < c {
-                    best_s += offset;
+            i += stride;
+        }
+        let d = at(last);
+        if d < coarse.1 {
+            coarse = (last, d);
+        }
+        let mut fine = coarse;
+        for i in (coarse.0 - stride).max(first)..=(coarse.0 + stride).min(last) {
+            let d = at(i);
+            if d < fine.1 {
+                fine = (i, d);
+            }
+        }
+        if fine.1 <= best {
+            (best_s, best) = (fine.0 as f64 * self.ds, fine.1);
+            if fine.0 > first && fine.0 < last {
+                let (l, r) = (at(fine.0 - 1), at(fine.0 + 1));
+                let curvature = l - 2.0 * fine.1 + r;
+                if curvature > 0.0 {
+                    let offset = (0.5 * (l - r) / curvature).clamp(-1.0, 1.0) * self.ds;
+                    if chord(best_s + offset) < best {
+                        best_s += offset;
+                    }
                 }
             }
         }

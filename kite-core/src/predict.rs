@@ -5,8 +5,11 @@
 use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, KiteParams, KiteState};
 
-/// RK4 sub-steps per sample of the prediction.
-pub const SUBSTEPS: u32 = 10;
+/// RK4 sub-steps per sample of the prediction (and of the observer's model). One: over
+/// a 30 ms sample the classical RK4 step is accurate to about 1e-9 rad (to about 2e-8 rad
+/// over a ten-sample horizon, see the tests), five orders of magnitude below the model's
+/// own error (the wind estimate, the LMS turn law), at a tenth of the cost of ten.
+pub const SUBSTEPS: u32 = 1;
 
 /// `N_d = floor(τ̂ / T_s)`, computed robustly: a ratio within 1e-9 of a whole number is
 /// that number (`0.3 / 0.1` is 2.9999999999999996 and `0.29 / 0.01` is
@@ -107,11 +110,13 @@ mod tests {
         for j in 0..n_d + extra {
             future.advance((20 + j) as f64 * ts, ts, u(19));
         }
+        // The plant integrates with ten RK4 sub-steps per sample (exact to 1e-13 here);
+        // the prediction with one: RK4's global error over the ten samples.
         let (a, b) = (predicted, future.state);
         assert!(
-            (a.theta - b.theta).abs() < 1e-12
-                && (a.phi - b.phi).abs() < 1e-12
-                && (a.psi - b.psi).abs() < 1e-12,
+            (a.theta - b.theta).abs() < 1e-7
+                && (a.phi - b.phi).abs() < 1e-7
+                && (a.psi - b.psi).abs() < 1e-7,
             "{a:?} vs {b:?}"
         );
         let plain = predict(&p, &lms, &history, n_d, ts, &plant.state);
@@ -160,11 +165,13 @@ mod tests {
                 for j in 0..n_d {
                     future.advance((k + j) as f64 * ts, ts, u(k + j));
                 }
+                // To RK4's global error over six samples of one step each (the plant
+                // takes ten per sample: exact to 1e-13 here).
                 let (a, b) = (predicted, future.state);
                 assert!(
-                    (a.theta - b.theta).abs() < 1e-12
-                        && (a.phi - b.phi).abs() < 1e-12
-                        && (a.psi - b.psi).abs() < 1e-12,
+                    (a.theta - b.theta).abs() < 1e-7
+                        && (a.phi - b.phi).abs() < 1e-7
+                        && (a.psi - b.psi).abs() < 1e-7,
                     "{a:?} vs {b:?}"
                 );
             }
