@@ -133,15 +133,6 @@ impl<'a> StateReader<'a> {
         let len = self.get_len(8)?;
         (0..len).map(|_| self.get_f64()).collect()
     }
-    /// A finite f64 (NaN and infinities are rejected, for values a model divides by).
-    pub fn get_finite(&mut self) -> Result<f64, CodecError> {
-        let x = self.get_f64()?;
-        if x.is_finite() {
-            Ok(x)
-        } else {
-            Err(CodecError::Invalid(format!("non-finite number {x}")))
-        }
-    }
     /// Fails unless every byte was read.
     pub fn finish(&self) -> Result<(), CodecError> {
         if self.remaining() == 0 {

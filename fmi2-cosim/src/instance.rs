@@ -702,7 +702,11 @@ impl<M: Model> Instance<M> {
             let ops = M::STATE.ok_or_else(|| {
                 not_ours("it holds a model state, and this model has no FMU state".into())
             })?;
-            Some((ops.load)(&mut r).map_err(codec)?)
+            let clock = crate::model::Clock {
+                time: core.time,
+                start_time: core.start_time,
+            };
+            Some((ops.load)(&mut r, &clock).map_err(codec)?)
         } else {
             None
         };

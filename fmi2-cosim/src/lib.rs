@@ -32,7 +32,7 @@ pub use codec::{CodecError, StateReader, StateWriter};
 pub use context::Context;
 pub use instance::Logger;
 pub use model::{
-    DefaultExperiment, Model, ModelError, ModelInfo, SaveState, StateOps, StepOutcome,
+    Clock, DefaultExperiment, Model, ModelError, ModelInfo, SaveState, StateOps, StepOutcome,
 };
 pub use values::{Value, Values};
 pub use variables::{

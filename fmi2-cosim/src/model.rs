@@ -120,15 +120,26 @@ pub trait SaveState: Clone + serde::Serialize + serde::de::DeserializeOwned {
     /// that states serialized by an older build are refused rather than misread.
     const STATE_VERSION: u32 = 1;
 
-    /// The fields (paths such as `plant.wind.gust_start`) that may hold ±∞; NaN never
-    /// passes, and every other number must be finite.
+    /// The fields (paths such as `plant.wind.gust_start`) that may hold +∞ (a time that
+    /// never comes); NaN and -∞ never pass, and every other number must be finite.
     const MAY_BE_INFINITE: &'static [&'static str] = &[];
 
     /// Checks a decoded state (its numbers already known finite) for what a state the
-    /// model reached itself always satisfies; the error says what is wrong.
-    fn check_restored(&self) -> Result<(), String> {
+    /// model reached itself always satisfies, at the instance's restored `clock`; the
+    /// error says what is wrong.
+    fn check_restored(&self, _clock: &Clock) -> Result<(), String> {
         Ok(())
     }
+}
+
+/// The instance's clock in a restored state, as the layer checked it (finite, the stop
+/// time not before the start).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Clock {
+    /// The current communication point \[s\].
+    pub time: f64,
+    /// The start time of `fmi2SetupExperiment` \[s\].
+    pub start_time: f64,
 }
 
 /// The FMU-state operations of one model, as the layer calls them.
@@ -139,8 +150,8 @@ pub struct StateOps<M> {
     pub duplicate: fn(&M) -> M,
     /// Writes the state.
     pub save: fn(&M, &mut StateWriter) -> Result<(), String>,
-    /// Reads and checks a state.
-    pub load: fn(&mut StateReader) -> Result<M, CodecError>,
+    /// Reads and checks a state restored at the clock given.
+    pub load: fn(&mut StateReader, &Clock) -> Result<M, CodecError>,
 }
 
 impl<M: SaveState> StateOps<M> {

@@ -9,7 +9,7 @@
 use serde::ser::{self, Serialize};
 
 use crate::codec::{CodecError, StateReader, StateWriter};
-use crate::model::SaveState;
+use crate::model::{Clock, SaveState};
 
 /// Writes the model's state as one length-prefixed postcard record.
 pub(crate) fn save<M: SaveState>(model: &M, writer: &mut StateWriter) -> Result<(), String> {
@@ -20,7 +20,7 @@ pub(crate) fn save<M: SaveState>(model: &M, writer: &mut StateWriter) -> Result<
 
 /// Reads a state written by [`save`]: decoded whole, every number finite (but for the
 /// fields the model names in [`SaveState::MAY_BE_INFINITE`]), then checked by the model.
-pub(crate) fn load<M: SaveState>(reader: &mut StateReader) -> Result<M, CodecError> {
+pub(crate) fn load<M: SaveState>(reader: &mut StateReader, clock: &Clock) -> Result<M, CodecError> {
     let bytes = reader.get_bytes()?;
     let (model, rest): (M, &[u8]) = postcard::take_from_bytes(&bytes)
         .map_err(|e| CodecError::Invalid(format!("the model's state: {e}")))?;
@@ -31,12 +31,12 @@ pub(crate) fn load<M: SaveState>(reader: &mut StateReader) -> Result<M, CodecErr
         )));
     }
     check_finite(&model, M::MAY_BE_INFINITE).map_err(CodecError::Invalid)?;
-    model.check_restored().map_err(CodecError::Invalid)?;
+    model.check_restored(clock).map_err(CodecError::Invalid)?;
     Ok(model)
 }
 
 /// Checks that every `f64` and `f32` in `value` is finite; a field whose path (such as
-/// `plant.wind.gust_start`) is in `may_be_infinite` may also be ±∞. NaN never passes.
+/// `plant.wind.gust_start`) is in `may_be_infinite` may also be +∞. NaN and -∞ never pass.
 /// The error names the first offending field.
 pub fn check_finite<T: Serialize + ?Sized>(
     value: &T,
@@ -45,8 +45,26 @@ pub fn check_finite<T: Serialize + ?Sized>(
     let mut check = FiniteCheck {
         path: Vec::new(),
         may_be_infinite,
+        checking: true,
+        fingerprint: crate::codec::FNV_OFFSET,
     };
     value.serialize(&mut check).map_err(|e| e.0)
+}
+
+/// A fingerprint of the saved layout of `value`: FNV-1a over its struct and field names
+/// and the kinds of its values (not the values, nor the lengths of sequences beyond what
+/// `value` holds). A test pins it beside [`SaveState::STATE_VERSION`], so that a change of
+/// a saved type shows up as a failing test that asks for a version bump.
+pub fn layout_fingerprint<T: Serialize + ?Sized>(value: &T) -> u64 {
+    let mut check = FiniteCheck {
+        path: Vec::new(),
+        may_be_infinite: &[],
+        checking: false,
+        fingerprint: crate::codec::FNV_OFFSET,
+    };
+    // Only numbers raise errors, and not while fingerprinting.
+    let _ = value.serialize(&mut check);
+    check.fingerprint
 }
 
 /// A serializer that writes nothing and only looks at the numbers, tracking the field
@@ -54,6 +72,10 @@ pub fn check_finite<T: Serialize + ?Sized>(
 struct FiniteCheck<'a> {
     path: Vec<String>,
     may_be_infinite: &'a [&'a str],
+    /// Whether a number that is not finite is an error (not for the fingerprint).
+    checking: bool,
+    /// FNV-1a over the names and kinds met, not the values: the layout's fingerprint.
+    fingerprint: u64,
 }
 
 #[derive(Debug)]
@@ -74,16 +96,24 @@ impl ser::Error for NotFinite {
 }
 
 impl FiniteCheck<'_> {
+    fn mix(&mut self, tag: &[u8]) {
+        self.fingerprint = crate::codec::fnv1a64(self.fingerprint, tag);
+        // A separator, so that "ab" + "c" differs from "a" + "bc".
+        self.fingerprint = crate::codec::fnv1a64(self.fingerprint, b"/");
+    }
+
     fn number(&self, x: f64) -> Result<(), NotFinite> {
-        let path = self.path.join(".");
-        if x.is_finite() || (x.is_infinite() && self.may_be_infinite.contains(&path.as_str())) {
-            Ok(())
-        } else {
-            Err(NotFinite(format!(
-                "{} = {x} is not finite",
-                if path.is_empty() { "a number" } else { &path }
-            )))
+        if x.is_finite() || !self.checking {
+            return Ok(());
         }
+        let path = self.path.join(".");
+        if x == f64::INFINITY && self.may_be_infinite.contains(&path.as_str()) {
+            return Ok(());
+        }
+        Err(NotFinite(format!(
+            "{} = {x} is not finite",
+            if path.is_empty() { "a number" } else { &path }
+        )))
     }
 
     /// Serializes `value` with `segment` appended to the path.
@@ -135,54 +165,71 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
     type SerializeStructVariant = Self;
 
     fn serialize_f64(self, v: f64) -> Result<(), NotFinite> {
+        self.mix(b"f64");
         self.number(v)
     }
     fn serialize_f32(self, v: f32) -> Result<(), NotFinite> {
+        self.mix(b"f32");
         self.number(f64::from(v))
     }
     fn serialize_bool(self, _: bool) -> Result<(), NotFinite> {
+        self.mix(b"bool");
         Ok(())
     }
     fn serialize_i8(self, _: i8) -> Result<(), NotFinite> {
+        self.mix(b"i8");
         Ok(())
     }
     fn serialize_i16(self, _: i16) -> Result<(), NotFinite> {
+        self.mix(b"i16");
         Ok(())
     }
     fn serialize_i32(self, _: i32) -> Result<(), NotFinite> {
+        self.mix(b"i32");
         Ok(())
     }
     fn serialize_i64(self, _: i64) -> Result<(), NotFinite> {
+        self.mix(b"i64");
         Ok(())
     }
     fn serialize_u8(self, _: u8) -> Result<(), NotFinite> {
+        self.mix(b"u8");
         Ok(())
     }
     fn serialize_u16(self, _: u16) -> Result<(), NotFinite> {
+        self.mix(b"u16");
         Ok(())
     }
     fn serialize_u32(self, _: u32) -> Result<(), NotFinite> {
+        self.mix(b"u32");
         Ok(())
     }
     fn serialize_u64(self, _: u64) -> Result<(), NotFinite> {
+        self.mix(b"u64");
         Ok(())
     }
     fn serialize_char(self, _: char) -> Result<(), NotFinite> {
+        self.mix(b"char");
         Ok(())
     }
     fn serialize_str(self, _: &str) -> Result<(), NotFinite> {
+        self.mix(b"str");
         Ok(())
     }
     fn serialize_bytes(self, _: &[u8]) -> Result<(), NotFinite> {
+        self.mix(b"bytes");
         Ok(())
     }
     fn serialize_none(self) -> Result<(), NotFinite> {
+        self.mix(b"none");
         Ok(())
     }
     fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), NotFinite> {
+        self.mix(b"some");
         value.serialize(self)
     }
     fn serialize_unit(self) -> Result<(), NotFinite> {
+        self.mix(b"unit");
         Ok(())
     }
     fn serialize_unit_struct(self, _: &'static str) -> Result<(), NotFinite> {
@@ -213,12 +260,14 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
         self.within(variant.to_string(), value)
     }
     fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
+        self.mix(b"seq");
         Ok(Elements {
             check: self,
             index: 0,
         })
     }
     fn serialize_tuple(self, _: usize) -> Result<Elements<'c, 'a>, NotFinite> {
+        self.mix(b"tuple");
         Ok(Elements {
             check: self,
             index: 0,
@@ -247,12 +296,14 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
         })
     }
     fn serialize_map(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
+        self.mix(b"map");
         Ok(Elements {
             check: self,
             index: 0,
         })
     }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self, NotFinite> {
+    fn serialize_struct(self, name: &'static str, _: usize) -> Result<Self, NotFinite> {
+        self.mix(name.as_bytes());
         Ok(self)
     }
     fn serialize_struct_variant(
@@ -314,7 +365,10 @@ impl ser::SerializeMap for Elements<'_, '_> {
     type Ok = ();
     type Error = NotFinite;
     fn serialize_key<T: Serialize + ?Sized>(&mut self, key: &T) -> Result<(), NotFinite> {
-        self.element(key)
+        // A key and its value share the entry's number.
+        let result = self.element(key);
+        self.index -= 1;
+        result
     }
     fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
         self.element(value)
@@ -332,6 +386,7 @@ impl ser::SerializeStruct for &mut FiniteCheck<'_> {
         key: &'static str,
         value: &T,
     ) -> Result<(), NotFinite> {
+        self.mix(key.as_bytes());
         self.within(key.to_string(), value)
     }
     fn end(self) -> Result<(), NotFinite> {
@@ -347,6 +402,7 @@ impl ser::SerializeStructVariant for &mut FiniteCheck<'_> {
         key: &'static str,
         value: &T,
     ) -> Result<(), NotFinite> {
+        self.mix(key.as_bytes());
         self.within(key.to_string(), value)
     }
     fn end(self) -> Result<(), NotFinite> {
@@ -413,6 +469,32 @@ mod tests {
             Ok(())
         );
         assert!(check_finite(&outer(vec![], None, f64::NAN), &allowed).is_err());
+        assert!(check_finite(&outer(vec![], None, f64::NEG_INFINITY), &allowed).is_err());
         assert!(check_finite(&outer(vec![], Some(f64::INFINITY), 0.0), &allowed).is_err());
+    }
+
+    #[test]
+    fn the_fingerprint_sees_the_layout_not_the_values() {
+        // The same names in another order.
+        #[derive(serde::Serialize)]
+        #[serde(rename = "Outer")]
+        struct Swapped {
+            count: u32,
+            never: f64,
+            inner: Inner,
+        }
+        let a = outer(vec![(1.0, 2.0)], Some(0.5), 0.0);
+        let b = outer(vec![(3.0, f64::NAN)], Some(-7.0), 1e300);
+        assert_eq!(layout_fingerprint(&a), layout_fingerprint(&b));
+        let swapped = Swapped {
+            count: 3,
+            never: 0.0,
+            inner: Inner {
+                x: 1.0,
+                list: vec![(1.0, 2.0)],
+                maybe: Some(0.5),
+            },
+        };
+        assert_ne!(layout_fingerprint(&a), layout_fingerprint(&swapped));
     }
 }

@@ -77,21 +77,6 @@ pub struct VarDecl {
 }
 
 impl VarDecl {
-    /// `x` if it is finite and within the declared `[min, max]`: for a model's own copy
-    /// of a parameter read back from a saved state, which the layer's check of the
-    /// variables does not see.
-    pub fn declared(&self, x: f64) -> Result<f64, crate::CodecError> {
-        let within = self.min.is_none_or(|min| x >= min) && self.max.is_none_or(|max| x <= max);
-        if x.is_finite() && within {
-            Ok(x)
-        } else {
-            Err(crate::CodecError::Invalid(format!(
-                "{} = {x} is outside its declared range",
-                self.name
-            )))
-        }
-    }
-
     const fn new(name: &'static str, kind: Kind, variability: Variability) -> Self {
         VarDecl {
             vr: 0,
@@ -326,6 +311,33 @@ handle!(
 /// assert_eq!(values.real(Y), 3.5);
 /// assert_eq!(BOUND, &[0, 1, 2, 3]);
 /// ```
+///
+/// A binding of the wrong kind, or a misspelt one, does not compile:
+///
+/// ```compile_fail
+/// # struct Config { gain: f64 }
+/// # const DEFAULT: Config = Config { gain: 2.0 };
+/// # struct Out { y: f64 }
+/// fmi2_cosim::variables! {
+///     pub static VARIABLES;
+///     bind parameters: Config = DEFAULT;
+///     bind outputs: Out;
+///     // An input is no parameter.
+///     pub GAIN: RealVar = fmi2_cosim::VarDecl::real("gain").input() => parameter gain;
+/// }
+/// ```
+///
+/// ```compile_fail
+/// # struct Config { gain: f64 }
+/// # const DEFAULT: Config = Config { gain: 2.0 };
+/// # struct Out { y: f64 }
+/// fmi2_cosim::variables! {
+///     pub static VARIABLES;
+///     bind parameters: Config = DEFAULT;
+///     bind outputs: Out;
+///     pub GAIN: RealVar = fmi2_cosim::VarDecl::real("gain").parameter() => paramter gain;
+/// }
+/// ```
 #[macro_export]
 macro_rules! variables {
     (
@@ -362,6 +374,8 @@ macro_rules! variables {
         /// The value references of the variables bound to a model field.
         #[allow(dead_code)]
         const BOUND: &[u32] = &[ $( $( $crate::__bind!(vr $bind $name), )? )+ ];
+        // Each binding agrees with its declaration's causality (checked at compile time).
+        $( $( const _: () = $crate::__bind!(check $bind $decl); )? )+
     };
     ($vis:vis static $table:ident; $( $(#[$meta:meta])* $hvis:vis $name:ident : $handle:ident = $decl:expr; )+) => {
         /// The position of each variable in the table: its value reference.
@@ -390,7 +404,7 @@ macro_rules! __bound_start {
         $decl.start($default)
     };
     (IntegerVar, $decl:expr, parameter, $default:expr) => {
-        $decl.start_integer($default as i32)
+        $decl.start_integer($crate::variables::integer_start($default as i128))
     };
     (BooleanVar, $decl:expr, parameter, $default:expr) => {
         $decl.start_boolean($default)
@@ -398,6 +412,20 @@ macro_rules! __bound_start {
     (StringVar, $decl:expr, parameter, $default:expr) => {
         $decl
     };
+    // Any other binding is reported once, by `__bind!(check ...)`.
+    ($handle:ident, $decl:expr, $other:ident, $default:expr) => {
+        $decl
+    };
+}
+
+/// An Integer parameter's start value from its default, refused at compile time (a const
+/// panic) when it does not fit FMI's 32-bit Integer rather than wrapped.
+#[doc(hidden)]
+pub const fn integer_start(default: i128) -> i32 {
+    if default < i32::MIN as i128 || default > i32::MAX as i128 {
+        panic!("an Integer parameter's default does not fit FMI's 32-bit Integer");
+    }
+    default as i32
 }
 
 /// One binding's statement in the functions [`variables!`] generates.
@@ -413,10 +441,31 @@ macro_rules! __bind {
     (output output $values:ident $var:ident $from:ident $($field:ident).+) => {
         $crate::Binding::write($var, $values, &$from.$($field).+)
     };
-    (read output $($rest:tt)*) => {};
-    (write output $($rest:tt)*) => {};
-    (output parameter $($rest:tt)*) => {};
-    (vr $bind:ident $var:ident) => { $var.0 };
+    (vr $bind:ident $var:ident) => {
+        $var.0
+    };
+    (check parameter $decl:expr) => {
+        assert!(
+            matches!($decl.causality, $crate::Causality::Parameter),
+            "`=> parameter` binds a parameter: this variable is not one"
+        )
+    };
+    (check output $decl:expr) => {
+        assert!(
+            matches!($decl.causality, $crate::Causality::Output),
+            "`=> output` binds an output: this variable is not one"
+        )
+    };
+    (check $other:ident $decl:expr) => {
+        compile_error!(concat!(
+            "a binding is `=> parameter field.path` or `=> output field.path`, not `=> ",
+            stringify!($other),
+            " ...`"
+        ))
+    };
+    // The other functions skip a binding of the other kind (and a misspelt one, which
+    // `check` reports).
+    ($function:ident $other:ident $($rest:tt)*) => {};
 }
 
 /// How a model field bound to a variable ([`variables!`]) is read from and written to

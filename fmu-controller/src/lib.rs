@@ -389,7 +389,17 @@ impl Model for KiteController {
 impl fmi2_cosim::SaveState for KiteController {
     const STATE_VERSION: u32 = 6;
 
-    fn check_restored(&self) -> Result<(), String> {
+    fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
+        // Its samples are the ones due at the instance's clock: a counter ahead of it would
+        // hold the outputs for ever, one behind it would run years of samples in a step.
+        let ts = self.controller.config.ts;
+        let due = kite_core::sampling::samples_due(self.start_time, ts, clock.time);
+        if self.start_time != clock.start_time || self.controller.k != due {
+            return Err(format!(
+                "the controller ran {} samples from {} s; the clock at {} s from {} s has {due}",
+                self.controller.k, self.start_time, clock.time, clock.start_time
+            ));
+        }
         // The configuration is one the parameters give, each within its declared range:
         // written into the table and read back, it comes out the same (the fields no
         // parameter sets keep the library's defaults).
@@ -493,6 +503,14 @@ mod tests {
                 plant,
                 time: 0.0,
                 noise: (kite_core::random::Stream::new(3, 0), 0.0),
+            }
+        }
+
+        /// The instance's clock now.
+        fn clock(&self) -> fmi2_cosim::Clock {
+            fmi2_cosim::Clock {
+                time: self.time,
+                start_time: 0.0,
             }
         }
 
@@ -622,7 +640,7 @@ mod tests {
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
         let mut restored = flight.clone();
-        restored.model = (STATE.load)(&mut r).unwrap();
+        restored.model = (STATE.load)(&mut r, &flight.clock()).unwrap();
         r.finish().unwrap();
         assert_eq!(restored.model, flight.model);
         flight.fly(1, 3.0);
@@ -727,22 +745,42 @@ mod tests {
             let mut w = StateWriter::new();
             (STATE.save)(&model, &mut w).unwrap();
             let bytes = w.into_bytes();
-            let err = (STATE.load)(&mut StateReader::new(&bytes)).unwrap_err();
+            let err = (STATE.load)(&mut StateReader::new(&bytes), &flight.clock()).unwrap_err();
             assert!(err.to_string().contains(what), "{what}: {err}");
         }
     }
 
     /// A NaN or an infinity anywhere in a saved state is refused, and the error names the
-    /// field; so is a configuration that no parameter values give.
+    /// field; so are a configuration that no parameter values give, a sample counter that
+    /// is not the clock's, and states a running controller never reaches (a filter beyond
+    /// its saturation, a VTP drowned in rounding, a covariance that is no covariance).
     #[test]
     fn a_state_with_a_non_finite_number_or_a_foreign_configuration_is_refused() {
         let mut flight = Flight::new(0.18, |_| {});
         flight.fly(1, 1.5);
         type Edit = fn(&mut Controller);
-        let edits: [(&str, Edit); 5] = [
+        let edits: [(&str, Edit); 9] = [
             ("controller.lms.weights[1] = NaN", |c| {
                 c.lms.weights[1] = f64::NAN
             }),
+            // Finite, but a counter ahead of the clock would hold the outputs for ever.
+            ("the controller ran 18446744073709551615 samples", |c| {
+                c.k = u64::MAX
+            }),
+            ("output filter: state", |c| {
+                c.filter =
+                    kite_core::steering::LowPass::new(c.config.f_c, c.config.ts, 1e300).unwrap()
+            }),
+            ("guidance: the VTP's arc length", |c| {
+                c.guidance.s = Some(1e17)
+            }),
+            (
+                "observer covariance: not symmetric positive definite",
+                |c| {
+                    let o = c.observer.as_mut().unwrap();
+                    o.covariance = -o.covariance;
+                },
+            ),
             ("controller.observer.covariance[5] = inf", |c| {
                 c.observer.as_mut().unwrap().covariance[5] = f64::INFINITY
             }),
@@ -762,7 +800,7 @@ mod tests {
             let mut w = StateWriter::new();
             (STATE.save)(&model, &mut w).unwrap();
             let bytes = w.into_bytes();
-            let err = (STATE.load)(&mut StateReader::new(&bytes)).unwrap_err();
+            let err = (STATE.load)(&mut StateReader::new(&bytes), &flight.clock()).unwrap_err();
             assert!(err.to_string().contains(what), "{what}: {err}");
         }
     }
@@ -822,5 +860,23 @@ mod tests {
                 assert_eq!(flight.values.real(U), u, "u held");
             }
         }
+    }
+
+    /// Fails when the saved layout changes (a field added, removed, renamed, reordered or
+    /// retyped in the model or in kite-core): bump `STATE_VERSION` so that states of the
+    /// older layout are refused, then pin the new fingerprint here.
+    #[test]
+    fn the_saved_layout_is_the_one_of_its_state_version() {
+        use fmi2_cosim::SaveState;
+        let mut values = Values::from_start(VARIABLES);
+        let model = KiteController::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
+        let fingerprint = fmi2_cosim::state::layout_fingerprint(&model);
+        assert_eq!(
+            (
+                KiteController::STATE_VERSION,
+                format!("{fingerprint:#018x}")
+            ),
+            (6, "0xdeca428173f73950".to_string())
+        );
     }
 }

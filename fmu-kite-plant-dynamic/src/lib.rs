@@ -224,7 +224,17 @@ impl Model for KitePlantDynamic {
 impl fmi2_cosim::SaveState for KitePlantDynamic {
     const STATE_VERSION: u32 = 2;
 
-    fn check_restored(&self) -> Result<(), String> {
+    fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
+        // The plant is where the instance's clock is (a crashed one stopped before it and
+        // steps no more): its wind and delay buffer are then the ones of that time.
+        let t = self.plant.time;
+        let tolerance = 1e-9 * clock.time.abs().max(1.0);
+        if !self.crashed && (t - clock.time).abs() > tolerance {
+            return Err(format!(
+                "the plant's time {t} s is not the instance's {} s",
+                clock.time
+            ));
+        }
         // The parameters the plant holds, each within its declared range (the start
         // state is spent: any value is its).
         let p = &self.plant;
@@ -251,6 +261,14 @@ mod tests {
     use super::*;
 
     const STATE: fmi2_cosim::StateOps<KitePlantDynamic> = fmi2_cosim::StateOps::OF;
+
+    /// The clock of an instance that stepped `model` from 0 s.
+    fn clock_of(model: &KitePlantDynamic) -> fmi2_cosim::Clock {
+        fmi2_cosim::Clock {
+            time: model.plant.time,
+            start_time: 0.0,
+        }
+    }
     use fmi2_cosim::{StateReader, StateWriter};
 
     #[test]
@@ -281,7 +299,38 @@ mod tests {
         (STATE.save)(&model, &mut w).unwrap();
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
-        assert_eq!((STATE.load)(&mut r).unwrap(), model);
+        assert_eq!((STATE.load)(&mut r, &clock_of(&model)).unwrap(), model);
         r.finish().unwrap();
+    }
+
+    /// Fails when the saved layout changes (a field added, removed, renamed, reordered or
+    /// retyped in the model or in kite-core): bump `STATE_VERSION` so that states of the
+    /// older layout are refused, then pin the new fingerprint here.
+    #[test]
+    fn the_saved_layout_is_the_one_of_its_state_version() {
+        use fmi2_cosim::SaveState;
+        let mut values = Values::from_start(VARIABLES);
+        let model =
+            KitePlantDynamic::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
+        let fingerprint = fmi2_cosim::state::layout_fingerprint(&model);
+        assert_eq!(
+            (
+                KitePlantDynamic::STATE_VERSION,
+                format!("{fingerprint:#018x}")
+            ),
+            (2, "0x4d9040e9edc145f1".to_string())
+        );
+    }
+
+    #[test]
+    fn every_parameter_and_output_is_bound_but_the_position_and_the_crash_flag() {
+        use fmi2_cosim::Causality;
+        let unbound: Vec<&str> = VARIABLES
+            .iter()
+            .filter(|d| matches!(d.causality, Causality::Parameter | Causality::Output))
+            .filter(|d| !BOUND.contains(&d.vr))
+            .map(|d| d.name)
+            .collect();
+        assert_eq!(unbound, ["x", "y", "z", "crashed"]);
     }
 }

@@ -315,7 +315,17 @@ impl fmi2_cosim::SaveState for KitePlant {
     /// No gusts: the next one starts at +∞.
     const MAY_BE_INFINITE: &'static [&'static str] = &["plant.wind.gust_start"];
 
-    fn check_restored(&self) -> Result<(), String> {
+    fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
+        // The plant is where the instance's clock is (a crashed one stopped before it and
+        // steps no more): its wind and delay buffer are then the ones of that time.
+        let t = self.plant.time;
+        let tolerance = 1e-9 * clock.time.abs().max(1.0);
+        if !self.crashed && (t - clock.time).abs() > tolerance {
+            return Err(format!(
+                "the plant's time {t} s is not the instance's {} s",
+                clock.time
+            ));
+        }
         // The parameters the plant holds, each within its declared range (the start
         // state and the seed are spent: any value is theirs).
         let p = &self.plant;
@@ -348,6 +358,14 @@ mod tests {
     use super::*;
 
     const STATE: fmi2_cosim::StateOps<KitePlant> = fmi2_cosim::StateOps::OF;
+
+    /// The clock of an instance that stepped `model` from 0 s.
+    fn clock_of(model: &KitePlant) -> fmi2_cosim::Clock {
+        fmi2_cosim::Clock {
+            time: model.plant.time,
+            start_time: 0.0,
+        }
+    }
     use fmi2_cosim::{StateReader, StateWriter};
 
     #[test]
@@ -391,7 +409,7 @@ mod tests {
         let mut w = StateWriter::new();
         (STATE.save)(&model, &mut w).unwrap();
         let bytes = w.into_bytes();
-        let mut restored = (STATE.load)(&mut StateReader::new(&bytes)).unwrap();
+        let mut restored = (STATE.load)(&mut StateReader::new(&bytes), &clock_of(&model)).unwrap();
         assert_eq!(restored, model);
         let mut other = values.clone();
         for k in 40..80 {
@@ -441,7 +459,61 @@ mod tests {
         (STATE.save)(&model, &mut w).unwrap();
         let bytes = w.into_bytes();
         let mut r = StateReader::new(&bytes);
-        assert_eq!((STATE.load)(&mut r).unwrap(), model);
+        assert_eq!((STATE.load)(&mut r, &clock_of(&model)).unwrap(), model);
         r.finish().unwrap();
+    }
+
+    /// A plant whose time is not the instance's clock, or whose next gust never came
+    /// from the past (-inf), is refused: a crafted state must not make a step run for
+    /// hours through the gusts in between.
+    #[test]
+    fn a_plant_off_the_clock_or_with_a_gust_at_minus_infinity_is_refused() {
+        let mut values = Values::from_start(VARIABLES);
+        values.set_real(GUST_AMPLITUDE, 0.2);
+        let model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
+        let refused = |model: &KitePlant, clock: &fmi2_cosim::Clock| {
+            let mut w = StateWriter::new();
+            (STATE.save)(model, &mut w).unwrap();
+            let bytes = w.into_bytes();
+            (STATE.load)(&mut StateReader::new(&bytes), clock)
+                .unwrap_err()
+                .to_string()
+        };
+        let far = fmi2_cosim::Clock {
+            time: 1e12,
+            start_time: 0.0,
+        };
+        assert!(refused(&model, &far).contains("is not the instance's 1000000000000 s"));
+        let mut minus = model.clone();
+        minus.plant.wind.params.gust_amplitude = 0.0;
+        minus.plant.wind.gust_start = f64::NEG_INFINITY;
+        assert!(refused(&minus, &clock_of(&minus)).contains("plant.wind.gust_start = -inf"));
+    }
+
+    /// Fails when the saved layout changes (a field added, removed, renamed, reordered or
+    /// retyped in the model or in kite-core): bump `STATE_VERSION` so that states of the
+    /// older layout are refused, then pin the new fingerprint here.
+    #[test]
+    fn the_saved_layout_is_the_one_of_its_state_version() {
+        use fmi2_cosim::SaveState;
+        let mut values = Values::from_start(VARIABLES);
+        let model = KitePlant::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
+        let fingerprint = fmi2_cosim::state::layout_fingerprint(&model);
+        assert_eq!(
+            (KitePlant::STATE_VERSION, format!("{fingerprint:#018x}")),
+            (3, "0x889544a750c42032".to_string())
+        );
+    }
+
+    #[test]
+    fn every_parameter_and_output_is_bound_but_the_position_and_the_crash_flag() {
+        use fmi2_cosim::Causality;
+        let unbound: Vec<&str> = VARIABLES
+            .iter()
+            .filter(|d| matches!(d.causality, Causality::Parameter | Causality::Output))
+            .filter(|d| !BOUND.contains(&d.vr))
+            .map(|d| d.name)
+            .collect();
+        assert_eq!(unbound, ["x", "y", "z", "crashed"]);
     }
 }

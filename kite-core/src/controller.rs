@@ -415,9 +415,32 @@ impl Controller {
         if !self.filter.same_filter(&fresh.filter) {
             return Err("output filter: not the configuration's f_c and Ts".into());
         }
+        // The filter's input is a saturated command; its output never exceeds twice that
+        // (the impulse response of the first-order bilinear low-pass sums to below 2).
+        let u_max = self.config.u_max;
+        let (input, output) = self.filter.state();
+        if !(input.abs() <= u_max * (1.0 + 1e-12) && output.abs() <= 2.0 * u_max * (1.0 + 1e-12)) {
+            return Err(format!(
+                "output filter: state ({input}, {output}) beyond what u_max = {u_max} allows"
+            ));
+        }
+        // The VTP's arc length only grows, from the path's first point: far beyond 1e9 rad
+        // (150 years of flight) the window delta would drown in its rounding.
+        if let Some(s) = self.guidance.s {
+            if !(-self.path.length()..=1e9).contains(&s) {
+                return Err(format!("guidance: the VTP's arc length {s} rad"));
+            }
+        }
+        let covariance_ok = |p: &nalgebra::Matrix4<f64>| {
+            let asymmetry = (p - p.transpose()).amax();
+            asymmetry <= 1e-9 * p.amax().max(1e-300) && p.cholesky().is_some()
+        };
         if let Some(observer) = &self.observer {
             if observer.tuning != self.config.observer {
                 return Err("observer: not the configuration's tuning".into());
+            }
+            if !covariance_ok(&observer.covariance) {
+                return Err("observer covariance: not symmetric positive definite".into());
             }
             if !(0.2..=5.0).contains(&observer.wind_scale) {
                 return Err(format!(
@@ -441,6 +464,12 @@ impl Controller {
                     return Err("delay search: not the configuration's candidates".into());
                 }
                 search.check()?;
+                if !search.samples.iter().all(|s| covariance_ok(&s.covariance)) {
+                    return Err(
+                        "delay search window: a covariance that is not symmetric positive definite"
+                            .into(),
+                    );
+                }
                 if search.in_use != self.n_d {
                     return Err("N_d is not the delay search's delay in use".into());
                 }

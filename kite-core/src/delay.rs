@@ -36,11 +36,6 @@ impl InputDelay {
         self.tau
     }
 
-    /// The value held before the first input.
-    pub fn initial(&self) -> f64 {
-        self.initial
-    }
-
     /// The held inputs `(t_j, u_j)`, oldest first.
     pub fn held(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
         self.held.iter().copied()

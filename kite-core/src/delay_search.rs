@@ -123,27 +123,6 @@ pub struct WindowSample {
     pub turn: f64,
 }
 
-impl WindowSample {
-    /// A sample from `(θ, φ, ψ, c)` and its covariance (column-major, 16 values); `None`
-    /// unless they have those lengths and are finite.
-    pub fn from_slices(
-        state: &[f64],
-        covariance: &[f64],
-        measured: Option<(f64, f64)>,
-        turn: f64,
-    ) -> Option<Self> {
-        let finite = state.iter().chain(covariance).all(|x| x.is_finite())
-            && measured.is_none_or(|(a, b)| a.is_finite() && b.is_finite())
-            && turn.is_finite();
-        (state.len() == 4 && covariance.len() == 16 && finite).then(|| WindowSample {
-            state: Vector4::from_column_slice(state),
-            covariance: Matrix4::from_column_slice(covariance),
-            measured,
-            turn,
-        })
-    }
-}
-
 /// The on-line delay search (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

@@ -195,10 +195,9 @@ impl PathSpec {
     }
 }
 
-/// A closed path resampled by arc length.
+/// A closed path resampled by arc length. Saved as its samples and length only; a
+/// restored path is rebuilt (and checked) by [`Path::from_samples`].
 #[derive(Clone, Debug, PartialEq)]
-/// Saved as its samples and length only; a restored path is rebuilt (and checked) by
-/// [`Path::from_samples`].
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(try_from = "SavedPath", into = "SavedPath"))]
 pub struct Path {

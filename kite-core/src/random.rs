@@ -3,8 +3,7 @@
 //! A counter-based generator: the n-th number of stream `s` under seed `seed` is
 //! SplitMix64 of `(seed, s, n)`. Its whole state is one counter per stream, so an FMU
 //! state saves and restores it exactly, and every process (turbulence, each sensor, gusts)
-//! draws from its own stream whatever the others do. (The generators of the `rand`
-//! crates keep an opaque state that can only be saved through serde.)
+//! draws from its own stream whatever the others do.
 
 /// One stream of uniform and Gaussian numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,16 +36,6 @@ impl Stream {
             counter,
             ..Stream::new(seed, stream)
         }
-    }
-
-    /// The stream's key and position, for saving it.
-    pub fn parts(&self) -> (u64, u64) {
-        (self.key, self.counter)
-    }
-
-    /// A stream from [`Stream::parts`].
-    pub fn from_parts(key: u64, counter: u64) -> Self {
-        Stream { key, counter }
     }
 
     fn next_u64(&mut self) -> u64 {

@@ -63,11 +63,6 @@ impl LowPass {
     pub fn same_filter(&self, other: &LowPass) -> bool {
         (self.b, self.a) == (other.b, other.a)
     }
-
-    /// Restores a state returned by [`LowPass::state`].
-    pub fn set_state(&mut self, state: (f64, f64)) {
-        (self.last_input, self.last_output) = state;
-    }
 }
 
 #[cfg(test)]
