@@ -142,6 +142,13 @@ pub struct Clock {
     pub start_time: f64,
 }
 
+impl Clock {
+    /// Whether a model's own time `t` is this clock's time (to rounding: 1e-9 relative).
+    pub fn is_at(&self, t: f64) -> bool {
+        (t - self.time).abs() <= 1e-9 * self.time.abs().max(1.0)
+    }
+}
+
 /// The FMU-state operations of one model, as the layer calls them.
 pub struct StateOps<M> {
     /// [`SaveState::STATE_VERSION`].

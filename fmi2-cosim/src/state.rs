@@ -153,6 +153,16 @@ impl Elements<'_, '_> {
     }
 }
 
+/// Serializer methods for values that hold no number: only their kind is fingerprinted.
+macro_rules! primitives {
+    ($($method:ident: $ty:ty),+) => {$(
+        fn $method(self, _: $ty) -> Result<(), NotFinite> {
+            self.mix(stringify!($ty).as_bytes());
+            Ok(())
+        }
+    )+};
+}
+
 impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
     type Ok = ();
     type Error = NotFinite;
@@ -172,54 +182,20 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
         self.mix(b"f32");
         self.number(f64::from(v))
     }
-    fn serialize_bool(self, _: bool) -> Result<(), NotFinite> {
-        self.mix(b"bool");
-        Ok(())
-    }
-    fn serialize_i8(self, _: i8) -> Result<(), NotFinite> {
-        self.mix(b"i8");
-        Ok(())
-    }
-    fn serialize_i16(self, _: i16) -> Result<(), NotFinite> {
-        self.mix(b"i16");
-        Ok(())
-    }
-    fn serialize_i32(self, _: i32) -> Result<(), NotFinite> {
-        self.mix(b"i32");
-        Ok(())
-    }
-    fn serialize_i64(self, _: i64) -> Result<(), NotFinite> {
-        self.mix(b"i64");
-        Ok(())
-    }
-    fn serialize_u8(self, _: u8) -> Result<(), NotFinite> {
-        self.mix(b"u8");
-        Ok(())
-    }
-    fn serialize_u16(self, _: u16) -> Result<(), NotFinite> {
-        self.mix(b"u16");
-        Ok(())
-    }
-    fn serialize_u32(self, _: u32) -> Result<(), NotFinite> {
-        self.mix(b"u32");
-        Ok(())
-    }
-    fn serialize_u64(self, _: u64) -> Result<(), NotFinite> {
-        self.mix(b"u64");
-        Ok(())
-    }
-    fn serialize_char(self, _: char) -> Result<(), NotFinite> {
-        self.mix(b"char");
-        Ok(())
-    }
-    fn serialize_str(self, _: &str) -> Result<(), NotFinite> {
-        self.mix(b"str");
-        Ok(())
-    }
-    fn serialize_bytes(self, _: &[u8]) -> Result<(), NotFinite> {
-        self.mix(b"bytes");
-        Ok(())
-    }
+    primitives!(
+        serialize_bool: bool,
+        serialize_i8: i8,
+        serialize_i16: i16,
+        serialize_i32: i32,
+        serialize_i64: i64,
+        serialize_u8: u8,
+        serialize_u16: u16,
+        serialize_u32: u32,
+        serialize_u64: u64,
+        serialize_char: char,
+        serialize_str: &str,
+        serialize_bytes: &[u8]
+    );
     fn serialize_none(self) -> Result<(), NotFinite> {
         self.mix(b"none");
         Ok(())
@@ -317,49 +293,29 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
     }
 }
 
-impl ser::SerializeSeq for Elements<'_, '_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
+/// The element traits of sequences, tuples and tuple structs and variants: each element
+/// is numbered in the path.
+macro_rules! elements {
+    ($($trait:ident :: $method:ident),+) => {$(
+        impl ser::$trait for Elements<'_, '_> {
+            type Ok = ();
+            type Error = NotFinite;
+            fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
+                self.element(value)
+            }
+            fn end(self) -> Result<(), NotFinite> {
+                Ok(())
+            }
+        }
+    )+};
 }
 
-impl ser::SerializeTuple for Elements<'_, '_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleStruct for Elements<'_, '_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleVariant for Elements<'_, '_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
-}
+elements!(
+    SerializeSeq::serialize_element,
+    SerializeTuple::serialize_element,
+    SerializeTupleStruct::serialize_field,
+    SerializeTupleVariant::serialize_field
+);
 
 impl ser::SerializeMap for Elements<'_, '_> {
     type Ok = ();
@@ -378,37 +334,28 @@ impl ser::SerializeMap for Elements<'_, '_> {
     }
 }
 
-impl ser::SerializeStruct for &mut FiniteCheck<'_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_field<T: Serialize + ?Sized>(
-        &mut self,
-        key: &'static str,
-        value: &T,
-    ) -> Result<(), NotFinite> {
-        self.mix(key.as_bytes());
-        self.within(key.to_string(), value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
+/// The field traits of structs and struct variants: each field is named in the path.
+macro_rules! fields {
+    ($($trait:ident),+) => {$(
+        impl ser::$trait for &mut FiniteCheck<'_> {
+            type Ok = ();
+            type Error = NotFinite;
+            fn serialize_field<T: Serialize + ?Sized>(
+                &mut self,
+                key: &'static str,
+                value: &T,
+            ) -> Result<(), NotFinite> {
+                self.mix(key.as_bytes());
+                self.within(key.to_string(), value)
+            }
+            fn end(self) -> Result<(), NotFinite> {
+                Ok(())
+            }
+        }
+    )+};
 }
 
-impl ser::SerializeStructVariant for &mut FiniteCheck<'_> {
-    type Ok = ();
-    type Error = NotFinite;
-    fn serialize_field<T: Serialize + ?Sized>(
-        &mut self,
-        key: &'static str,
-        value: &T,
-    ) -> Result<(), NotFinite> {
-        self.mix(key.as_bytes());
-        self.within(key.to_string(), value)
-    }
-    fn end(self) -> Result<(), NotFinite> {
-        Ok(())
-    }
-}
+fields!(SerializeStruct, SerializeStructVariant);
 
 #[cfg(test)]
 mod tests {

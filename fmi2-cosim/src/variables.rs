@@ -285,8 +285,9 @@ handle!(
 /// `=> parameter a.b` binds a parameter to a field of the parameters type (its start value
 /// is then that field of the header's default: one source), `=> output c` an output to a
 /// field of the outputs type. The macro writes `read_parameters`, `write_parameters`,
-/// `write_outputs` and `BOUND` (the value references bound) from these lines, so that no
-/// hand-kept list repeats the table. String parameters keep an explicit `start_string`.
+/// `write_outputs`, `BOUND` (the value references bound), `unbound()` and
+/// `check_parameters` (for restored states) from these lines, so that no hand-kept list
+/// repeats the table. String parameters keep an explicit `start_string`.
 ///
 /// ```
 /// #[derive(Clone, Debug, PartialEq)]
@@ -374,6 +375,36 @@ macro_rules! variables {
         /// The value references of the variables bound to a model field.
         #[allow(dead_code)]
         const BOUND: &[u32] = &[ $( $( $crate::__bind!(vr $bind $name), )? )+ ];
+        /// The parameters and outputs bound to no field (the model sets them by hand).
+        #[allow(dead_code)]
+        fn unbound() -> Vec<&'static str> {
+            $table
+                .iter()
+                .filter(|d| matches!(d.causality, $crate::Causality::Parameter | $crate::Causality::Output))
+                .filter(|d| !BOUND.contains(&d.vr))
+                .map(|d| d.name)
+                .collect()
+        }
+        /// Checks that `parameters` (restored from a saved state) are ones the variables
+        /// give: written into the table, each within its declared range, and read back by
+        /// `of` (the model's own reading, with what it sets by hand) the same.
+        #[allow(dead_code)]
+        fn check_parameters(
+            parameters: &$parameters,
+            of: impl Fn(&$crate::Values) -> $parameters,
+        ) -> Result<(), String>
+        where
+            $parameters: PartialEq,
+        {
+            let mut values = $crate::Values::from_start($table);
+            write_parameters(&mut values, parameters);
+            values.check_declared_ranges($table)?;
+            if of(&values) == *parameters {
+                Ok(())
+            } else {
+                Err("the parameters it holds are not ones its variables give".into())
+            }
+        }
         // Each binding agrees with its declaration's causality (checked at compile time).
         $( $( const _: () = $crate::__bind!(check $bind $decl); )? )+
     };

@@ -407,12 +407,7 @@ impl fmi2_cosim::SaveState for KiteController {
             config: self.controller.config.clone(),
             ..Setup::DEFAULT
         };
-        let mut values = Values::from_start(VARIABLES);
-        write_parameters(&mut values, &setup);
-        values.check_declared_ranges(VARIABLES)?;
-        if Setup::of(&values).config != setup.config {
-            return Err("the controller's configuration is not one its parameters give".into());
-        }
+        check_parameters(&setup, Setup::of)?;
         self.controller.check_restored()
     }
 }
@@ -444,14 +439,7 @@ mod tests {
 
     #[test]
     fn every_parameter_and_output_is_bound_but_the_alias_and_the_path_length() {
-        use fmi2_cosim::Causality;
-        let unbound: Vec<&str> = VARIABLES
-            .iter()
-            .filter(|d| matches!(d.causality, Causality::Parameter | Causality::Output))
-            .filter(|d| !BOUND.contains(&d.vr))
-            .map(|d| d.name)
-            .collect();
-        assert_eq!(unbound, ["path_length", "online_delay_identification"]);
+        assert_eq!(unbound(), ["path_length", "online_delay_identification"]);
     }
 
     /// The controller flying kite_core's plant through the model's FMI binding.
@@ -790,7 +778,7 @@ mod tests {
             ("\"L\" = 5000 is above its max 2000", |c| {
                 c.config.model.l = 5000.0
             }),
-            ("not one its parameters give", |c| {
+            ("are not ones its variables give", |c| {
                 c.config.observer.q_position *= 2.0
             }),
         ];

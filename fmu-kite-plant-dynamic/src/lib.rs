@@ -227,12 +227,10 @@ impl fmi2_cosim::SaveState for KitePlantDynamic {
     fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
         // The plant is where the instance's clock is (a crashed one stopped before it and
         // steps no more): its wind and delay buffer are then the ones of that time.
-        let t = self.plant.time;
-        let tolerance = 1e-9 * clock.time.abs().max(1.0);
-        if !self.crashed && (t - clock.time).abs() > tolerance {
+        if !self.crashed && !clock.is_at(self.plant.time) {
+            let (t, now) = (self.plant.time, clock.time);
             return Err(format!(
-                "the plant's time {t} s is not the instance's {} s",
-                clock.time
+                "the plant's time {t} s is not the instance's {now} s"
             ));
         }
         // The parameters the plant holds, each within its declared range (the start
@@ -244,12 +242,7 @@ impl fmi2_cosim::SaveState for KitePlantDynamic {
             substeps: p.substeps,
             ..Setup::DEFAULT
         };
-        let mut values = Values::from_start(VARIABLES);
-        write_parameters(&mut values, &setup);
-        values.check_declared_ranges(VARIABLES)?;
-        if Setup::of(&values) != setup {
-            return Err("the plant's parameters are not ones its variables give".into());
-        }
+        check_parameters(&setup, Setup::of)?;
         p.check().map_err(|e| format!("inertial plant state: {e}"))
     }
 }
@@ -324,13 +317,6 @@ mod tests {
 
     #[test]
     fn every_parameter_and_output_is_bound_but_the_position_and_the_crash_flag() {
-        use fmi2_cosim::Causality;
-        let unbound: Vec<&str> = VARIABLES
-            .iter()
-            .filter(|d| matches!(d.causality, Causality::Parameter | Causality::Output))
-            .filter(|d| !BOUND.contains(&d.vr))
-            .map(|d| d.name)
-            .collect();
-        assert_eq!(unbound, ["x", "y", "z", "crashed"]);
+        assert_eq!(unbound(), ["x", "y", "z", "crashed"]);
     }
 }
