@@ -387,7 +387,7 @@ impl Model for KiteController {
 }
 
 impl fmi2_cosim::SaveState for KiteController {
-    const STATE_VERSION: u32 = 6;
+    const STATE_VERSION: u32 = 7;
 
     fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
         // Its samples are the ones due at the instance's clock: a counter ahead of it would
@@ -864,7 +864,7 @@ mod tests {
                 KiteController::STATE_VERSION,
                 format!("{fingerprint:#018x}")
             ),
-            (6, "0xdeca428173f73950".to_string())
+            (7, "0x920832c2fac6df73".to_string())
         );
     }
 }

@@ -71,6 +71,86 @@ pub fn do_step_ns(
     Ok(Spread::of(samples))
 }
 
+/// Nanoseconds per controller `fmi2DoStep` of one sample in flight: the controller and the
+/// plant of `system` (components `controller` and `plant`, their Real and Boolean
+/// parameters) in a Gauss-Seidel loop, the plant's `theta` and `phi` set on the
+/// controller and its `u` on the plant; `samples` samples per batch after the first 10 s,
+/// over `repeats` batches. Only the controller's `fmi2DoStep` calls are timed.
+pub fn controller_in_flight_ns(system: &Path, samples: usize, repeats: usize) -> Result<Spread> {
+    const TS: f64 = 0.03;
+    const SETTLE: usize = 333;
+    let definition = SystemDef::load(system)?;
+    let component = |name: &str| {
+        definition
+            .components
+            .iter()
+            .find(|c| c.name == name)
+            .ok_or_else(|| {
+                cosim_master::Error::Usage(format!("the system has no component {name}"))
+            })
+    };
+    let (plant_def, controller_def) = (component("plant")?, component("controller")?);
+    let (plant_fmu, controller_fmu) = (
+        Fmu::load(&plant_def.source)?,
+        Fmu::load(&controller_def.source)?,
+    );
+    let vr = |fmu: &Fmu, name: &str| {
+        fmu.model_description
+            .require(name, "bench")
+            .map(|v| v.value_reference)
+    };
+    let angles = [vr(&plant_fmu, "theta")?, vr(&plant_fmu, "phi")?];
+    let measured = [vr(&controller_fmu, "theta")?, vr(&controller_fmu, "phi")?];
+    let (u_out, u_in) = (vr(&controller_fmu, "u")?, vr(&plant_fmu, "u")?);
+    let mut spreads = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let mut plant = Instance::new(&plant_fmu, "plant", false, Echo::Nothing)?;
+        let mut controller = Instance::new(&controller_fmu, "controller", false, Echo::Nothing)?;
+        for (instance, fmu, def) in [
+            (&mut plant, &plant_fmu, plant_def),
+            (&mut controller, &controller_fmu, controller_def),
+        ] {
+            instance.setup_experiment(0.0, None)?;
+            for (name, text) in &def.parameters {
+                let vr = vr(fmu, name)?;
+                match (text.as_str(), text.parse::<f64>()) {
+                    ("true" | "false", _) => instance.set_boolean(&[vr], &[text == "true"])?,
+                    (_, Ok(x)) => instance.set_real(&[vr], &[x])?,
+                    _ => {
+                        return Err(cosim_master::Error::Usage(format!(
+                            "{}.{name} = {text}: the bench sets Real and Boolean parameters only",
+                            def.name
+                        )))
+                    }
+                }
+            }
+            instance.enter_initialization_mode()?;
+            instance.exit_initialization_mode()?;
+        }
+        let (mut theta_phi, mut u) = ([0.0; 2], [0.0]);
+        let mut timed = std::time::Duration::ZERO;
+        for k in 0..SETTLE + samples {
+            let t = k as f64 * TS;
+            plant.get_real(&angles, &mut theta_phi)?;
+            controller.set_real(&measured, &theta_phi)?;
+            let began = Instant::now();
+            controller.do_step(t, TS)?;
+            if k >= SETTLE {
+                timed += began.elapsed();
+            }
+            controller.get_real(&[u_out], &mut u)?;
+            plant.set_real(&[u_in], &u)?;
+            if matches!(plant.do_step(t, TS)?, StepStatus::Discard { .. }) {
+                return Err(cosim_master::Error::Usage(
+                    "the kite crashed during the benchmark".into(),
+                ));
+            }
+        }
+        spreads.push(timed.as_secs_f64() * 1e9 / samples.max(1) as f64);
+    }
+    Ok(Spread::of(spreads))
+}
+
 /// The closed loop stepped by fmpy (`tests/python/closed_loop.py`, a Python master on
 /// fmpy's `FMU2Slave`) against the harness, alternately in the same run: the wall time of
 /// the stepping loops \[s\] of each, for `stop` simulated seconds.

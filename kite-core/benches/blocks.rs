@@ -1,10 +1,10 @@
 //! The cost of the controller's blocks and of the plant, without FMI:
 //! `cargo bench -p kite-core --bench blocks`.
 //!
-//! The controller runs on the measurements of a recorded closed-loop flight (the default
-//! configuration on the built-in eight, plant delay 0.18 s), so every block sees what it
-//! sees in flight: the observer, the delay search, the LMS, the prediction, the guidance
-//! and the steering.
+//! The controller flies the default configuration on the built-in eight against the plant
+//! (delay 0.18 s) from 10 s on, only its samples timed, so every block sees what it sees
+//! in flight: the observer, the delay search, the LMS, the prediction, the guidance and the
+//! steering.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use kite_core::controller::{Controller, ControllerConfig, Measurement};
@@ -15,62 +15,70 @@ use std::hint::black_box;
 
 const TS: f64 = 0.03;
 
-/// The default loop flown for `samples` samples: the controller as it was after them and
-/// the measurements of the next `samples`.
-fn recorded_flight(samples: usize) -> (Controller, Vec<Measurement>) {
+/// The default loop after `samples` samples: the controller, the plant and the sample
+/// count.
+fn flight_at(samples: usize) -> (Controller, Plant, usize) {
     let config = ControllerConfig::default();
     let path = Path::figure_eight(&FigureEight::default()).unwrap();
     let start = path.engaged_state(0.0, config.model.e);
     let mut plant = Plant::new(config.model, 0.18, 10, start, 0.0, 0.0);
     let mut controller = Controller::new(config, path).unwrap();
-    let mut measurements = Vec::with_capacity(2 * samples);
-    let mut warm = None;
-    for k in 0..2 * samples {
-        if k == samples {
-            warm = Some(controller.clone());
-        }
+    for k in 0..samples {
         let o = plant.outputs();
-        let m = Measurement {
-            theta: o.theta,
-            phi: o.phi,
-            psi: o.psi,
-            psi_dot: o.psi_dot,
-        };
-        if k >= samples {
-            measurements.push(m);
-        }
-        let u = controller.step(&m).u;
+        let u = controller
+            .step(&Measurement {
+                theta: o.theta,
+                phi: o.phi,
+                psi: o.psi,
+                psi_dot: o.psi_dot,
+            })
+            .u;
         assert_eq!(plant.advance(k as f64 * TS, TS, u), Advance::Flying);
     }
-    (warm.unwrap(), measurements)
+    (controller, plant, samples)
+}
+
+/// Controller samples in a closed loop with the plant from 10 s on, only the controller's
+/// samples timed (a replayed batch would miss the delay search's evaluations, every
+/// third sample).
+fn closed_loop(without_search: bool) -> impl FnMut(u64) -> std::time::Duration {
+    move |iterations| {
+        let start = || {
+            let (mut controller, plant, k) = flight_at(333);
+            if without_search {
+                controller.search = None;
+            }
+            (controller, plant, k)
+        };
+        let (mut controller, mut plant, mut k) = start();
+        let mut timed = std::time::Duration::ZERO;
+        for _ in 0..iterations {
+            let o = plant.outputs();
+            let m = Measurement {
+                theta: o.theta,
+                phi: o.phi,
+                psi: o.psi,
+                psi_dot: o.psi_dot,
+            };
+            let began = std::time::Instant::now();
+            let u = black_box(controller.step(black_box(&m))).u;
+            timed += began.elapsed();
+            if plant.advance(k as f64 * TS, TS, u) != Advance::Flying {
+                (controller, plant, k) = start();
+            }
+            k += 1;
+        }
+        timed
+    }
 }
 
 fn controller(c: &mut Criterion) {
-    let (warm, measurements) = recorded_flight(1000);
     let mut group = c.benchmark_group("controller");
-    group.bench_function("sample (default, in flight)", |b| {
-        b.iter_batched_ref(
-            || (warm.clone(), 0usize),
-            |(controller, k)| {
-                let m = &measurements[*k % measurements.len()];
-                *k += 1;
-                black_box(controller.step(black_box(m)))
-            },
-            BatchSize::LargeInput,
-        )
+    group.bench_function("sample (default, closed loop)", |b| {
+        b.iter_custom(closed_loop(false))
     });
-    let mut without_search = warm.clone();
-    without_search.search = None;
-    group.bench_function("sample (without the delay search)", |b| {
-        b.iter_batched_ref(
-            || (without_search.clone(), 0usize),
-            |(controller, k)| {
-                let m = &measurements[*k % measurements.len()];
-                *k += 1;
-                black_box(controller.step(black_box(m)))
-            },
-            BatchSize::LargeInput,
-        )
+    group.bench_function("sample (without the delay search, closed loop)", |b| {
+        b.iter_custom(closed_loop(true))
     });
     group.finish();
 }

@@ -569,9 +569,7 @@ impl Controller {
             }
             (Some(observer), _) => {
                 let before = observer.state;
-                let turn = self
-                    .lms
-                    .predict(&self.history.regressor(self.n_d, self.lms.len()));
+                let turn = self.lms.turn(&self.history, self.n_d);
                 observer.predict(&p, turn, ts);
                 observer.correct(m.theta, m.phi);
                 let after = observer.state;
@@ -643,9 +641,7 @@ impl Controller {
 
         let (s_near, cross_track) = self.cross_track(&current, s_vtp);
         // After the push, lag N_d is the input that acts from t_k on: u_{k-N_d}.
-        let turn = self
-            .lms
-            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let turn = self.lms.turn(&self.history, self.n_d);
         let rates = model::rates_with_turn(&p, &current, turn);
         ControlSample {
             u,
@@ -703,9 +699,7 @@ impl Controller {
         if self.fixes < WARM_UP_SAMPLES {
             return None;
         }
-        let turn = self
-            .lms
-            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let turn = self.lms.turn(&self.history, self.n_d);
         let observer = self.observer.as_mut()?;
         observer.predict(&self.config.model, turn, self.config.ts);
         Some(observer.state)
@@ -785,9 +779,7 @@ impl Controller {
         }
         // The turn the model flew over the interval just finished: u_{k-1-N_d} through the
         // LMS (the observer's, before this sample's command).
-        let turn = self
-            .lms
-            .predict(&self.history.regressor(self.n_d, self.lms.len()));
+        let turn = self.lms.turn(&self.history, self.n_d);
         let sample = self.window_sample(m.map(|m| (m.theta, m.phi)), current, turn);
         let Some(search) = self.search.as_mut() else {
             return;
@@ -914,9 +906,7 @@ impl Controller {
             }
             // Interval [t_{k+j}, t_{k+j+1}) acts with u_{k+j-N_d}: lag N_d once u_{k+j} is
             // recorded.
-            let turn = self
-                .lms
-                .predict(&self.history.regressor(self.n_d, self.lms.len()));
+            let turn = self.lms.turn(&self.history, self.n_d);
             // The observer scales the wind itself: it takes the unscaled model.
             let model = self.config.model;
             let state = match (self.observer.as_mut(), self.config.use_measured_heading) {

@@ -36,7 +36,7 @@
 
 use crate::lms::InputHistory;
 use crate::model::{self, KiteParams, KiteState};
-use nalgebra::{Matrix4, SMatrix, SVector, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use std::collections::VecDeque;
 
 /// One candidate's fit to a window.
@@ -123,6 +123,29 @@ pub struct WindowSample {
     pub turn: f64,
 }
 
+/// The model's step from one window sample to the next, as the fit linearises it: the
+/// observer's model run from the earlier estimate (`prior`), and the step's Jacobians at
+/// the midpoint (`phi`, `b`; see `linearise`). It depends only on the two samples, so it is
+/// computed once, when the later one is recorded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Transition {
+    /// The earlier estimate run over the step.
+    pub prior: Vector4<f64>,
+    /// `Φ`, the step's Jacobian in the state.
+    pub phi: Matrix4<f64>,
+    /// `B`, its response to the turn.
+    pub b: Vector4<f64>,
+}
+
+impl Transition {
+    fn between(model: &KiteParams, from: &WindowSample, to: &WindowSample, h: f64) -> Self {
+        let prior = step(model, &from.state, to.turn, h);
+        let (phi, b) = linearise(model, &(0.5 * (from.state + prior)), to.turn, h);
+        Transition { prior, phi, b }
+    }
+}
+
 /// The on-line delay search (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -145,6 +168,8 @@ pub struct DelaySearch {
     pub tuning: DelaySearchTuning,
     /// The last `window + 1` samples, oldest first.
     pub samples: VecDeque<WindowSample>,
+    /// `transitions[i]`: from `samples[i]` to `samples[i + 1]`.
+    pub transitions: VecDeque<Transition>,
     /// Accumulated negative log-likelihood of each candidate.
     pub scores: Vec<f64>,
     /// Each candidate's turn gain `α`: its fits averaged over
@@ -217,6 +242,7 @@ impl DelaySearch {
             every,
             tuning,
             samples: VecDeque::with_capacity(window + 1),
+            transitions: VecDeque::with_capacity(window),
             scores: vec![0.0; (n_max - n_min) / stride + 1],
             gains: vec![model.g; (n_max - n_min) / stride + 1],
             noise_variance: sigma_measurement.max(MIN_SIGMA).powi(2),
@@ -253,6 +279,16 @@ impl DelaySearch {
         if self.samples.len() > self.window + 1 {
             return Err("delay search window");
         }
+        // The transitions are the samples' (derived, saved so that a restored search
+        // continues bit for bit): recomputed, they must come out the same.
+        let pairs = self.samples.iter().zip(self.samples.iter().skip(1));
+        if self.transitions.len() != self.samples.len().saturating_sub(1)
+            || pairs
+                .zip(&self.transitions)
+                .any(|((from, to), t)| Transition::between(&self.model, from, to, self.ts) != *t)
+        {
+            return Err("delay search transitions");
+        }
         Ok(())
     }
 
@@ -285,6 +321,11 @@ impl DelaySearch {
     pub fn record(&mut self, sample: WindowSample) {
         if self.samples.len() > self.window {
             self.samples.pop_front();
+            self.transitions.pop_front();
+        }
+        if let Some(last) = self.samples.back() {
+            let transition = Transition::between(&self.model, last, &sample, self.ts);
+            self.transitions.push_back(transition);
         }
         self.samples.push_back(sample);
         self.since = self.since.saturating_add(1);
@@ -398,7 +439,6 @@ impl DelaySearch {
     /// `q_{i+1} = Φ_i q_i + B_i τ_i + c_{i+1}`.
     fn fit_window(&self, history: &InputHistory) -> Option<Vec<Fit>> {
         let w = self.window;
-        let h = self.ts;
         let start = self.samples.front()?;
         // The input commanded at window sample i (0 = the window's start) delayed by n.
         // The inputs the window's candidates read, newest first: window sample i delayed by
@@ -411,10 +451,9 @@ impl DelaySearch {
         let mut measured_at: Vec<usize> = Vec::with_capacity(w);
         let mut q = Vector4::<f64>::zeros();
         for i in 0..w {
-            let (from, to) = (&self.samples[i], &self.samples[i + 1]);
+            let to = &self.samples[i + 1];
             let turn = to.turn;
-            let prior = step(&self.model, &from.state, turn, h);
-            let (phi, b) = linearise(&self.model, &(0.5 * (from.state + prior)), turn, h);
+            let Transition { prior, phi, b } = self.transitions[i];
             // The correction the measurement made (angles wrapped: a measured heading
             // jumps by 2π where it is wrapped).
             let mut correction = to.state - prior;
@@ -487,30 +526,36 @@ impl DelaySearch {
         }
         let yty: f64 = y.iter().map(|v| v * v).sum();
         let dof = (rows - PARAMETERS) as f64;
+        // Each candidate's normal equations in (δ, α) are [[A, c], [cᵀ, d]] [δ; α] =
+        // [r; s] with the state block A and r the same for all: A is factored once and
+        // eliminated (block Gaussian elimination), leaving each candidate its gain's
+        // equation, the Schur complement d - cᵀA⁻¹c > 0 (positive definite as a whole).
+        let state_block = gtg / sigma2 + state_precision;
+        let state_rhs = gty / sigma2;
+        let gain_precision = 1.0 / (sigma_gain * sigma_gain);
+        let Some(state_factor) = state_block.cholesky() else {
+            return Some(
+                self.candidates()
+                    .map(|_| Fit::unusable(self.model.g, dof))
+                    .collect(),
+            );
+        };
+        let state_only = state_factor.solve(&state_rhs);
         let fits = self
             .candidates()
             .map(|n| {
                 let (gtb, btb, bty) = response(n);
-                let mut normal = SMatrix::<f64, 5, 5>::zeros();
-                let mut rhs = SVector::<f64, 5>::zeros();
-                normal
-                    .fixed_view_mut::<4, 4>(0, 0)
-                    .copy_from(&(gtg / sigma2 + state_precision));
-                normal
-                    .fixed_view_mut::<4, 1>(0, 4)
-                    .copy_from(&(gtb / sigma2));
-                normal
-                    .fixed_view_mut::<1, 4>(4, 0)
-                    .copy_from(&(gtb.transpose() / sigma2));
-                normal[(4, 4)] = btb / sigma2 + 1.0 / (sigma_gain * sigma_gain);
-                rhs.fixed_view_mut::<4, 1>(0, 0).copy_from(&(gty / sigma2));
-                rhs[4] = bty / sigma2 + self.model.g / (sigma_gain * sigma_gain);
-                let Some(cholesky) = normal.cholesky() else {
+                let coupling = gtb / sigma2;
+                let along = state_factor.solve(&coupling);
+                let schur = btb / sigma2 + gain_precision - coupling.dot(&along);
+                if schur.is_nan() || schur <= 0.0 {
                     return Fit::unusable(self.model.g, dof);
-                };
-                let p = cholesky.solve(&rhs);
-                let ps = p.fixed_rows::<4>(0).into_owned();
-                let gain = p[4].clamp(self.model.g / GAIN_RANGE, self.model.g * GAIN_RANGE);
+                }
+                let alpha = (bty / sigma2 + self.model.g * gain_precision
+                    - coupling.dot(&state_only))
+                    / schur;
+                let ps = state_only - along * alpha;
+                let gain = alpha.clamp(self.model.g / GAIN_RANGE, self.model.g * GAIN_RANGE);
                 // |y - G δ - α b|² expanded with the sums above.
                 let sse = yty - 2.0 * (ps.dot(&gty) + gain * bty)
                     + (ps.transpose() * gtg * ps)[0]

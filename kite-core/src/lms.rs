@@ -51,6 +51,16 @@ impl TurnRateLms {
         self.weights.iter().zip(regressor).map(|(h, u)| h * u).sum()
     }
 
+    /// [`TurnRateLms::predict`] on `history.regressor(lag, self.len())`, without building
+    /// the regressor (the same products summed in the same order).
+    pub fn turn(&self, history: &InputHistory, lag: usize) -> f64 {
+        self.weights
+            .iter()
+            .enumerate()
+            .map(|(i, h)| h * history.ago(lag + i))
+            .sum()
+    }
+
     /// Eq. 7-8 (normalised): adapts to the target `ψ̄̇_k / ŵ̄_k` and returns the error before
     /// the update.
     pub fn update(&mut self, regressor: &[f64], target: f64) -> f64 {

@@ -36,6 +36,10 @@ const OVERLAP_LENGTH: f64 = 0.05;
 /// Stretches less than this apart along the path are neighbours, not an overlap \[rad\].
 const OVERLAP_SEPARATION: f64 = 0.2;
 
+/// Samples per block of the coarse pass of [`Path::closest_in`] (a block is skipped
+/// when it cannot hold a nearer sample).
+const COARSE_BLOCK: usize = 64;
+
 /// Samples between the points of the coarse pass of [`Path::closest_in`].
 const COARSE_STRIDE: usize = 8;
 
@@ -561,19 +565,7 @@ impl Path {
             return (best_s, sphere::distance(&self.point(best_s), p));
         }
         let stride = COARSE_STRIDE as i64;
-        let mut coarse = (first, at(first));
-        let mut i = first.div_euclid(stride) * stride + stride;
-        while i <= last {
-            let d = at(i);
-            if d < coarse.1 {
-                coarse = (i, d);
-            }
-            i += stride;
-        }
-        let d = at(last);
-        if d < coarse.1 {
-            coarse = (last, d);
-        }
+        let coarse = self.coarse_best(p, first, last);
         let mut fine = coarse;
         for i in (coarse.0 - stride).max(first)..=(coarse.0 + stride).min(last) {
             let d = at(i);
@@ -595,6 +587,67 @@ impl Path {
             }
         }
         (best_s, sphere::distance(&self.point(best_s), p))
+    }
+
+    /// The best by squared chord to `p` of the coarse candidates: samples `first` and
+    /// `last` and every `COARSE_STRIDE`-th sample between. The samples are taken in blocks
+    /// of `COARSE_BLOCK` around reference samples, the nearest reference's first, and a block is
+    /// skipped when none of its samples can beat the best so far: a sample `j` samples
+    /// from the reference lies within `j ds` of it along the path, so at least the
+    /// reference's distance less `COARSE_BLOCK / 2 · ds` from `p`. The answer is the one a
+    /// scan of every candidate gives (but for exact ties).
+    fn coarse_best(&self, p: &Vec3, first: i64, last: i64) -> (i64, f64) {
+        let at = |i: i64| (self.sample(i) - p).norm_squared();
+        let (stride, block) = (COARSE_STRIDE as i64, COARSE_BLOCK as i64);
+        let half = block / 2;
+        let mut best = (first, at(first));
+        let d = at(last);
+        if d < best.1 {
+            best = (last, d);
+        }
+        // The references k·block whose blocks [k·block - half, k·block + half) meet the
+        // window, by distance; a window is at most the path long.
+        let (k_first, k_last) = (
+            (first + half).div_euclid(block),
+            (last + half).div_euclid(block),
+        );
+        let mut references = [(0.0f64, 0i64); SAMPLES / COARSE_BLOCK + 2];
+        let mut count = 0;
+        for k in k_first..=k_last.min(k_first + references.len() as i64 - 1) {
+            references[count] = (at(k * block).sqrt(), k);
+            count += 1;
+        }
+        let references = &references[..count];
+        let reach = half as f64 * self.ds;
+        let scan = |(distance, k): (f64, i64), best: &mut (i64, f64)| {
+            if distance - reach > best.1.sqrt() {
+                return;
+            }
+            let from = (k * block - half).max(first);
+            let to = (k * block + half - 1).min(last);
+            let mut i = from.div_euclid(stride) * stride;
+            if i < from {
+                i += stride;
+            }
+            while i <= to {
+                let d = at(i);
+                if d < best.1 {
+                    *best = (i, d);
+                }
+                i += stride;
+            }
+        };
+        // The nearest reference's block first: its best prunes most of the others.
+        let nearest = (0..count).min_by(|&a, &b| references[a].0.total_cmp(&references[b].0));
+        if let Some(n) = nearest {
+            scan(references[n], &mut best);
+        }
+        for (index, &reference) in references.iter().enumerate() {
+            if Some(index) != nearest {
+                scan(reference, &mut best);
+            }
+        }
+        best
     }
 
     /// The kite state on the path at `s` flying along it (θ, φ of the point, ψ whose
@@ -898,6 +951,48 @@ mod tests {
         assert!(
             matches!(Path::from_csv(&bad), Err(PathError::File(e)) if e.contains("not two numbers"))
         );
+    }
+
+    /// Against a scan of every sample in the window (the block pruning, the grid and the
+    /// refinement must not lose the nearest point): random points within 0.3 rad of the
+    /// eight and random windows, the whole path among them.
+    #[test]
+    fn the_closest_point_is_never_farther_than_the_nearest_sample_in_the_window() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let l = path.length();
+        let mut random = crate::random::Stream::new(7, 0);
+        for case in 0..2000 {
+            let on = path.point(l * random.uniform());
+            let offset = Vec3::new(random.normal(), random.normal(), random.normal()) * 0.15;
+            let p = (on + offset).normalize();
+            let (from, to) = if case % 4 == 0 {
+                (0.0, l)
+            } else {
+                let from = 3.0 * l * (random.uniform() - 0.5);
+                (from, from + 1.5 * random.uniform())
+            };
+            let (s, d) = path.closest_in(&p, from, to);
+            assert!(
+                (from..=to).contains(&s),
+                "case {case}: s = {s} outside [{from}, {to}]"
+            );
+            let first = (from / path.ds).ceil() as i64;
+            let last = (to / path.ds).floor() as i64;
+            let brute = (first..=last)
+                .map(|i| sphere::distance(path.sample(i), &p))
+                .chain([from, to].map(|s| sphere::distance(&path.point(s), &p)))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                d <= brute + 1e-12,
+                "case {case}: {d} vs the nearest sample's {brute}"
+            );
+            // Between two samples the path comes no nearer than sqrt(brute² - (ds/2)²).
+            let floor = (brute * brute - 0.25 * path.ds * path.ds).max(0.0).sqrt();
+            assert!(
+                d >= floor - 1e-12,
+                "case {case}: {d} below the samples' {brute}"
+            );
+        }
     }
 
     #[test]

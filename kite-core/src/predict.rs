@@ -64,13 +64,14 @@ pub fn predict_further(
     let mut s = *state;
     for j in 0..n_d + extra {
         let turn = if j < n_d {
-            lms.predict(&history.regressor(n_d - 1 - j, lms.len()))
+            lms.turn(history, n_d - 1 - j)
         } else {
             // Taps i < j - n_d + 1 are commands from u_k on: held at u_{k-1}.
-            let regressor: Vec<f64> = (0..lms.len())
-                .map(|i| history.ago((n_d + i).saturating_sub(j + 1)))
-                .collect();
-            lms.predict(&regressor)
+            lms.weights
+                .iter()
+                .enumerate()
+                .map(|(i, h)| h * history.ago((n_d + i).saturating_sub(j + 1)))
+                .sum()
         };
         s = advance(model, &s, turn, ts);
     }
