@@ -229,6 +229,45 @@ fn a_step_of_two_samples_holds_one_command_and_still_flies() {
     assert!(!m.crashed && m.rms_deg < 8.0, "{m}");
 }
 
+/// The columns a run keeps in memory (for the metrics, instead of reading the CSV back)
+/// are the CSV's, bit for bit, and give the same metrics.
+#[test]
+fn the_columns_kept_in_memory_are_the_recorded_ones() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation = Simulation::load(SystemDef::load(harness::default_system()).unwrap()).unwrap();
+    let mut options = RunOptions::new(dir.path().join("kept.csv"));
+    options.stop = Some(12.0);
+    options.keep = EvaluateOptions::default().columns();
+    options.keep.push("no.such".into());
+    let report = simulation.run(&options).unwrap();
+    let table = Table::read(&report.output).unwrap();
+    let mut expected = vec!["time".to_string()];
+    expected.extend(EvaluateOptions::default().columns());
+    assert_eq!(
+        report.kept.columns, expected,
+        "the unknown name is left out"
+    );
+    for name in &report.kept.columns {
+        let (kept, read) = (
+            report.kept.column(name).unwrap(),
+            table.column(name).unwrap(),
+        );
+        assert_eq!(kept.len(), 401);
+        let same = kept
+            .iter()
+            .zip(&read)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "{name}");
+    }
+    let path = metrics::path_of(&simulation, &[]).unwrap().unwrap();
+    let options = EvaluateOptions::default();
+    assert_eq!(
+        metrics::evaluate(&report.kept, &path, &options).unwrap(),
+        metrics::evaluate(&table, &path, &options).unwrap()
+    );
+}
+
 /// The inertial point-mass kite (lift, drag, gravity, roll steering) flies the default
 /// figure-of-eight with the same controller and its default parameters.
 #[test]

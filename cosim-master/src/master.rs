@@ -10,7 +10,7 @@ use crate::fmu::Fmu;
 use crate::instance::{Echo, Instance, StepStatus};
 use crate::model_description::{ScalarVariable, VarType};
 use crate::realtime::{LoopTiming, Pacing};
-use crate::record::CsvRecorder;
+use crate::record::{CsvRecorder, Table};
 use crate::signal::Signal;
 use crate::ssp::SystemDef;
 use std::path::PathBuf;
@@ -99,6 +99,9 @@ pub struct RunOptions {
     pub inputs: Vec<InputOverride>,
     /// `component.variable` columns to record; `None` records every output.
     pub record: Option<Vec<String>>,
+    /// Recorded columns to keep in memory as well ([`RunReport::kept`]), so that a caller
+    /// can analyse them without reading the CSV back; names not recorded are left out.
+    pub keep: Vec<String>,
     pub output: PathBuf,
     /// Passed as `loggingOn` to every FMU, and echoes their info messages.
     pub debug_logging: bool,
@@ -122,6 +125,7 @@ impl RunOptions {
             params: Vec::new(),
             inputs: Vec::new(),
             record: None,
+            keep: Vec::new(),
             output: output.into(),
             debug_logging: false,
             progress: false,
@@ -164,6 +168,8 @@ pub struct RunReport {
     pub columns: Vec<String>,
     /// The last recorded row (without time).
     pub last_row: Vec<f64>,
+    /// `time` and the columns of [`RunOptions::keep`] that were recorded, every row.
+    pub kept: Table,
     /// The loop's timing, for a run paced to the wall clock.
     pub timing: Option<LoopTiming>,
 }
@@ -502,6 +508,27 @@ impl Simulation {
             &columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>(),
         )?;
         let mut row = vec![0.0; columns.len()];
+        let keep: Vec<usize> = options
+            .keep
+            .iter()
+            .filter_map(|name| columns.iter().position(|c| c.0 == *name))
+            .collect();
+        let mut kept = Table {
+            columns: std::iter::once("time".to_string())
+                .chain(keep.iter().map(|&i| columns[i].0.clone()))
+                .collect(),
+            rows: Vec::new(),
+        };
+        let mut record = |recorder: &mut CsvRecorder, time: f64, row: &[f64]| {
+            if !keep.is_empty() {
+                kept.rows.push(
+                    std::iter::once(time)
+                        .chain(keep.iter().map(|&i| row[i]))
+                        .collect(),
+                );
+            }
+            recorder.row(time, row)
+        };
         let fill = |slots: &[Slot], row: &mut Vec<f64>| {
             for (value, (_, slot, port)) in row.iter_mut().zip(&columns) {
                 *value = slots[*slot].value(*port);
@@ -526,7 +553,7 @@ impl Simulation {
             slot.refresh()?;
         }
         fill(&slots, &mut row);
-        recorder.row(start, &row)?;
+        record(&mut recorder, start, &row)?;
 
         let mut progress = Progress::new(options.progress, grid.len() - 1);
         let mut outcome = Outcome::Completed;
@@ -578,7 +605,7 @@ impl Simulation {
                     }) => {
                         let _ = slots[i].refresh();
                         fill(&slots, &mut row);
-                        recorder.row(last_successful_time, &row)?;
+                        record(&mut recorder, last_successful_time, &row)?;
                         end_time = last_successful_time;
                         outcome = Outcome::Discarded {
                             component: slots[i].name.clone(),
@@ -605,7 +632,7 @@ impl Simulation {
                 pacing.step_done(t_next);
             }
             fill(&slots, &mut row);
-            recorder.row(t_next, &row)?;
+            record(&mut recorder, t_next, &row)?;
             end_time = t_next;
             steps += 1;
             progress.tick(steps, wall_start);
@@ -640,6 +667,7 @@ impl Simulation {
             output: options.output.clone(),
             columns: columns.into_iter().map(|c| c.0).collect(),
             last_row: row,
+            kept,
             timing,
         })
     }

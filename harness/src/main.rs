@@ -327,6 +327,17 @@ fn simulate(
         .map(|i| InputOverride::parse(i))
         .collect::<Result<_, _>>()?;
     options.record = args.record;
+    // The metrics read a few columns: kept in memory, not read back from the CSV.
+    options.keep = ["plant", "hardware"]
+        .into_iter()
+        .flat_map(|kite| {
+            EvaluateOptions {
+                plant: kite.to_string(),
+                ..EvaluateOptions::default()
+            }
+            .columns()
+        })
+        .collect();
     options.debug_logging = args.debug_logging;
     options.progress = std::io::stderr().is_terminal() && !args.real_time;
     if args.real_time {
@@ -349,12 +360,11 @@ fn simulate(
     });
     let metrics = match kite {
         Some(kite) => metrics::path_of(&simulation, &options.params).map(|path| {
-            let table = Table::read(&report.output)?;
             let evaluate = EvaluateOptions {
                 plant: kite.to_string(),
                 ..EvaluateOptions::default()
             };
-            metrics::evaluate(&table, &path?, &evaluate)
+            metrics::evaluate(&report.kept, &path?, &evaluate)
         }),
         None => None,
     };

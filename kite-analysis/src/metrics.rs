@@ -21,6 +21,17 @@ pub struct EvaluateOptions {
     pub controller: String,
 }
 
+impl EvaluateOptions {
+    /// The columns [`evaluate`] reads (`time` aside).
+    pub fn columns(&self) -> Vec<String> {
+        ["theta", "phi", "crashed"]
+            .iter()
+            .map(|v| format!("{}.{v}", self.plant))
+            .chain([format!("{}.saturated", self.controller)])
+            .collect()
+    }
+}
+
 impl Default for EvaluateOptions {
     fn default() -> Self {
         EvaluateOptions {
