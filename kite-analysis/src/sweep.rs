@@ -10,7 +10,6 @@
 use crate::metrics::{self, EvaluateOptions, Metrics};
 use cosim_master::error::{Error, Result};
 use cosim_master::master::{Outcome, ParamOverride, RunOptions, Simulation};
-use cosim_master::record::Table;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -178,21 +177,23 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
         };
         params.push(seed_override);
         let output = scratch.path().join(format!("run-{index}.csv"));
+        let evaluate = EvaluateOptions {
+            settle: options.settle,
+            ..EvaluateOptions::default()
+        };
         let mut run_options = RunOptions::new(&output);
         run_options.stop = options.stop;
         run_options.params = params.clone();
+        // The metrics' columns stay in memory: the run's CSV is not read back.
+        run_options.keep = evaluate.columns();
         let result = simulation.run(&run_options).and_then(|report| {
             let path = metrics::path_of(&simulation, &params).ok_or_else(|| {
                 Error::Usage(
                     "the system has no kite_controller component to take the path from".into(),
                 )
             })??;
-            let table = Table::read(&output)?;
-            let evaluate = EvaluateOptions {
-                settle: options.settle,
-                ..EvaluateOptions::default()
-            };
-            Ok((report, metrics::evaluate(&table, &path, &evaluate)))
+            let metrics = metrics::evaluate(&report.kept, &path, &evaluate);
+            Ok((report, metrics))
         });
         let _ = std::fs::remove_file(&output);
         match result {
