@@ -71,15 +71,20 @@ pub fn do_step_ns(
     Ok(Spread::of(samples))
 }
 
-/// Nanoseconds per controller `fmi2DoStep` of one sample in flight: the controller and the
-/// plant of `system` (components `controller` and `plant`, their Real and Boolean
-/// parameters) in a Gauss-Seidel loop, the plant's `theta` and `phi` set on the
-/// controller and its `u` on the plant; `samples` samples per batch after the first 10 s,
-/// over `repeats` batches. Only the controller's `fmi2DoStep` calls are timed.
-pub fn controller_in_flight_ns(system: &Path, samples: usize, repeats: usize) -> Result<Spread> {
-    const TS: f64 = 0.03;
-    const SETTLE: usize = 333;
+/// Nanoseconds per controller `fmi2DoStep` in flight: the controller and the plant of
+/// `system` (components `controller` and `plant`, their Real and Boolean parameters, the
+/// system's Real connections between them and its step) in a Gauss-Seidel loop,
+/// controller first; `steps` steps per batch after the first 10 s, over `repeats`
+/// batches. Only the controller's `fmi2DoStep` calls are timed. Returns the spread and
+/// the step \[s\].
+pub fn controller_in_flight_ns(
+    system: &Path,
+    steps: usize,
+    repeats: usize,
+) -> Result<(Spread, f64)> {
     let definition = SystemDef::load(system)?;
+    let h = definition.step.unwrap_or(0.03);
+    let settle = (10.0 / h).ceil() as usize;
     let component = |name: &str| {
         definition
             .components
@@ -99,9 +104,20 @@ pub fn controller_in_flight_ns(system: &Path, samples: usize, repeats: usize) ->
             .require(name, "bench")
             .map(|v| v.value_reference)
     };
-    let angles = [vr(&plant_fmu, "theta")?, vr(&plant_fmu, "phi")?];
-    let measured = [vr(&controller_fmu, "theta")?, vr(&controller_fmu, "phi")?];
-    let (u_out, u_in) = (vr(&controller_fmu, "u")?, vr(&plant_fmu, "u")?);
+    // The connections from one component to the other: (outputs, inputs).
+    let wiring =
+        |from: &str, from_fmu: &Fmu, to: &str, to_fmu: &Fmu| -> Result<(Vec<u32>, Vec<u32>)> {
+            let mut wires = (Vec::new(), Vec::new());
+            for c in &definition.connections {
+                if c.start_element == from && c.end_element == to {
+                    wires.0.push(vr(from_fmu, &c.start_connector)?);
+                    wires.1.push(vr(to_fmu, &c.end_connector)?);
+                }
+            }
+            Ok(wires)
+        };
+    let measured = wiring("plant", &plant_fmu, "controller", &controller_fmu)?;
+    let commanded = wiring("controller", &controller_fmu, "plant", &plant_fmu)?;
     let mut spreads = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
         let mut plant = Instance::new(&plant_fmu, "plant", false, Echo::Nothing)?;
@@ -127,28 +143,29 @@ pub fn controller_in_flight_ns(system: &Path, samples: usize, repeats: usize) ->
             instance.enter_initialization_mode()?;
             instance.exit_initialization_mode()?;
         }
-        let (mut theta_phi, mut u) = ([0.0; 2], [0.0]);
+        let mut values = (vec![0.0; measured.0.len()], vec![0.0; commanded.0.len()]);
         let mut timed = std::time::Duration::ZERO;
-        for k in 0..SETTLE + samples {
-            let t = k as f64 * TS;
-            plant.get_real(&angles, &mut theta_phi)?;
-            controller.set_real(&measured, &theta_phi)?;
+        for k in 0..settle + steps {
+            let t = k as f64 * h;
+            plant.get_real(&measured.0, &mut values.0)?;
+            controller.set_real(&measured.1, &values.0)?;
             let began = Instant::now();
-            controller.do_step(t, TS)?;
-            if k >= SETTLE {
+            controller.do_step(t, h)?;
+            if k >= settle {
                 timed += began.elapsed();
             }
-            controller.get_real(&[u_out], &mut u)?;
-            plant.set_real(&[u_in], &u)?;
-            if matches!(plant.do_step(t, TS)?, StepStatus::Discard { .. }) {
-                return Err(cosim_master::Error::Usage(
-                    "the kite crashed during the benchmark".into(),
-                ));
+            controller.get_real(&commanded.0, &mut values.1)?;
+            plant.set_real(&commanded.1, &values.1)?;
+            if matches!(plant.do_step(t, h)?, StepStatus::Discard { .. }) {
+                return Err(cosim_master::Error::Usage(format!(
+                    "the kite crashed at t = {t} s during the benchmark of {}",
+                    system.display()
+                )));
             }
         }
-        spreads.push(timed.as_secs_f64() * 1e9 / samples.max(1) as f64);
+        spreads.push(timed.as_secs_f64() * 1e9 / steps.max(1) as f64);
     }
-    Ok(Spread::of(spreads))
+    Ok((Spread::of(spreads), h))
 }
 
 /// The closed loop stepped by fmpy (`tests/python/closed_loop.py`, a Python master on

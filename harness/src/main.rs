@@ -545,10 +545,10 @@ fn bench(
         "kite_controller fmi2DoStep (one sample, Ts = 0.03 s, constant measurements): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {samples} samples)",
         controller.median, controller.min, controller.max
     );
-    let in_flight =
+    let (in_flight, h) =
         harness::bench::controller_in_flight_ns(&harness::default_system(), samples, repeats)?;
     println!(
-        "kite_controller fmi2DoStep in flight (one sample, the default closed loop after 10 s): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {samples} samples)",
+        "kite_controller fmi2DoStep in flight (h = {h} s, the default closed loop after 10 s): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {samples} steps)",
         in_flight.median, in_flight.min, in_flight.max
     );
     let open = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;

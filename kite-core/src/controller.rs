@@ -284,6 +284,12 @@ impl Controller {
         }
         let g = &config.guidance;
         let positive = |x: f64| x.is_finite() && x > 0.0;
+        if g.m >= FRAC_PI_2 {
+            return bad(format!(
+                "m = {} rad: the auxiliary circle's radius must be below pi/2",
+                g.m
+            ));
+        }
         if !(positive(g.m)
             && positive(g.delta)
             && positive(config.model.l)
@@ -967,6 +973,12 @@ mod tests {
     fn inconsistent_parameters_are_refused_with_a_reason() {
         let path = || Path::figure_eight(&FigureEight::default()).unwrap();
         assert!(Controller::new(config(), path()).is_ok());
+        let mut c = config();
+        c.guidance.m = 2.0;
+        assert!(Controller::new(c, path())
+            .unwrap_err()
+            .0
+            .contains("must be below pi/2"));
         let mut c = config();
         c.guidance.v_min = 3.0;
         assert!(Controller::new(c, path())

@@ -169,7 +169,7 @@ pub struct DelaySearch {
     /// The last `window + 1` samples, oldest first.
     pub samples: VecDeque<WindowSample>,
     /// `transitions[i]`: from `samples[i]` to `samples[i + 1]`.
-    pub transitions: VecDeque<Transition>,
+    pub(crate) transitions: VecDeque<Transition>,
     /// Accumulated negative log-likelihood of each candidate.
     pub scores: Vec<f64>,
     /// Each candidate's turn gain `α`: its fits averaged over
@@ -579,7 +579,9 @@ fn step(model: &KiteParams, x: &Vector4<f64>, turn: f64, h: f64) -> Vector4<f64>
         w: model.w * x[3],
         ..*model
     };
-    let s = model::rk4_step_with_turn(
+    // The observer's own sample map: its correction is then measurement, not the
+    // difference of two integrators.
+    let s = crate::predict::advance(
         &p,
         &KiteState {
             theta: x[0],

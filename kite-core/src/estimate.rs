@@ -6,7 +6,7 @@
 //! (delayed) commands through the adaptive turn-rate law, and whose measurements are θ and
 //! φ. It needs no derivative of the measurements and weighs sensor noise against the model.
 
-use crate::model::{self, wrap_angle, KiteParams, KiteState};
+use crate::model::{wrap_angle, KiteParams, KiteState};
 use crate::predict;
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Matrix4x2, Vector2, Vector4};
 
@@ -119,21 +119,21 @@ impl HeadingObserver {
         };
         let x = to_vector(&self.state, self.wind_scale);
         let next = predict::advance(&scaled(self.wind_scale), &self.state, turn, ts);
-        // The Jacobian of the sample map by forward differences of one RK4 step over the
-        // sample (ample accuracy for a covariance, a tenth of the cost of the full map).
-        let one_step = |v: &Vector4<f64>| {
+        // The Jacobian of the sample map by forward differences (ample accuracy for a
+        // covariance).
+        let sample_map = |v: &Vector4<f64>| {
             to_vector(
-                &model::rk4_step_with_turn(&scaled(v[3]), &to_state(v), turn, ts),
+                &predict::advance(&scaled(v[3]), &to_state(v), turn, ts),
                 v[3],
             )
         };
-        let base = one_step(&x);
+        let base = to_vector(&next, self.wind_scale);
         let mut jacobian = Matrix4::zeros();
         let h = 1e-7;
         for i in 0..4 {
             let mut dx = x;
             dx[i] += h;
-            jacobian.set_column(i, &((one_step(&dx) - base) / h));
+            jacobian.set_column(i, &((sample_map(&dx) - base) / h));
         }
         let t = &self.tuning;
         let q = Matrix4::from_diagonal(&Vector4::new(

@@ -105,9 +105,17 @@ fn roots<'a>(
     let step = (to - from) / n as f64;
     let f = move |s: f64| sphere::distance(&path.point(s), a) - m;
     // Inside the circle (geodesic distance below m) is p · a > cos m for unit vectors: the
-    // scan needs no arctangent, only the refinement does.
+    // scan needs no arctangent, only the refinement does, and so does a point on the
+    // circle to rounding, where the two could disagree.
     let cos_m = m.cos();
-    let inside = move |s: f64| path.point(s).dot(a) > cos_m;
+    let inside = move |s: f64| {
+        let margin = path.point(s).dot(a) - cos_m;
+        if margin.abs() > 1e-12 {
+            margin > 0.0
+        } else {
+            f(s) < 0.0
+        }
+    };
     let mut was_inside = inside(from);
     (1..=n).filter_map(move |k| {
         let s = from + k as f64 * step;
@@ -120,7 +128,7 @@ fn roots<'a>(
         let (previous, value) = (f(from + (k - 1) as f64 * step), f(s));
         // Linear interpolation, then secant steps: the distance is smooth in s.
         let mut s0 = s - step;
-        let mut s1 = s0 + step * previous / (previous - value);
+        let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
         for _ in 0..2 {
             let (f0, f1) = (f(s0), f(s1));
             if f1 == f0 {

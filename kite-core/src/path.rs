@@ -380,10 +380,16 @@ impl Path {
             return None;
         }
         let n = points.len();
-        let polyline: f64 = (0..n)
+        let steps: Vec<f64> = (0..n)
             .map(|i| sphere::distance(&points[i], &points[(i + 1) % n]))
-            .sum();
+            .collect();
+        let polyline: f64 = steps.iter().sum();
         if !(length.is_finite() && length > 0.0 && (polyline - length).abs() <= 1e-6 * length) {
+            return None;
+        }
+        // Resampled by arc length: every step one spacing (the searches' bounds rely on it).
+        let ds = length / n as f64;
+        if steps.iter().any(|d| (d - ds).abs() > 1e-6 * ds) {
             return None;
         }
         Some(Path {
@@ -549,8 +555,19 @@ impl Path {
     /// does not depend on where the window starts, and a window that holds the minimum
     /// finds it at the same place whatever its size. Distances are compared by chord
     /// length, which orders points as the geodesic distance does and costs no trigonometry.
+    /// A window that is not finite has no answer: the distance is NaN.
     pub fn closest_in(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {
-        let to = to.min(from + self.length);
+        // Searched in the lap that holds `from` (the indices stay small whatever the
+        // arc lengths), the answer moved back by the laps taken off.
+        let laps = (from / self.length).floor() * self.length;
+        if !(laps.is_finite() && to.is_finite()) {
+            return (from, f64::NAN);
+        }
+        let (s, d) = self.closest_in_lap(p, from - laps, to.min(from + self.length) - laps);
+        ((s + laps).clamp(from, to.max(from)), d)
+    }
+
+    fn closest_in_lap(&self, p: &Vec3, from: f64, to: f64) -> (f64, f64) {
         let chord = |s: f64| (self.point(s) - p).norm_squared();
         let at = |i: i64| (self.sample(i) - p).norm_squared();
         // The samples inside the window; its ends count as candidates too.
@@ -613,12 +630,17 @@ impl Path {
         );
         let mut references = [(0.0f64, 0i64); SAMPLES / COARSE_BLOCK + 2];
         let mut count = 0;
+        debug_assert!(
+            k_last - k_first < references.len() as i64,
+            "a window longer than a lap"
+        );
         for k in k_first..=k_last.min(k_first + references.len() as i64 - 1) {
             references[count] = (at(k * block).sqrt(), k);
             count += 1;
         }
         let references = &references[..count];
-        let reach = half as f64 * self.ds;
+        // Steps are one spacing to 1e-6 (`Path::from_samples`).
+        let reach = half as f64 * self.ds * (1.0 + 1e-6);
         let scan = |(distance, k): (f64, i64), best: &mut (i64, f64)| {
             if distance - reach > best.1.sqrt() {
                 return;
@@ -951,6 +973,41 @@ mod tests {
         assert!(
             matches!(Path::from_csv(&bad), Err(PathError::File(e)) if e.contains("not two numbers"))
         );
+    }
+
+    /// A restored path must be spaced as a resampled one: the searches' bounds rely on
+    /// it. A sample moved along the path (the length unchanged to 1e-6) is refused.
+    #[test]
+    fn a_restored_path_with_uneven_spacing_is_refused() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let points = path.points.clone();
+        assert!(Path::from_samples(points.clone(), path.length()).is_some());
+        let mut moved = points;
+        moved[100] = path.point(100.4 * path.ds);
+        assert!(Path::from_samples(moved, path.length()).is_none());
+    }
+
+    /// Arc lengths far from the first lap (1e16 rad, where a float resolves 2 rad) give an
+    /// answer inside the window, no overflow; a window that is not finite has no answer.
+    #[test]
+    fn windows_far_out_or_not_finite_stay_inside() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let p = sphere::position(0.45, 0.1);
+        for (from, to) in [(1e16, 1e16 + 4.0), (-1e16, -1e16 + 4.0)] {
+            let (s, d) = path.closest_in(&p, from, to);
+            assert!(
+                s >= from && s <= to.max(from) && d.is_finite(),
+                "[{from}, {to}]: {s}, {d}"
+            );
+        }
+        for (from, to) in [
+            (f64::NAN, 1.0),
+            (f64::INFINITY, f64::INFINITY),
+            (0.0, f64::NAN),
+        ] {
+            let (_, d) = path.closest_in(&p, from, to);
+            assert!(d.is_nan(), "[{from}, {to}]: {d}");
+        }
     }
 
     /// Against a scan of every sample in the window (the block pruning, the grid and the

@@ -5,11 +5,34 @@
 use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, KiteParams, KiteState};
 
-/// RK4 sub-steps per sample of the prediction (and of the observer's model). One: over
-/// a 30 ms sample the classical RK4 step is accurate to about 1e-9 rad (to about 2e-8 rad
-/// over a ten-sample horizon, see the tests), five orders of magnitude below the model's
-/// own error (the wind estimate, the LMS turn law), at a tenth of the cost of ten.
-pub const SUBSTEPS: u32 = 1;
+/// The most a kite's position may turn through in one RK4 sub-step of the model (the
+/// prediction's, the observer's, the delay search's) at its rate scale `ŵ E / L` \[rad\].
+/// The default kite at `T_s` = 30 ms: 0.042 rad, one sub-step, accurate to about 1e-9 rad
+/// per sample (2e-8 rad over a ten-sample horizon, see the tests), orders of magnitude
+/// below the model's own error, at a tenth of the cost of ten sub-steps. A long `T_s` or
+/// a small, fast kite gets more.
+pub const MAX_SUBSTEP_ANGLE: f64 = 0.05;
+
+/// The most the heading may turn through in one sub-step, `ŵ E |turn| dt` \[rad\] (the
+/// default kite at full steering: 0.38 rad per 30 ms).
+pub const MAX_SUBSTEP_TURN: f64 = 0.5;
+
+/// The most sub-steps per sample: bounds a sample's work whatever the parameters.
+pub const MAX_SUBSTEPS: u32 = 1000;
+
+/// RK4 sub-steps for one sample `ts` of the model with the turn `turn` (see
+/// [`MAX_SUBSTEP_ANGLE`] and [`MAX_SUBSTEP_TURN`]).
+pub fn substeps(model: &KiteParams, turn: f64, ts: f64) -> u32 {
+    let rate = model.w.abs() * model.e;
+    let position = ts * rate / model.l / MAX_SUBSTEP_ANGLE;
+    let heading = ts * rate * turn.abs() / MAX_SUBSTEP_TURN;
+    let n = position.max(heading).ceil();
+    if n.is_finite() {
+        n.clamp(1.0, f64::from(MAX_SUBSTEPS)) as u32
+    } else {
+        MAX_SUBSTEPS
+    }
+}
 
 /// `N_d = floor(τ̂ / T_s)`, computed robustly: a ratio within 1e-9 of a whole number is
 /// that number (`0.3 / 0.1` is 2.9999999999999996 and `0.29 / 0.01` is
@@ -28,9 +51,10 @@ pub fn delay_samples(tau_hat: f64, ts: f64) -> usize {
 /// `turn` = `h^T u` (Eq. 6, the filter's estimate of `g u`). `model` carries L, E and the
 /// wind estimate ŵ; its `g` is not used.
 pub fn advance(model: &KiteParams, state: &KiteState, turn: f64, ts: f64) -> KiteState {
-    let dt = ts / f64::from(SUBSTEPS);
+    let n = substeps(model, turn, ts);
+    let dt = ts / f64::from(n);
     let mut s = *state;
-    for _ in 0..SUBSTEPS {
+    for _ in 0..n {
         s = model::rk4_step_with_turn(model, &s, turn, dt);
     }
     s
@@ -125,6 +149,53 @@ mod tests {
             plain,
             predict_further(&p, &lms, &history, n_d, 0, ts, &plant.state)
         );
+    }
+
+    /// One sample of the model against 20 000 RK4 steps, across the parameter range the
+    /// controller FMU accepts: long samples and small, fast kites get enough sub-steps.
+    #[test]
+    fn a_sample_is_accurate_for_long_samples_and_fast_kites() {
+        let start = KiteState {
+            theta: 0.5,
+            phi: 0.1,
+            psi: 0.8,
+        };
+        for (l, w, ts, turn) in [
+            (25.0, 7.0, 0.03, 0.36),
+            (25.0, 7.0, 0.3, 0.12),
+            (25.0, 7.0, 1.0, 0.0),
+            (5.0, 20.0, 0.03, 0.12),
+            (5.0, 20.0, 0.1, 0.12),
+            (1.0, 50.0, 0.03, 0.0),
+        ] {
+            let p = KiteParams {
+                l,
+                e: 5.0,
+                g: 1.2,
+                w,
+            };
+            let fine = (0..20_000).fold(start, |s, _| {
+                model::rk4_step_with_turn(&p, &s, turn, ts / 20_000.0)
+            });
+            let a = advance(&p, &start, turn, ts);
+            let error = (a.theta - fine.theta)
+                .abs()
+                .max((a.phi - fine.phi).abs())
+                .max((a.psi - fine.psi).abs());
+            assert!(
+                error < 1e-6,
+                "L {l} m, w {w} m/s, Ts {ts} s: {error:e} rad with {} sub-steps",
+                substeps(&p, turn, ts)
+            );
+        }
+        // The default kite at Ts = 30 ms takes one.
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
+        assert_eq!(substeps(&p, 0.36, 0.03), 1);
     }
 
     #[test]
