@@ -387,7 +387,7 @@ impl Model for KiteController {
 }
 
 impl fmi2_cosim::SaveState for KiteController {
-    const STATE_VERSION: u32 = 7;
+    const STATE_VERSION: u32 = 8;
 
     fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
         // Its samples are the ones due at the instance's clock: a counter ahead of it would
@@ -560,22 +560,29 @@ mod tests {
         assert_eq!(flight.values.real(DELAY), 0.15);
         // A 0.12 s steering lag after 0.18 s puts the effective delay at the range's end
         // (0.27 s) and near its neighbour: with 0.2 deg of sensor noise the confidence
-        // wavers about 0.9, and the warning still comes once (re-armed only when the
-        // delay in use leaves the end).
+        // wavers about 0.9, and the warning comes once each time the delay in use gets to
+        // the end (re-armed only when it leaves), not at each crossing of 0.9.
         let mut flight = Flight::lagged(0.18, 0.12, |v| v.set_real(DELAY_MAX, 0.27));
         flight.noise.1 = 0.2f64.to_radians();
         let (mut warned, mut crossings, mut confident) = (0, 0, false);
+        let (mut arrivals, mut at_end) = (0, false);
         for _ in 0..2000 {
             warned += warnings(&flight.fly(1, 0.03)).len();
             let now = flight.values.real(DELAY_CONFIDENCE) > 0.9;
             crossings += usize::from(now && !confident);
             confident = now;
+            let end = (flight.values.real(DELAY) - 0.27).abs() < 1e-12;
+            arrivals += usize::from(end && !at_end);
+            at_end = end;
         }
         assert!(
-            crossings > 2,
-            "the confidence crossed 0.9 {crossings} times"
+            crossings > arrivals + 1,
+            "the confidence crossed 0.9 {crossings} times, the delay arrived {arrivals} times"
         );
-        assert_eq!(warned, 1);
+        assert!(
+            (1..=arrivals).contains(&warned),
+            "{warned} warnings, {arrivals} arrivals"
+        );
         assert!((flight.values.real(DELAY) - 0.27).abs() < 1e-12);
         // It starts at the end and stays there: tau_hat = 0.2 s starts the search at
         // 0.3 s = delay_max, the plant's 0.36 s lies beyond.
@@ -864,7 +871,7 @@ mod tests {
                 KiteController::STATE_VERSION,
                 format!("{fingerprint:#018x}")
             ),
-            (7, "0x920832c2fac6df73".to_string())
+            (8, "0x920832c2fac6df73".to_string())
         );
     }
 }

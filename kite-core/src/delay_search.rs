@@ -573,7 +573,8 @@ impl DelaySearch {
     }
 }
 
-/// One RK4 step of Eq. 1 for `(θ, φ, ψ, c)` with the wind `c ŵ` and the turn `α u`.
+/// One sample of Eq. 1 for `(θ, φ, ψ, c)` with the wind `c ŵ` and the turn `α u`, as the
+/// observer flies it ([`crate::predict::advance`]).
 fn step(model: &KiteParams, x: &Vector4<f64>, turn: f64, h: f64) -> Vector4<f64> {
     let p = KiteParams {
         w: model.w * x[3],

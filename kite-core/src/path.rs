@@ -209,6 +209,17 @@ pub struct Path {
     points: Vec<Vec3>,
     ds: f64,
     length: f64,
+    /// The longest chord between consecutive samples (about `ds`, a little less where the
+    /// path curves): the coarse search's bound.
+    max_step: f64,
+}
+
+/// The longest chord between consecutive (cyclic) points.
+fn largest_step(points: &[Vec3]) -> f64 {
+    let n = points.len();
+    (0..n)
+        .map(|i| (points[(i + 1) % n] - points[i]).norm())
+        .fold(0.0, f64::max)
 }
 
 /// What a saved [`Path`] holds.
@@ -363,7 +374,13 @@ impl Path {
             let p = dense[segment] * (1.0 - f) + dense[(segment + 1) % n] * f;
             points.push(p.normalize());
         }
-        Ok(Path { points, ds, length })
+        let max_step = largest_step(&points);
+        Ok(Path {
+            points,
+            ds,
+            length,
+            max_step,
+        })
     }
 
     /// The resampled points (for saving a controller's state).
@@ -384,18 +401,17 @@ impl Path {
             .map(|i| sphere::distance(&points[i], &points[(i + 1) % n]))
             .collect();
         let polyline: f64 = steps.iter().sum();
-        if !(length.is_finite() && length > 0.0 && (polyline - length).abs() <= 1e-6 * length) {
+        // The length is the dense curve's, which the resampled polyline cuts short where
+        // the path curves (by 4e-5 at most for the shapes the FMU allows): within 1e-3.
+        if !(length.is_finite() && length > 0.0 && (polyline - length).abs() <= 1e-3 * length) {
             return None;
         }
-        // Resampled by arc length: every step one spacing (the searches' bounds rely on it).
-        let ds = length / n as f64;
-        if steps.iter().any(|d| (d - ds).abs() > 1e-6 * ds) {
-            return None;
-        }
+        let max_step = largest_step(&points);
         Some(Path {
             points,
             ds: length / SAMPLES as f64,
             length,
+            max_step,
         })
     }
 
@@ -639,8 +655,8 @@ impl Path {
             count += 1;
         }
         let references = &references[..count];
-        // Steps are one spacing to 1e-6 (`Path::from_samples`).
-        let reach = half as f64 * self.ds * (1.0 + 1e-6);
+        // A sample `j` steps from the reference is within `j` of the longest chords of it.
+        let reach = half as f64 * self.max_step;
         let scan = |(distance, k): (f64, i64), best: &mut (i64, f64)| {
             if distance - reach > best.1.sqrt() {
                 return;
@@ -975,16 +991,73 @@ mod tests {
         );
     }
 
-    /// A restored path must be spaced as a resampled one: the searches' bounds rely on
-    /// it. A sample moved along the path (the length unchanged to 1e-6) is refused.
+    /// Every path built from the FMU's shapes and from path files restores from its
+    /// samples and length (a saved controller state), and a restored path with uneven
+    /// spacing is still searched exactly: the coarse bound takes its longest step.
     #[test]
-    fn a_restored_path_with_uneven_spacing_is_refused() {
-        let path = Path::figure_eight(&FigureEight::default()).unwrap();
-        let points = path.points.clone();
-        assert!(Path::from_samples(points.clone(), path.length()).is_some());
-        let mut moved = points;
-        moved[100] = path.point(100.4 * path.ds);
-        assert!(Path::from_samples(moved, path.length()).is_none());
+    fn built_paths_restore_and_uneven_ones_are_searched_exactly() {
+        let shapes = [
+            FigureEight::default(),
+            FigureEight {
+                width: 0.84,
+                height: 0.15,
+                ..FigureEight::default()
+            },
+            FigureEight {
+                width: 1.4,
+                height: 1.4,
+                ..FigureEight::default()
+            },
+            FigureEight {
+                width: 0.01,
+                height: 0.01,
+                ..FigureEight::default()
+            },
+            FigureEight {
+                width: 1.0,
+                height: 0.1,
+                ..FigureEight::default()
+            },
+            FigureEight {
+                width: 1.4,
+                height: 0.01,
+                ..FigureEight::default()
+            },
+        ];
+        let square: Vec<(f64, f64)> = (0..20)
+            .map(|k| {
+                let t = k as f64 / 5.0;
+                let (side, f) = ((t as usize) % 4, t.fract());
+                let (x, y) = [(f, 0.0), (1.0, f), (1.0 - f, 1.0), (0.0, 1.0 - f)][side];
+                (0.4 + 0.2 * y, -0.1 + 0.2 * x)
+            })
+            .collect();
+        let mut paths: Vec<Path> = shapes
+            .iter()
+            .map(|shape| Path::figure_eight(shape).unwrap())
+            .collect();
+        paths.push(Path::through(&square).unwrap());
+        for path in &paths {
+            let restored = Path::from_samples(path.samples().to_vec(), path.length());
+            assert_eq!(restored.as_ref(), Some(path));
+        }
+        let path = &paths[0];
+        let mut moved = path.points.clone();
+        moved[100] = path.point(100.45 * path.ds);
+        let uneven = Path::from_samples(moved, path.length()).unwrap();
+        let mut random = crate::random::Stream::new(11, 0);
+        for _ in 0..500 {
+            let near = uneven.points[90 + (random.uniform() * 20.0) as usize];
+            let offset = Vec3::new(random.normal(), random.normal(), random.normal()) * 2e-4;
+            let p = (near + offset).normalize();
+            let (_, d) = uneven.closest_in(&p, 0.0, uneven.length());
+            let brute = uneven
+                .points
+                .iter()
+                .map(|q| sphere::distance(q, &p))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d <= brute + 1e-12, "{d} vs the nearest sample's {brute}");
+        }
     }
 
     /// Arc lengths far from the first lap (1e16 rad, where a float resolves 2 rad) give an

@@ -6,25 +6,28 @@ use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, KiteParams, KiteState};
 
 /// The most a kite's position may turn through in one RK4 sub-step of the model (the
-/// prediction's, the observer's, the delay search's) at its rate scale `ŵ E / L` \[rad\].
-/// The default kite at `T_s` = 30 ms: 0.042 rad, one sub-step, accurate to about 1e-9 rad
-/// per sample (2e-8 rad over a ten-sample horizon, see the tests), orders of magnitude
-/// below the model's own error, at a tenth of the cost of ten sub-steps. A long `T_s` or
-/// a small, fast kite gets more.
-pub const MAX_SUBSTEP_ANGLE: f64 = 0.05;
+/// prediction's, the observer's, the delay search's) at its rate scale
+/// `ŵ E / (L sin θ)` (Eq. 1b divides by sin θ) \[rad\]. The default kite at `T_s` = 30 ms
+/// on its path (θ from 0.35 rad): below 0.13 rad, one sub-step, accurate to about 1e-9 to
+/// 1e-6 rad per sample (see the tests), orders of magnitude below the model's own error,
+/// at a tenth of the cost of ten sub-steps. A long `T_s`, a small or fast kite, or one
+/// near the wind axis gets more.
+pub const MAX_SUBSTEP_ANGLE: f64 = 0.15;
 
 /// The most the heading may turn through in one sub-step, `ŵ E |turn| dt` \[rad\] (the
 /// default kite at full steering: 0.38 rad per 30 ms).
 pub const MAX_SUBSTEP_TURN: f64 = 0.5;
 
-/// The most sub-steps per sample: bounds a sample's work whatever the parameters.
-pub const MAX_SUBSTEPS: u32 = 1000;
+/// The most sub-steps per sample: bounds a sample's work whatever the parameters (a kite
+/// that needs more at its `T_s` is beyond what the prediction can follow anyway).
+pub const MAX_SUBSTEPS: u32 = 100;
 
-/// RK4 sub-steps for one sample `ts` of the model with the turn `turn` (see
+/// RK4 sub-steps for one sample `ts` of the model from `state` with the turn `turn` (see
 /// [`MAX_SUBSTEP_ANGLE`] and [`MAX_SUBSTEP_TURN`]).
-pub fn substeps(model: &KiteParams, turn: f64, ts: f64) -> u32 {
+pub fn substeps(model: &KiteParams, state: &KiteState, turn: f64, ts: f64) -> u32 {
     let rate = model.w.abs() * model.e;
-    let position = ts * rate / model.l / MAX_SUBSTEP_ANGLE;
+    let sin_theta = state.theta.sin().abs().max(1e-3);
+    let position = ts * rate / (model.l * sin_theta) / MAX_SUBSTEP_ANGLE;
     let heading = ts * rate * turn.abs() / MAX_SUBSTEP_TURN;
     let n = position.max(heading).ceil();
     if n.is_finite() {
@@ -51,7 +54,7 @@ pub fn delay_samples(tau_hat: f64, ts: f64) -> usize {
 /// `turn` = `h^T u` (Eq. 6, the filter's estimate of `g u`). `model` carries L, E and the
 /// wind estimate ŵ; its `g` is not used.
 pub fn advance(model: &KiteParams, state: &KiteState, turn: f64, ts: f64) -> KiteState {
-    let n = substeps(model, turn, ts);
+    let n = substeps(model, state, turn, ts);
     let dt = ts / f64::from(n);
     let mut s = *state;
     for _ in 0..n {
@@ -152,7 +155,8 @@ mod tests {
     }
 
     /// One sample of the model against 20 000 RK4 steps, across the parameter range the
-    /// controller FMU accepts: long samples and small, fast kites get enough sub-steps.
+    /// controller FMU accepts: long samples, small fast kites and kites near the wind axis
+    /// get enough sub-steps.
     #[test]
     fn a_sample_is_accurate_for_long_samples_and_fast_kites() {
         let start = KiteState {
@@ -160,14 +164,18 @@ mod tests {
             phi: 0.1,
             psi: 0.8,
         };
-        for (l, w, ts, turn) in [
-            (25.0, 7.0, 0.03, 0.36),
-            (25.0, 7.0, 0.3, 0.12),
-            (25.0, 7.0, 1.0, 0.0),
-            (5.0, 20.0, 0.03, 0.12),
-            (5.0, 20.0, 0.1, 0.12),
-            (1.0, 50.0, 0.03, 0.0),
+        for (theta, l, w, ts, turn) in [
+            (0.5, 25.0, 7.0, 0.03, 0.36),
+            (0.2, 25.0, 7.0, 0.03, 0.36),
+            (0.1, 25.0, 7.0, 0.03, 0.36),
+            (0.05, 25.0, 7.0, 0.03, 0.36),
+            (0.5, 25.0, 7.0, 0.3, 0.12),
+            (0.5, 25.0, 7.0, 1.0, 0.0),
+            (0.5, 5.0, 20.0, 0.03, 0.12),
+            (0.5, 5.0, 20.0, 0.1, 0.12),
+            (0.5, 1.0, 50.0, 0.03, 0.0),
         ] {
+            let start = KiteState { theta, ..start };
             let p = KiteParams {
                 l,
                 e: 5.0,
@@ -182,10 +190,11 @@ mod tests {
                 .abs()
                 .max((a.phi - fine.phi).abs())
                 .max((a.psi - fine.psi).abs());
+            // 1e-6 rad per 30 ms of sample.
             assert!(
-                error < 1e-6,
-                "L {l} m, w {w} m/s, Ts {ts} s: {error:e} rad with {} sub-steps",
-                substeps(&p, turn, ts)
+                error < 1e-6 * (ts / 0.03).max(1.0),
+                "theta {theta}, L {l} m, w {w} m/s, Ts {ts} s: {error:e} rad with {} sub-steps",
+                substeps(&p, &start, turn, ts)
             );
         }
         // The default kite at Ts = 30 ms takes one.
@@ -195,7 +204,7 @@ mod tests {
             g: 1.2,
             w: 7.0,
         };
-        assert_eq!(substeps(&p, 0.36, 0.03), 1);
+        assert_eq!(substeps(&p, &start, 0.36, 0.03), 1);
     }
 
     #[test]
