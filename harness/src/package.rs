@@ -42,6 +42,10 @@ pub struct PackageOptions {
 /// The glibc the portable libraries are linked against (the manylinux2014 baseline).
 pub const GLIBC_BASELINE: &str = "2.17";
 
+/// The shipped libraries leave out the debug information (the symbols stay, for
+/// profilers): 1 MB instead of 7 MB each, which every master unzips at every load.
+const STRIP: (&str, &str) = ("CARGO_PROFILE_RELEASE_STRIP", "debuginfo");
+
 /// The Rust target of the portable build: `cargo zigbuild` reads the glibc version from
 /// its suffix.
 const PORTABLE_TARGET: &str = "x86_64-unknown-linux-gnu";
@@ -181,6 +185,7 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
                 .args(["zigbuild", "--release", "--quiet", "--target"])
                 .arg(format!("{PORTABLE_TARGET}.{GLIBC_BASELINE}"))
                 .env("CARGO", &options.cargo)
+                .env(STRIP.0, STRIP.1)
                 .env(
                     "PATH",
                     std::env::join_paths(paths).map_err(|e| Error::Package(e.to_string()))?,
@@ -196,6 +201,7 @@ pub fn package_workspace(options: &PackageOptions) -> Result<Packages> {
             let mut build = Command::new(&options.cargo);
             build
                 .args(["build", "--release", "--quiet"])
+                .env(STRIP.0, STRIP.1)
                 .current_dir(&options.workspace);
             for c in &crates {
                 build.args(["-p", &c.package]);
