@@ -135,7 +135,11 @@ struct Elements<'c, 'a> {
     index: usize,
 }
 
-impl Elements<'_, '_> {
+impl<'c, 'a> Elements<'c, 'a> {
+    fn of(check: &'c mut FiniteCheck<'a>) -> Self {
+        Elements { check, index: 0 }
+    }
+
     fn element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), NotFinite> {
         let index = self.index;
         self.index += 1;
@@ -237,27 +241,18 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
     }
     fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
         self.mix(b"seq");
-        Ok(Elements {
-            check: self,
-            index: 0,
-        })
+        Ok(Elements::of(self))
     }
     fn serialize_tuple(self, _: usize) -> Result<Elements<'c, 'a>, NotFinite> {
         self.mix(b"tuple");
-        Ok(Elements {
-            check: self,
-            index: 0,
-        })
+        Ok(Elements::of(self))
     }
     fn serialize_tuple_struct(
         self,
         _: &'static str,
         _: usize,
     ) -> Result<Elements<'c, 'a>, NotFinite> {
-        Ok(Elements {
-            check: self,
-            index: 0,
-        })
+        Ok(Elements::of(self))
     }
     fn serialize_tuple_variant(
         self,
@@ -266,17 +261,11 @@ impl<'c, 'a> ser::Serializer for &'c mut FiniteCheck<'a> {
         _: &'static str,
         _: usize,
     ) -> Result<Elements<'c, 'a>, NotFinite> {
-        Ok(Elements {
-            check: self,
-            index: 0,
-        })
+        Ok(Elements::of(self))
     }
     fn serialize_map(self, _: Option<usize>) -> Result<Elements<'c, 'a>, NotFinite> {
         self.mix(b"map");
-        Ok(Elements {
-            check: self,
-            index: 0,
-        })
+        Ok(Elements::of(self))
     }
     fn serialize_struct(self, name: &'static str, _: usize) -> Result<Self, NotFinite> {
         self.mix(name.as_bytes());

@@ -534,32 +534,21 @@ impl Binding<i32> for IntegerVar {
     }
 }
 
-impl Binding<usize> for IntegerVar {
-    fn read(self, values: &crate::Values) -> usize {
-        usize::try_from(values.integer(self)).unwrap_or(0)
-    }
-    fn write(self, values: &mut crate::Values, value: &usize) {
-        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
-    }
+/// An unsigned field of an Integer variable (see [`Binding`]).
+macro_rules! unsigned_binding {
+    ($($t:ty),+) => {$(
+        impl Binding<$t> for IntegerVar {
+            fn read(self, values: &crate::Values) -> $t {
+                <$t>::try_from(values.integer(self)).unwrap_or(0)
+            }
+            fn write(self, values: &mut crate::Values, value: &$t) {
+                values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
+            }
+        }
+    )+};
 }
 
-impl Binding<u32> for IntegerVar {
-    fn read(self, values: &crate::Values) -> u32 {
-        u32::try_from(values.integer(self)).unwrap_or(0)
-    }
-    fn write(self, values: &mut crate::Values, value: &u32) {
-        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
-    }
-}
-
-impl Binding<u64> for IntegerVar {
-    fn read(self, values: &crate::Values) -> u64 {
-        u64::try_from(values.integer(self)).unwrap_or(0)
-    }
-    fn write(self, values: &mut crate::Values, value: &u64) {
-        values.set_integer(self, i32::try_from(*value).unwrap_or(i32::MAX));
-    }
-}
+unsigned_binding!(usize, u32, u64);
 
 impl Binding<String> for StringVar {
     fn read(self, values: &crate::Values) -> String {

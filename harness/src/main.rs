@@ -338,6 +338,9 @@ fn simulate(
             .columns()
         })
         .collect();
+    // Both kites name the same controller column.
+    options.keep.sort();
+    options.keep.dedup();
     options.debug_logging = args.debug_logging;
     options.progress = std::io::stderr().is_terminal() && !args.real_time;
     if args.real_time {

@@ -7,7 +7,7 @@
 //! steering.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use kite_core::controller::{Controller, ControllerConfig, Measurement};
+use kite_core::controller::{Controller, ControllerConfig};
 use kite_core::path::{FigureEight, Path};
 use kite_core::plant::{Advance, Plant};
 use kite_core::sphere;
@@ -25,14 +25,7 @@ fn flight_at(samples: usize) -> (Controller, Plant, usize) {
     let mut controller = Controller::new(config, path).unwrap();
     for k in 0..samples {
         let o = plant.outputs();
-        let u = controller
-            .step(&Measurement {
-                theta: o.theta,
-                phi: o.phi,
-                psi: o.psi,
-                psi_dot: o.psi_dot,
-            })
-            .u;
+        let u = controller.step(&o.measurement()).u;
         assert_eq!(plant.advance(k as f64 * TS, TS, u), Advance::Flying);
     }
     (controller, plant, samples)
@@ -54,12 +47,7 @@ fn closed_loop(without_search: bool) -> impl FnMut(u64) -> std::time::Duration {
         let mut timed = std::time::Duration::ZERO;
         for _ in 0..iterations {
             let o = plant.outputs();
-            let m = Measurement {
-                theta: o.theta,
-                phi: o.phi,
-                psi: o.psi,
-                psi_dot: o.psi_dot,
-            };
+            let m = o.measurement();
             let began = std::time::Instant::now();
             let u = black_box(controller.step(black_box(&m))).u;
             timed += began.elapsed();

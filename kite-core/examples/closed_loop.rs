@@ -1,7 +1,7 @@
 //! Tuning aid: the controller and the plant in one process, no FMI.
 //! `cargo run --release -p kite-core --example closed_loop -- k_p m tau comp measured`
 
-use kite_core::controller::{Controller, ControllerConfig, Measurement};
+use kite_core::controller::{Controller, ControllerConfig};
 use kite_core::guidance::GuidanceParams;
 use kite_core::model::KiteParams;
 use kite_core::path::{FigureEight, Path};
@@ -69,12 +69,7 @@ fn main() {
     let (mut sum, mut n, mut max, mut sat) = (0.0, 0, 0.0f64, 0);
     for k in 0..2000 {
         let o = plant.outputs();
-        let c = controller.step(&Measurement {
-            theta: o.theta,
-            phi: o.phi,
-            psi: o.psi,
-            psi_dot: o.psi_dot,
-        });
+        let c = controller.step(&o.measurement());
         if c.saturated {
             sat += 1;
         }

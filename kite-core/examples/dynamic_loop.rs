@@ -1,7 +1,7 @@
 //! Tuning aid: the controller flying the inertial point-mass kite, in one process.
 //! `cargo run --release -p kite-core --example dynamic_loop -- K_P M GRAVITY MASS`
 
-use kite_core::controller::{Controller, ControllerConfig, Measurement};
+use kite_core::controller::{Controller, ControllerConfig};
 use kite_core::dynamic::{DynamicParams, DynamicPlant};
 use kite_core::guidance::GuidanceParams;
 use kite_core::path::{FigureEight, Path};
@@ -46,12 +46,7 @@ fn main() {
     let (mut sum, mut n, mut max) = (0.0, 0, 0.0f64);
     for k in 0..2000 {
         let o = plant.outputs();
-        let c = controller.step(&Measurement {
-            theta: o.theta,
-            phi: o.phi,
-            psi: o.psi,
-            psi_dot: o.psi_dot,
-        });
+        let c = controller.step(&o.measurement());
         if let Advance::Crashed { time, .. } = plant.advance(k as f64 * ts, ts, c.u) {
             println!("k_p {k_p} m {m} gravity {gravity} mass {mass}: crash at {time:.2} s");
             return;

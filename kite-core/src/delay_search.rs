@@ -632,7 +632,7 @@ fn linearise(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::controller::{Controller, ControllerConfig, Measurement};
+    use crate::controller::{Controller, ControllerConfig};
     use crate::path::{FigureEight, Path};
     use crate::plant::{Advance, Plant};
 
@@ -680,14 +680,7 @@ mod tests {
             });
             search.evaluate(&history);
             let o = plant.outputs();
-            let u = controller
-                .step(&Measurement {
-                    theta: o.theta,
-                    phi: o.phi,
-                    psi: o.psi,
-                    psi_dot: o.psi_dot,
-                })
-                .u;
+            let u = controller.step(&o.measurement()).u;
             assert_eq!(plant.advance(k as f64 * ts, ts, u), Advance::Flying);
             history.push(u);
         }

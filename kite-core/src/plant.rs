@@ -199,6 +199,17 @@ pub struct PlantOutputs {
 }
 
 impl PlantOutputs {
+    /// The true angles, heading and turn rate, as an ideal sensor gives them to the
+    /// controller.
+    pub fn measurement(&self) -> crate::controller::Measurement {
+        crate::controller::Measurement {
+            theta: self.theta,
+            phi: self.phi,
+            psi: self.psi,
+            psi_dot: self.psi_dot,
+        }
+    }
+
     /// The log line of a crash: when, why and where (these outputs are the crash's).
     pub fn crash_report(&self, exit: DomainExit, time: f64) -> String {
         let [x, y, z] = self.xyz;

@@ -4,7 +4,7 @@
 //! Each is refused with a message, or accepted and then flown: a controller on it
 //! commands a finite steering in [-1, 1] at every sample.
 
-use kite_core::controller::{Controller, ControllerConfig, Measurement};
+use kite_core::controller::{Controller, ControllerConfig};
 use kite_core::path::{FigureEight, Path};
 use kite_core::plant::{Advance, Plant};
 use kite_core::sphere;
@@ -132,12 +132,7 @@ fn fly(path: Path, seconds: f64) -> Result<(), TestCaseError> {
     let h = config.ts;
     for k in 0..(seconds / h) as usize {
         let o = plant.outputs();
-        let sample = controller.step(&Measurement {
-            theta: o.theta,
-            phi: o.phi,
-            psi: o.psi,
-            psi_dot: o.psi_dot,
-        });
+        let sample = controller.step(&o.measurement());
         prop_assert!(
             sample.u.is_finite() && sample.u.abs() <= 1.0,
             "u = {} at t = {}",
