@@ -223,7 +223,7 @@ fn a_step_of_two_samples_holds_one_command_and_still_flies() {
     options.step = Some(0.06);
     let report = simulation.run(&options).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);
-    let table = Table::read(&report.output).unwrap();
+    let table = Table::read(report.output.as_deref().expect("the run wrote a CSV")).unwrap();
     let path = metrics::path_of(&simulation, &[]).unwrap().unwrap();
     let m = metrics::evaluate(&table, &path, &EvaluateOptions::default()).unwrap();
     assert!(!m.crashed && m.rms_deg < 8.0, "{m}");
@@ -241,7 +241,7 @@ fn the_columns_kept_in_memory_are_the_recorded_ones() {
     options.keep = EvaluateOptions::default().columns();
     options.keep.push("no.such".into());
     let report = simulation.run(&options).unwrap();
-    let table = Table::read(&report.output).unwrap();
+    let table = Table::read(report.output.as_deref().expect("the run wrote a CSV")).unwrap();
     let mut expected = vec!["time".to_string()];
     expected.extend(EvaluateOptions::default().columns());
     assert_eq!(

@@ -252,7 +252,8 @@ fn fly(sim: &DeviceSimHandle, stop: f64, out: &Path) -> (Simulation, RunReport, 
     options.real_time = true;
     options.params = vec![ParamOverride::parse(&format!("hardware.port={}", link(sim))).unwrap()];
     let report = simulation.run(&options).expect("flight");
-    let table = Table::read(&report.output).expect("flight log");
+    let table =
+        Table::read(report.output.as_deref().expect("the run wrote a CSV")).expect("flight log");
     (simulation, report, table)
 }
 
@@ -688,7 +689,7 @@ fn fmpy_and_the_harness_fly_the_adapter_and_agree() {
     options.params = vec![ParamOverride::parse(&format!("hardware.port={}", link(&sim))).unwrap()];
     let report = simulation.run(&options).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);
-    let ours = Table::read(&report.output).unwrap();
+    let ours = Table::read(report.output.as_deref().expect("the run wrote a CSV")).unwrap();
 
     for (who, result) in [("fmpy", &fmpy), ("harness", &ours)] {
         let time = result.column("time").unwrap();

@@ -327,7 +327,11 @@ fn closed_loop_with_default_options() {
             glide_ratio: Some(E),
             ..IdentifyOptions::default()
         };
-        let identified = identify_csv(&report.output, &options).unwrap();
+        let identified = identify_csv(
+            report.output.as_deref().expect("the run wrote a CSV"),
+            &options,
+        )
+        .unwrap();
         let id = &identified.identification;
         let normalised = id.normalised.unwrap();
         let theta = column(&table, "plant.theta");

@@ -102,7 +102,9 @@ pub struct RunOptions {
     /// Recorded columns to keep in memory as well ([`RunReport::kept`]), so that a caller
     /// can analyse them without reading the CSV back; names not recorded are left out.
     pub keep: Vec<String>,
-    pub output: PathBuf,
+    /// The CSV to write; `None` writes nothing (a run analysed from [`RunReport::kept`]
+    /// alone, such as a sweep's: no formatting, no file).
+    pub output: Option<PathBuf>,
     /// Passed as `loggingOn` to every FMU, and echoes their info messages.
     pub debug_logging: bool,
     /// Shows a progress bar on a terminal when the run lasts more than a second.
@@ -118,6 +120,14 @@ impl RunOptions {
     /// Defaults for everything but the output file.
     pub fn new(output: impl Into<PathBuf>) -> Self {
         RunOptions {
+            output: Some(output.into()),
+            ..RunOptions::in_memory()
+        }
+    }
+
+    /// Defaults, writing no file: only [`RunOptions::keep`] reaches the caller.
+    pub fn in_memory() -> Self {
+        RunOptions {
             start: None,
             stop: None,
             step: None,
@@ -126,7 +136,7 @@ impl RunOptions {
             inputs: Vec::new(),
             record: None,
             keep: Vec::new(),
-            output: output.into(),
+            output: None,
             debug_logging: false,
             progress: false,
             real_time: false,
@@ -164,7 +174,8 @@ pub struct RunReport {
     pub end_time: f64,
     pub steps: usize,
     pub wall: Duration,
-    pub output: PathBuf,
+    /// The CSV written, if any ([`RunOptions::output`]).
+    pub output: Option<PathBuf>,
     pub columns: Vec<String>,
     /// The last recorded row (without time).
     pub last_row: Vec<f64>,
@@ -503,10 +514,13 @@ impl Simulation {
         let grid = time_grid(start, stop, step)?;
         let mut slots = self.instantiate(options, start, stop)?;
         let columns = record_columns(&slots, options.record.as_deref())?;
-        let mut recorder = CsvRecorder::create(
-            &options.output,
-            &columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>(),
-        )?;
+        let mut recorder = match &options.output {
+            Some(path) => Some(CsvRecorder::create(
+                path,
+                &columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>(),
+            )?),
+            None => None,
+        };
         let mut row = vec![0.0; columns.len()];
         let keep: Vec<usize> = options
             .keep
@@ -519,7 +533,7 @@ impl Simulation {
                 .collect(),
             rows: Vec::new(),
         };
-        let mut record = |recorder: &mut CsvRecorder, time: f64, row: &[f64]| {
+        let mut record = |recorder: &mut Option<CsvRecorder>, time: f64, row: &[f64]| {
             if !keep.is_empty() {
                 kept.rows.push(
                     std::iter::once(time)
@@ -527,7 +541,7 @@ impl Simulation {
                         .collect(),
                 );
             }
-            recorder.row(time, row)
+            recorder.as_mut().map_or(Ok(()), |r| r.row(time, row))
         };
         let fill = |slots: &[Slot], row: &mut Vec<f64>| {
             for (value, (_, slot, port)) in row.iter_mut().zip(&columns) {
@@ -637,10 +651,17 @@ impl Simulation {
             steps += 1;
             progress.tick(steps, wall_start);
         }
-        recorder.flush()?;
+        if let Some(recorder) = recorder.as_mut() {
+            recorder.flush()?;
+        }
         progress.finish();
         let timing = match &pacing {
-            Some(pacing) => Some(write_timing(pacing, &options.output, start, step)?),
+            Some(pacing) => Some(write_timing(
+                pacing,
+                options.output.as_deref(),
+                start,
+                step,
+            )?),
             None => None,
         };
         let failed_component = match &outcome {
@@ -785,13 +806,17 @@ pub fn timing_path(output: &std::path::Path) -> PathBuf {
     output.with_extension("timing.csv")
 }
 
-/// Writes every step's start lateness and work next to the result, returns the summary.
+/// Writes every step's start lateness and work next to the result (if there is one),
+/// returns the summary.
 fn write_timing(
     pacing: &Pacing,
-    output: &std::path::Path,
+    output: Option<&std::path::Path>,
     start: f64,
     step: f64,
 ) -> Result<LoopTiming> {
+    let Some(output) = output else {
+        return Ok(pacing.timing());
+    };
     let (lateness, busy) = pacing.samples();
     let mut recorder = CsvRecorder::create(
         timing_path(output),

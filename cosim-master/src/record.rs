@@ -10,8 +10,9 @@ use std::time::{Duration, Instant};
 /// last fraction of a second without a system call per row.
 const FLUSH_EVERY: Duration = Duration::from_millis(250);
 
-/// Writes rows of numbers with full f64 round-trip precision (Rust's shortest
-/// representation that parses back to the same bits; Booleans as 0/1).
+/// Writes rows of numbers with full f64 round-trip precision: whole numbers below 2^53 as
+/// integers (Booleans as 0/1), other finite values as the shortest representation that
+/// parses back to the same bits (ryu: `0.03`, `1e-7`), and `NaN`, `inf`, `-inf`.
 pub struct CsvRecorder {
     path: PathBuf,
     writer: BufWriter<File>,
@@ -53,13 +54,14 @@ impl CsvRecorder {
 
     /// Appends one row.
     pub fn row(&mut self, time: f64, values: &[f64]) -> Result<()> {
-        use std::fmt::Write as _;
         debug_assert_eq!(values.len(), self.columns);
         let mut line = std::mem::take(&mut self.line);
         line.clear();
-        let _ = write!(line, "{time}");
+        let mut digits = ryu::Buffer::new();
+        push_number(&mut line, &mut digits, time);
         for v in values {
-            let _ = write!(line, ",{v}");
+            line.push(',');
+            push_number(&mut line, &mut digits, *v);
         }
         let result = self.write_line(&line);
         self.line = line;
@@ -80,6 +82,24 @@ impl CsvRecorder {
 impl Drop for CsvRecorder {
     fn drop(&mut self) {
         let _ = self.writer.flush();
+    }
+}
+
+/// Appends `v` as [`CsvRecorder`] writes it.
+fn push_number(line: &mut String, digits: &mut ryu::Buffer, v: f64) {
+    use std::fmt::Write as _;
+    const EXACT_INTEGERS: f64 = 9_007_199_254_740_992.0; // 2^53
+    if v.fract() == 0.0 && v.abs() < EXACT_INTEGERS {
+        // -0.0 stays "-0", as it parses back.
+        if v == 0.0 && v.is_sign_negative() {
+            line.push_str("-0");
+        } else {
+            let _ = write!(line, "{}", v as i64);
+        }
+    } else if v.is_finite() {
+        line.push_str(digits.format_finite(v));
+    } else {
+        let _ = write!(line, "{v}");
     }
 }
 
@@ -138,17 +158,38 @@ mod tests {
     fn numbers_round_trip_bit_for_bit() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.csv");
-        let values = [0.1 + 0.2, -1e-300, 123456.789e10, 1.0 / 3.0];
+        let values = [
+            0.1 + 0.2,
+            -1e-300,
+            123456.789e10,
+            1.0 / 3.0,
+            -0.0,
+            1.0,
+            9_007_199_254_740_993.0,
+            f64::MAX,
+            f64::MIN_POSITIVE / 3.0,
+        ];
         {
             let mut rec = CsvRecorder::create(
                 &path,
-                &["a.x".into(), "a.y".into(), "b.z".into(), "b.w".into()],
+                &(0..values.len())
+                    .map(|i| format!("a.v{i}"))
+                    .collect::<Vec<_>>(),
             )
             .unwrap();
             rec.row(0.03, &values).unwrap();
+            rec.row(f64::NAN, &[f64::INFINITY; 9]).unwrap();
         }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[1],
+            "0.03,0.30000000000000004,-1e-300,1234567890000000,0.3333333333333333,-0,1,\
+             9007199254740992.0,1.7976931348623157e308,7.41691286169067e-309"
+        );
+        assert_eq!(lines[2], format!("NaN{}", ",inf".repeat(9)));
         let table = Table::read(&path).unwrap();
-        assert_eq!(table.columns, ["time", "a.x", "a.y", "b.z", "b.w"]);
+        assert_eq!(table.columns[0], "time");
         for (read, written) in table.rows[0][1..].iter().zip(values) {
             assert_eq!(read.to_bits(), written.to_bits());
         }

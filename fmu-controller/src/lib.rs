@@ -387,7 +387,9 @@ impl Model for KiteController {
 }
 
 impl fmi2_cosim::SaveState for KiteController {
-    const STATE_VERSION: u32 = 8;
+    // 9: the delay search keeps its confidence, and linearises its transitions with the
+    // model's exact Jacobian.
+    const STATE_VERSION: u32 = 9;
 
     fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
         // Its samples are the ones due at the instance's clock: a counter ahead of it would
@@ -871,7 +873,7 @@ mod tests {
                 KiteController::STATE_VERSION,
                 format!("{fingerprint:#018x}")
             ),
-            (8, "0x920832c2fac6df73".to_string())
+            (9, "0xa0dcd3dbc8cb79f5".to_string())
         );
     }
 }

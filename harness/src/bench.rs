@@ -286,7 +286,8 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
     let sim = DeviceSim::start(sim_options.clone()).map_err(sim_error)?;
     let port = sim.link().display().to_string();
     let simulation = Simulation::load(SystemDef::load(crate::fly_system())?)?;
-    let mut options = RunOptions::new(dir.path().join("fly.csv"));
+    let flight_log = dir.path().join("fly.csv");
+    let mut options = RunOptions::new(&flight_log);
     // Whole controller samples only: the controller refuses a last step shorter than Ts.
     options.stop = Some((seconds / 0.03).round().max(1.0) * 0.03);
     options.real_time = true;
@@ -304,7 +305,7 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
         .timing
         .clone()
         .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))?;
-    let table = cosim_master::record::Table::read(&report.output)?;
+    let table = cosim_master::record::Table::read(&flight_log)?;
     let stale_steps = table
         .column("hardware.link_ok")
         .map_or(0, |ok| ok.iter().filter(|&&x| x != 1.0).count());

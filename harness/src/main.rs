@@ -426,16 +426,20 @@ fn print_report(report: &RunReport) {
     }
     if let Some(timing) = &report.timing {
         println!("{timing}");
+    }
+    if let Some(output) = &report.output {
+        if report.timing.is_some() {
+            println!(
+                "wrote {} (per-step lateness and work)",
+                cosim_master::master::timing_path(output).display()
+            );
+        }
         println!(
-            "wrote {} (per-step lateness and work)",
-            cosim_master::master::timing_path(&report.output).display()
+            "wrote {} ({} columns)",
+            output.display(),
+            report.columns.len() + 1
         );
     }
-    println!(
-        "wrote {} ({} columns)",
-        report.output.display(),
-        report.columns.len() + 1
-    );
     let finals: Vec<String> = report
         .columns
         .iter()

@@ -1,8 +1,8 @@
 //! `harness sweep`: one system over a grid of parameters and many seeds, in parallel.
 //!
 //! Every run is independent: its own FMU instances (one loaded copy of each FMU serves all
-//! threads; the FMUs keep no global state), its own seed, its own result file in a scratch
-//! folder, evaluated by [`crate::metrics`] and deleted. A run that fails is a row that says
+//! threads; the FMUs keep no global state) and its own seed; it writes no file: the columns
+//! the metrics read stay in memory and [`crate::metrics`] evaluates them. A run that fails is a row that says
 //! why, not the end of the sweep. Because a run depends only on its parameters and seed, a
 //! sweep too large for one machine is split by seed range (`--seeds 1..500` on one
 //! machine, `--seeds 501..1000` on the next, ...) and the summary files concatenated.
@@ -152,11 +152,7 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
         .iter()
         .flat_map(|p| options.seeds.iter().map(move |s| (p.clone(), *s)))
         .collect();
-    let scratch = tempfile::Builder::new()
-        .prefix("kitefmu-sweep-")
-        .tempdir()
-        .map_err(|e| Error::io(std::env::temp_dir(), e))?;
-    let one = |index: usize, point: &[String], seed: i64| -> RunSummary {
+    let one = |point: &[String], seed: i64| -> RunSummary {
         let mut params = options.params.clone();
         for (axis, value) in options.axes.iter().zip(point) {
             params.push(
@@ -176,15 +172,14 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
             Err(e) => return summary("failed", None, e.to_string()),
         };
         params.push(seed_override);
-        let output = scratch.path().join(format!("run-{index}.csv"));
         let evaluate = EvaluateOptions {
             settle: options.settle,
             ..EvaluateOptions::default()
         };
-        let mut run_options = RunOptions::new(&output);
+        // Only the metrics' columns are kept, in memory: a run writes no file.
+        let mut run_options = RunOptions::in_memory();
         run_options.stop = options.stop;
         run_options.params = params.clone();
-        // The metrics' columns stay in memory: the run's CSV is not read back.
         run_options.keep = evaluate.columns();
         let result = simulation.run(&run_options).and_then(|report| {
             let path = metrics::path_of(&simulation, &params).ok_or_else(|| {
@@ -195,7 +190,6 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
             let metrics = metrics::evaluate(&report.kept, &path, &evaluate);
             Ok((report, metrics))
         });
-        let _ = std::fs::remove_file(&output);
         match result {
             Ok((report, metrics)) => {
                 let (outcome, message) = match &report.outcome {
@@ -226,8 +220,7 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
         .map_err(|e| Error::Usage(format!("cannot start the worker threads: {e}")))?;
     let summaries: Vec<RunSummary> = pool.install(|| {
         runs.par_iter()
-            .enumerate()
-            .map(|(i, (point, seed))| one(i, point, *seed))
+            .map(|(point, seed)| one(point, *seed))
             .collect()
     });
     let stats = points

@@ -177,6 +177,9 @@ pub struct DelaySearch {
     pub gains: Vec<f64>,
     /// Residual variance per coordinate of the best candidate \[rad²\].
     pub noise_variance: f64,
+    /// [`DelaySearch::confidence`], computed when the scores change (the controller
+    /// reports it every sample).
+    confidence: f64,
     /// The delay in use \[samples\].
     pub in_use: usize,
     /// Samples recorded since the last evaluation.
@@ -246,6 +249,7 @@ impl DelaySearch {
             scores: vec![0.0; (n_max - n_min) / stride + 1],
             gains: vec![model.g; (n_max - n_min) / stride + 1],
             noise_variance: sigma_measurement.max(MIN_SIGMA).powi(2),
+            confidence: 0.0,
             in_use: n_start,
             since: 0,
             evaluations: 0,
@@ -278,6 +282,9 @@ impl DelaySearch {
         }
         if self.samples.len() > self.window + 1 {
             return Err("delay search window");
+        }
+        if self.confidence.to_bits() != self.posterior_of_in_use().to_bits() {
+            return Err("delay search confidence");
         }
         // The transitions are the samples' (derived, saved so that a restored search
         // continues bit for bit): recomputed, they must come out the same.
@@ -333,6 +340,11 @@ impl DelaySearch {
 
     /// The posterior probability of the delay in use (flat prior over the candidates).
     pub fn confidence(&self) -> f64 {
+        self.confidence
+    }
+
+    /// [`DelaySearch::confidence`] from the scores.
+    fn posterior_of_in_use(&self) -> f64 {
         if self.evaluations == 0 {
             return 0.0;
         }
@@ -420,11 +432,13 @@ impl DelaySearch {
         self.evaluations = self.evaluations.saturating_add(1);
         let best = self.best();
         let margin = self.scores[self.index(self.in_use)] - self.scores[self.index(best)];
-        (best != self.in_use && margin > self.tuning.switch_threshold).then(|| {
+        let switched = (best != self.in_use && margin > self.tuning.switch_threshold).then(|| {
             self.in_use = best;
             self.switches = self.switches.saturating_add(1);
             best
-        })
+        });
+        self.confidence = self.posterior_of_in_use();
+        switched
     }
 
     /// Every candidate's fit to the window, or `None` when the window holds too few
@@ -596,36 +610,29 @@ fn step(model: &KiteParams, x: &Vector4<f64>, turn: f64, h: f64) -> Vector4<f64>
 }
 
 /// The sample map's Jacobians at the midpoint `x` of a step: `Φ = I + A h + (A h)² / 2`
-/// with `A = ∂f/∂(θ, φ, ψ, c)` of Eq. 1, and `B = (I + A h / 2) ∂f/∂turn h`.
+/// with `A = ∂f/∂(θ, φ, ψ, c)` of Eq. 1 ([`model::rates_jacobian`]), and
+/// `B = (I + A h / 2) ∂f/∂turn h`.
 fn linearise(
     model: &KiteParams,
     x: &Vector4<f64>,
     turn: f64,
     h: f64,
 ) -> (Matrix4<f64>, Vector4<f64>) {
-    let (st, ct) = x[0].sin_cos();
-    let (sp, cp) = x[2].sin_cos();
     let c = x[3];
-    let (w, e, l) = (model.w, model.e, model.l);
-    let k = c * w / l;
-    let theta_dot = k * (e * ct * cp - st);
-    let phi_dot = -k * e * ct / st * sp;
-    let psi_dot = c * w * e * ct * turn + phi_dot * ct;
-    let dphi_dtheta = k * e * sp / (st * st);
-    let dphi_dpsi = -k * e * ct / st * cp;
-    let mut a = Matrix4::zeros();
-    a[(0, 0)] = k * (-e * st * cp - ct);
-    a[(0, 2)] = -k * e * ct * sp;
-    a[(0, 3)] = theta_dot / c;
-    a[(1, 0)] = dphi_dtheta;
-    a[(1, 2)] = dphi_dpsi;
-    a[(1, 3)] = phi_dot / c;
-    a[(2, 0)] = -c * w * e * st * turn + dphi_dtheta * ct - phi_dot * st;
-    a[(2, 2)] = dphi_dpsi * ct;
-    a[(2, 3)] = psi_dot / c;
-    let ah = a * h;
+    let p = KiteParams {
+        w: model.w * c,
+        ..*model
+    };
+    let angles = model::Angles::of(&KiteState {
+        theta: x[0],
+        phi: x[1],
+        psi: x[2],
+    });
+    let rates = model::rates_at(&p, &angles, turn);
+    let ah = model::rates_jacobian(&p, &angles, &rates, turn, c) * h;
     let phi = Matrix4::identity() + ah + 0.5 * ah * ah;
-    let b = Vector4::new(0.0, 0.0, c * w * e * ct * h, 0.0);
+    // ∂ψ̇/∂turn is the airspeed w̄ (Eq. 1c, 2).
+    let b = Vector4::new(0.0, 0.0, p.w * p.e * angles.cos_theta * h, 0.0);
     (phi, b + 0.5 * ah * b)
 }
 

@@ -113,28 +113,8 @@ impl HeadingObserver {
     /// (see [`predict::advance`], with the wind `c ŵ`) and the covariance with the
     /// model's Jacobian.
     pub fn predict(&mut self, model: &KiteParams, turn: f64, ts: f64) {
-        let scaled = |c: f64| KiteParams {
-            w: model.w * c,
-            ..*model
-        };
-        let x = to_vector(&self.state, self.wind_scale);
-        let next = predict::advance(&scaled(self.wind_scale), &self.state, turn, ts);
-        // The Jacobian of the sample map by forward differences (ample accuracy for a
-        // covariance).
-        let sample_map = |v: &Vector4<f64>| {
-            to_vector(
-                &predict::advance(&scaled(v[3]), &to_state(v), turn, ts),
-                v[3],
-            )
-        };
-        let base = to_vector(&next, self.wind_scale);
-        let mut jacobian = Matrix4::zeros();
-        let h = 1e-7;
-        for i in 0..4 {
-            let mut dx = x;
-            dx[i] += h;
-            jacobian.set_column(i, &((sample_map(&dx) - base) / h));
-        }
+        let (next, jacobian) =
+            predict::advance_with_jacobian(model, &self.state, self.wind_scale, turn, ts);
         let t = &self.tuning;
         let q = Matrix4::from_diagonal(&Vector4::new(
             t.q_position,

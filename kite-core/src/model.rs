@@ -5,6 +5,7 @@
 //! `z <= 0`. θ is the angle from the wind axis, φ the angle of the tether's projection on
 //! the `yz` plane from the vertical, ψ the kite's heading.
 
+use nalgebra::Matrix4;
 use std::f64::consts::FRAC_PI_2;
 
 /// The parameters of Eq. 1-2.
@@ -68,17 +69,81 @@ pub fn rates(p: &KiteParams, s: &KiteState, u_delayed: f64) -> KiteRates {
 /// Eq. 1a-1c with the steering term given as `g u(t - τ)` (so that a turn-rate model
 /// other than Eq. 1c, such as the adaptive filter of Eq. 6, can drive the same equations).
 pub fn rates_with_turn(p: &KiteParams, s: &KiteState, g_u: f64) -> KiteRates {
-    let (sin_theta, cos_theta) = s.theta.sin_cos();
-    let (sin_psi, cos_psi) = s.psi.sin_cos();
-    let w_bar = p.w * p.e * cos_theta; // Eq. 2
-    let theta_dot = w_bar / p.l * (cos_psi - sin_theta / (cos_theta * p.e));
-    let phi_dot = -w_bar / (p.l * sin_theta) * sin_psi;
-    let psi_dot = w_bar * g_u + phi_dot * cos_theta;
+    rates_at(p, &Angles::of(s), g_u)
+}
+
+/// The sines and cosines of θ and ψ, which Eq. 1 and its Jacobian share.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Angles {
+    /// sin θ.
+    pub sin_theta: f64,
+    /// cos θ.
+    pub cos_theta: f64,
+    /// sin ψ.
+    pub sin_psi: f64,
+    /// cos ψ.
+    pub cos_psi: f64,
+}
+
+impl Angles {
+    /// The angles of `s`.
+    pub fn of(s: &KiteState) -> Self {
+        let (sin_theta, cos_theta) = s.theta.sin_cos();
+        let (sin_psi, cos_psi) = s.psi.sin_cos();
+        Angles {
+            sin_theta,
+            cos_theta,
+            sin_psi,
+            cos_psi,
+        }
+    }
+}
+
+/// [`rates_with_turn`] from the state's [`Angles`].
+pub fn rates_at(p: &KiteParams, a: &Angles, g_u: f64) -> KiteRates {
+    let w_bar = p.w * p.e * a.cos_theta; // Eq. 2
+    let theta_dot = w_bar / p.l * (a.cos_psi - a.sin_theta / (a.cos_theta * p.e));
+    let phi_dot = -w_bar / (p.l * a.sin_theta) * a.sin_psi;
+    let psi_dot = w_bar * g_u + phi_dot * a.cos_theta;
     KiteRates {
         theta_dot,
         phi_dot,
         psi_dot,
     }
+}
+
+/// The Jacobian of Eq. 1 (with the turn `g_u` given, as [`rates_with_turn`]) in
+/// `(θ, φ, ψ, c)`, where the wind is `c ŵ` and `p.w` is already `c ŵ` (so `rates` are
+/// proportional to `c`, and their derivative in `c` is `rates / c`); the last row, `ċ = 0`,
+/// is zero.
+pub fn rates_jacobian(
+    p: &KiteParams,
+    a: &Angles,
+    rates: &KiteRates,
+    g_u: f64,
+    c: f64,
+) -> Matrix4<f64> {
+    let Angles {
+        sin_theta: st,
+        cos_theta: ct,
+        sin_psi: sp,
+        cos_psi: cp,
+    } = *a;
+    let (w, e, l) = (p.w, p.e, p.l);
+    let k = w / l;
+    let dphi_dtheta = k * e * sp / (st * st);
+    let dphi_dpsi = -k * e * ct / st * cp;
+    let mut jacobian = Matrix4::zeros();
+    jacobian[(0, 0)] = k * (-e * st * cp - ct);
+    jacobian[(0, 2)] = -k * e * ct * sp;
+    jacobian[(0, 3)] = rates.theta_dot / c;
+    jacobian[(1, 0)] = dphi_dtheta;
+    jacobian[(1, 2)] = dphi_dpsi;
+    jacobian[(1, 3)] = rates.phi_dot / c;
+    jacobian[(2, 0)] = -w * e * st * g_u + dphi_dtheta * ct - rates.phi_dot * st;
+    jacobian[(2, 2)] = dphi_dpsi * ct;
+    jacobian[(2, 3)] = rates.psi_dot / c;
+    jacobian
 }
 
 /// The velocity angle γ, Eq. 3, as a two-argument arctangent on (-π, π].
@@ -147,21 +212,61 @@ pub fn rk4_step(p: &KiteParams, s: &KiteState, u_delayed: f64, dt: f64) -> KiteS
 
 /// [`rk4_step`] with the steering term `g u` given (see [`rates_with_turn`]).
 pub fn rk4_step_with_turn(p: &KiteParams, s: &KiteState, g_u: f64, dt: f64) -> KiteState {
-    let add = |s: &KiteState, k: &KiteRates, f: f64| KiteState {
-        theta: s.theta + f * k.theta_dot,
-        phi: s.phi + f * k.phi_dot,
-        psi: s.psi + f * k.psi_dot,
-    };
     let k1 = rates_with_turn(p, s, g_u);
     let k2 = rates_with_turn(p, &add(s, &k1, dt / 2.0), g_u);
     let k3 = rates_with_turn(p, &add(s, &k2, dt / 2.0), g_u);
     let k4 = rates_with_turn(p, &add(s, &k3, dt), g_u);
-    let mean = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
     KiteState {
-        theta: s.theta + dt * mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
-        phi: s.phi + dt * mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
-        psi: s.psi + dt * mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
+        theta: s.theta + dt * rk4_mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+        phi: s.phi + dt * rk4_mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+        psi: s.psi + dt * rk4_mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
     }
+}
+
+/// [`rk4_step_with_turn`] (the same state, to the bit) for the state `(θ, φ, ψ, c)` with
+/// the wind `c ŵ` (`p.w` is already `c ŵ`), carrying the tangent `jacobian` (the
+/// derivative of the state in whatever it started from) through every stage: the exact
+/// derivative of the RK4 map, at the cost of one run.
+pub fn rk4_step_with_jacobian(
+    p: &KiteParams,
+    s: &KiteState,
+    c: f64,
+    jacobian: &Matrix4<f64>,
+    g_u: f64,
+    dt: f64,
+) -> (KiteState, Matrix4<f64>) {
+    let stage = |s: &KiteState, tangent: &Matrix4<f64>| {
+        let angles = Angles::of(s);
+        let rates = rates_at(p, &angles, g_u);
+        (rates, rates_jacobian(p, &angles, &rates, g_u, c) * tangent)
+    };
+    let (k1, d1) = stage(s, jacobian);
+    let (k2, d2) = stage(&add(s, &k1, dt / 2.0), &(jacobian + d1 * (dt / 2.0)));
+    let (k3, d3) = stage(&add(s, &k2, dt / 2.0), &(jacobian + d2 * (dt / 2.0)));
+    let (k4, d4) = stage(&add(s, &k3, dt), &(jacobian + d3 * dt));
+    let next = KiteState {
+        theta: s.theta + dt * rk4_mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+        phi: s.phi + dt * rk4_mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+        psi: s.psi + dt * rk4_mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
+    };
+    (
+        next,
+        jacobian + (d1 + d2 * 2.0 + d3 * 2.0 + d4) * (dt / 6.0),
+    )
+}
+
+/// An RK4 stage's state: `s + f k`.
+fn add(s: &KiteState, k: &KiteRates, f: f64) -> KiteState {
+    KiteState {
+        theta: s.theta + f * k.theta_dot,
+        phi: s.phi + f * k.phi_dot,
+        psi: s.psi + f * k.psi_dot,
+    }
+}
+
+/// RK4's weighted mean of the four stages' rates.
+fn rk4_mean(a: f64, b: f64, c: f64, d: f64) -> f64 {
+    (a + 2.0 * b + 2.0 * c + d) / 6.0
 }
 
 /// The heading ψ that gives velocity angle γ at θ (Eq. 3 inverted): the root of

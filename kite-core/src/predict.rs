@@ -4,6 +4,7 @@
 
 use crate::lms::{InputHistory, TurnRateLms};
 use crate::model::{self, KiteParams, KiteState};
+use nalgebra::Matrix4;
 
 /// The most a kite's position may turn through in one RK4 sub-step of the model (the
 /// prediction's, the observer's, the delay search's) at its rate scale
@@ -61,6 +62,30 @@ pub fn advance(model: &KiteParams, state: &KiteState, turn: f64, ts: f64) -> Kit
         s = model::rk4_step_with_turn(model, &s, turn, dt);
     }
     s
+}
+
+/// [`advance`] for the observer's state `(θ, φ, ψ, c)`: the wind is `c ŵ` (`model.w` is
+/// `ŵ`). Returns the state (the same, to the bit, as [`advance`] with the wind `c ŵ`) and
+/// the sample map's Jacobian in `(θ, φ, ψ, c)`, RK4's own derivative through every
+/// sub-step.
+pub fn advance_with_jacobian(
+    model: &KiteParams,
+    state: &KiteState,
+    c: f64,
+    turn: f64,
+    ts: f64,
+) -> (KiteState, Matrix4<f64>) {
+    let p = KiteParams {
+        w: model.w * c,
+        ..*model
+    };
+    let n = substeps(&p, state, turn, ts);
+    let dt = ts / f64::from(n);
+    let (mut s, mut jacobian) = (*state, Matrix4::identity());
+    for _ in 0..n {
+        (s, jacobian) = model::rk4_step_with_jacobian(&p, &s, c, &jacobian, turn, dt);
+    }
+    (s, jacobian)
 }
 
 /// The predicted state at sample `k + N_d` from the estimate at sample `k`, using the inputs
@@ -205,6 +230,62 @@ mod tests {
             w: 7.0,
         };
         assert_eq!(substeps(&p, &start, 0.36, 0.03), 1);
+    }
+
+    /// The Jacobian carried through RK4 against central differences of the sample map,
+    /// and its state against [`advance`], for a default, a slow-wind and a near-axis kite
+    /// (several sub-steps).
+    #[test]
+    fn the_sample_maps_jacobian_is_its_derivative() {
+        let p = KiteParams {
+            l: 25.0,
+            e: 5.0,
+            g: 1.2,
+            w: 7.0,
+        };
+        for (theta, c, turn, ts) in [
+            (0.5, 1.0, 0.2, 0.03),
+            (0.9, 0.6, -0.3, 0.05),
+            (0.08, 1.3, 0.1, 0.03),
+        ] {
+            let x = [theta, 0.2, 1.1, c];
+            let map = |x: [f64; 4]| {
+                let s = KiteState {
+                    theta: x[0],
+                    phi: x[1],
+                    psi: x[2],
+                };
+                let scaled = KiteParams { w: p.w * x[3], ..p };
+                let n = advance(&scaled, &s, turn, ts);
+                [n.theta, n.phi, n.psi, x[3]]
+            };
+            let start = KiteState {
+                theta: x[0],
+                phi: x[1],
+                psi: x[2],
+            };
+            let (next, jacobian) = advance_with_jacobian(&p, &start, c, turn, ts);
+            let plain = map(x);
+            assert_eq!(
+                [next.theta, next.phi, next.psi],
+                [plain[0], plain[1], plain[2]]
+            );
+            for j in 0..4 {
+                let h = 1e-6;
+                let (mut up, mut down) = (x, x);
+                up[j] += h;
+                down[j] -= h;
+                let (a, b) = (map(up), map(down));
+                for i in 0..4 {
+                    let difference = (a[i] - b[i]) / (2.0 * h);
+                    assert!(
+                        (jacobian[(i, j)] - difference).abs() < 1e-8,
+                        "theta {theta}: d{i}/d{j} {} vs {difference}",
+                        jacobian[(i, j)]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

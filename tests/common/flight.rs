@@ -27,7 +27,7 @@ pub fn fly(
         .map(|p| ParamOverride::parse(p).unwrap())
         .collect();
     let report = simulation.run(&options).unwrap();
-    let table = Table::read(&report.output).unwrap();
+    let table = Table::read(report.output.as_deref().expect("the run wrote a CSV")).unwrap();
     let path = metrics::path_of(&simulation, &options.params)
         .unwrap()
         .unwrap();

@@ -71,7 +71,8 @@ pub fn scratch() -> tempfile::TempDir {
 pub fn run(system: &Path, options: &RunOptions) -> (RunReport, Table) {
     let simulation = Simulation::load(SystemDef::load(system).expect("system")).expect("FMUs load");
     let report = simulation.run(options).expect("run");
-    let table = Table::read(&report.output).expect("result CSV");
+    let table =
+        Table::read(report.output.as_deref().expect("the run wrote a CSV")).expect("result CSV");
     (report, table)
 }
 
