@@ -36,7 +36,7 @@
 
 use crate::lms::InputHistory;
 use crate::model::{self, KiteParams, KiteState};
-use nalgebra::{Matrix4, Vector4};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use std::collections::VecDeque;
 
 /// One candidate's fit to a window.
@@ -504,13 +504,25 @@ impl DelaySearch {
         }
         // The response `b` of the measured positions to a unit-gain turn `u_{k-n}`, as the
         // sums the normal equations need: `Gᵀb`, `bᵀb`, `bᵀy`.
+        // Only (θ, φ, ψ) respond to a turn: it does not move the wind scale (Φ's last row
+        // is the identity's, B's last entry 0), so the response's fourth component stays 0
+        // and Φ's fourth column is never needed.
+        let response_steps: Vec<(Matrix3<f64>, Vector3<f64>, bool)> = phis
+            .iter()
+            .zip(&bs)
+            .enumerate()
+            .map(|(i, (phi, b))| {
+                let measured = measured_at.binary_search(&(i + 1)).is_ok();
+                (phi.fixed_view::<3, 3>(0, 0).into(), b.fixed_rows::<3>(0).into(), measured)
+            })
+            .collect();
         let response = |n: usize| -> (Vector4<f64>, f64, f64) {
             let (mut gtb, mut btb, mut bty) = (Vector4::zeros(), 0.0, 0.0);
-            let mut z = Vector4::zeros();
+            let mut z = Vector3::zeros();
             let mut row = 0;
-            for i in 0..w {
-                z = phis[i] * z + bs[i] * input(i, n);
-                if measured_at.get(row / 2) == Some(&(i + 1)) {
+            for (i, (phi, b, measured)) in response_steps.iter().enumerate() {
+                z = phi * z + b * input(i, n);
+                if *measured {
                     for r in 0..2 {
                         gtb += g_rows[row] * z[r];
                         btb += z[r] * z[r];

@@ -129,13 +129,15 @@ fn roots<'a>(
         // Linear interpolation, then secant steps: the distance is smooth in s.
         let mut s0 = s - step;
         let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
+        // f at s0 is known: at the scan's point, then the previous secant step's.
+        let mut f0 = f(s0);
         for _ in 0..2 {
-            let (f0, f1) = (f(s0), f(s1));
+            let f1 = f(s1);
             if f1 == f0 {
                 break;
             }
             let next = s1 - f1 * (s1 - s0) / (f1 - f0);
-            s0 = s1;
+            (s0, f0) = (s1, f1);
             s1 = next.clamp(s - step, s);
         }
         Some(s1)
