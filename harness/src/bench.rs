@@ -404,3 +404,95 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
         losses,
     })
 }
+
+/// This machine's cost of the operations [`kite_core::operations`] counts, each the best
+/// of three batches: an arithmetic operation among independent scalar multiply-adds (the
+/// throughput a perfectly scheduled sample would reach), one `sin_cos` call and one
+/// `atan2` call (the other elementary functions) \[ns\].
+#[derive(Debug, Clone, Copy)]
+pub struct OperationCosts {
+    pub arithmetic: f64,
+    pub sin_cos: f64,
+    pub elementary: f64,
+}
+
+impl OperationCosts {
+    /// Measures them.
+    pub fn measure() -> Self {
+        use std::hint::black_box;
+        let best = |batch: &dyn Fn() -> f64| (0..3).map(|_| batch()).fold(f64::INFINITY, f64::min);
+        let angles: Vec<f64> = (0..1024)
+            .map(|i| -3.0 + 6.0 * f64::from(i) / 1024.0)
+            .collect();
+        let rounds = 2000;
+        let calls = (rounds * angles.len()) as f64;
+        let arithmetic = best(&|| {
+            let (x, y) = (black_box(1.000_000_1), black_box(1e-9));
+            let mut sums = [0.0f64; 8];
+            let iterations = 4_000_000;
+            let began = Instant::now();
+            for _ in 0..iterations {
+                for s in &mut sums {
+                    *s = *s * x + y;
+                }
+            }
+            black_box(sums);
+            began.elapsed().as_nanos() as f64 / (iterations * 8 * 2) as f64
+        });
+        let sin_cos = best(&|| {
+            let began = Instant::now();
+            let mut sum = 0.0;
+            for _ in 0..rounds {
+                for a in black_box(&angles) {
+                    let (s, c) = a.sin_cos();
+                    sum += s + c;
+                }
+            }
+            black_box(sum);
+            began.elapsed().as_nanos() as f64 / calls
+        });
+        let elementary = best(&|| {
+            let began = Instant::now();
+            let mut sum = 0.0;
+            for _ in 0..rounds {
+                for a in black_box(&angles) {
+                    sum += a.atan2(1.5);
+                }
+            }
+            black_box(sum);
+            began.elapsed().as_nanos() as f64 / calls
+        });
+        OperationCosts {
+            arithmetic,
+            sin_cos,
+            elementary,
+        }
+    }
+
+    /// What `operations` cost at these rates \[ns\].
+    pub fn of(&self, operations: &kite_core::operations::Operations) -> f64 {
+        operations.arithmetic * self.arithmetic
+            + operations.sin_cos * self.sin_cos
+            + operations.elementary * self.elementary
+    }
+}
+
+/// The operations of a sample of the default controller in flight: the kite-core loop of
+/// the default closed loop (delay 0.18 s, the built-in eight) at 10 s, as
+/// [`controller_in_flight_ns`] measures it through the FMI boundary.
+pub fn controller_operations_in_flight() -> kite_core::operations::Operations {
+    use kite_core::controller::{Controller, ControllerConfig};
+    use kite_core::path::{FigureEight, Path};
+    use kite_core::plant::Plant;
+    let config = ControllerConfig::default();
+    let ts = config.ts;
+    let path = Path::figure_eight(&FigureEight::default()).expect("the built-in eight");
+    let start = path.engaged_state(0.0, config.model.e);
+    let mut plant = Plant::new(config.model, 0.18, 10, start, 0.0, 0.0);
+    let mut controller = Controller::new(config, path).expect("the default configuration");
+    for k in 0..333 {
+        let u = controller.step(&plant.outputs().measurement()).u;
+        plant.advance(k as f64 * ts, ts, u);
+    }
+    kite_core::operations::controller_sample(&controller)
+}

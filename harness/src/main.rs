@@ -558,6 +558,19 @@ fn bench(
         "kite_controller fmi2DoStep in flight (h = {h} s, the default closed loop after 10 s): median {:.0} ns, min {:.0}, max {:.0} ({repeats} x {samples} steps)",
         in_flight.median, in_flight.min, in_flight.max
     );
+    let counted = harness::bench::controller_operations_in_flight();
+    let costs = harness::bench::OperationCosts::measure();
+    let floor = costs.of(&counted);
+    println!(
+        "kite_controller sample counted (kite_core::operations, the same flight): {:.0} arithmetic operations, {:.0} sin_cos, {:.0} other elementary calls; at this machine's {:.3} ns, {:.1} ns, {:.1} ns each they take {floor:.0} ns: the sample in flight costs {:.2}x that floor",
+        counted.arithmetic,
+        counted.sin_cos,
+        counted.elementary,
+        costs.arithmetic,
+        costs.sin_cos,
+        costs.elementary,
+        in_flight.median / floor
+    );
     let open = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;
     println!(
         "harness open_loop (600 s, all outputs recorded to CSV): median {:.0} simulated s per wall s, min {:.0}, max {:.0}",

@@ -8,6 +8,7 @@ use cosim_master::record::Table;
 use kite_core::path::{Path, PathSpec};
 use kite_core::sphere;
 use std::fmt;
+use std::sync::{Arc, Mutex};
 
 /// How to read a result.
 #[derive(Debug, Clone)]
@@ -93,17 +94,54 @@ impl fmt::Display for Metrics {
 /// ([`PathSpec`]), its file found as the controller finds it (in the FMU's resources
 /// first). `None` without a `kite_controller` component.
 pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<Result<Path>> {
-    let controller = simulation.component_of("kite_controller")?.to_string();
-    let fmu = simulation.fmu_of(&controller)?;
-    let resources = Some(fmu.resources()).filter(|r| r.is_dir());
-    let context = fmi2_cosim::Context::with_resources(0.0, resources.as_deref());
-    Some((|| {
-        let spec =
-            PathSpec::from_parameters(|name| simulation.parameter(&controller, name, overrides))
-                .map_err(|e| Error::Usage(format!("{controller}.{e}")))?;
-        spec.build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
-            .map_err(|e| Error::Usage(format!("the desired path: {e}")))
-    })())
+    PathCache::default()
+        .path_of(simulation, overrides)
+        .map(|path| path.map(Arc::unwrap_or_clone))
+}
+
+/// [`path_of`] for many runs of one simulation: each distinct path (by its [`PathSpec`])
+/// is built once (the runs of a sweep mostly fly one path; building it is milliseconds).
+#[derive(Debug, Default)]
+pub struct PathCache {
+    built: Mutex<Vec<(PathSpec, Arc<Path>)>>,
+}
+
+impl PathCache {
+    /// The desired path of a run, as [`path_of`] gives it.
+    pub fn path_of(
+        &self,
+        simulation: &Simulation,
+        overrides: &[ParamOverride],
+    ) -> Option<Result<Arc<Path>>> {
+        let controller = simulation.component_of("kite_controller")?.to_string();
+        let fmu = simulation.fmu_of(&controller)?;
+        let resources = Some(fmu.resources()).filter(|r| r.is_dir());
+        let context = fmi2_cosim::Context::with_resources(0.0, resources.as_deref());
+        Some((|| {
+            let spec = PathSpec::from_parameters(|name| {
+                simulation.parameter(&controller, name, overrides)
+            })
+            .map_err(|e| Error::Usage(format!("{controller}.{e}")))?;
+            let built = |built: &Vec<(PathSpec, Arc<Path>)>| {
+                built
+                    .iter()
+                    .find(|(s, _)| *s == spec)
+                    .map(|(_, p)| p.clone())
+            };
+            if let Some(path) = built(&self.built.lock().unwrap_or_else(|e| e.into_inner())) {
+                return Ok(path);
+            }
+            let path = spec
+                .build(|file| context.read_text(file, kite_core::path::MAX_FILE_BYTES))
+                .map_err(|e| Error::Usage(format!("the desired path: {e}")))?;
+            let path = Arc::new(path);
+            let mut cache = self.built.lock().unwrap_or_else(|e| e.into_inner());
+            if built(&cache).is_none() {
+                cache.push((spec, path.clone()));
+            }
+            Ok(path)
+        })())
+    }
 }
 
 /// Computes the metrics of a result table against `path`.

@@ -152,6 +152,7 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
         .iter()
         .flat_map(|p| options.seeds.iter().map(move |s| (p.clone(), *s)))
         .collect();
+    let paths = metrics::PathCache::default();
     let one = |point: &[String], seed: i64| -> RunSummary {
         let mut params = options.params.clone();
         for (axis, value) in options.axes.iter().zip(point) {
@@ -182,7 +183,7 @@ pub fn sweep(system: &Path, options: &SweepOptions) -> Result<(Vec<RunSummary>, 
         run_options.params = params.clone();
         run_options.keep = evaluate.columns();
         let result = simulation.run(&run_options).and_then(|report| {
-            let path = metrics::path_of(&simulation, &params).ok_or_else(|| {
+            let path = paths.path_of(&simulation, &params).ok_or_else(|| {
                 Error::Usage(
                     "the system has no kite_controller component to take the path from".into(),
                 )

@@ -513,7 +513,11 @@ impl DelaySearch {
             .enumerate()
             .map(|(i, (phi, b))| {
                 let measured = measured_at.binary_search(&(i + 1)).is_ok();
-                (phi.fixed_view::<3, 3>(0, 0).into(), b.fixed_rows::<3>(0).into(), measured)
+                (
+                    phi.fixed_view::<3, 3>(0, 0).into(),
+                    b.fixed_rows::<3>(0).into(),
+                    measured,
+                )
             })
             .collect();
         let response = |n: usize| -> (Vector4<f64>, f64, f64) {

@@ -19,6 +19,7 @@ pub mod guidance;
 pub mod identify;
 pub mod lms;
 pub mod model;
+pub mod operations;
 pub mod path;
 pub mod plant;
 pub mod predict;

@@ -540,13 +540,31 @@ impl Path {
         let needed = (OVERLAP_LENGTH / self.ds).ceil() as usize;
         // Chords, not arcs: the same at these distances, and no arccosine in the O(n²) loop.
         let reach_squared = reach * reach;
+        // The candidates j in blocks of COARSE_BLOCK samples, each with the farthest of its
+        // candidates from its first: a block whose first is farther than that plus `reach`
+        // from p holds none near it, and is skipped (the first near j is the same).
+        let blocks: Vec<(usize, f64)> = (0..n)
+            .step_by(COARSE_BLOCK)
+            .map(|first| {
+                let end = (first + COARSE_BLOCK).min(n);
+                let radius = (first..end)
+                    .step_by(stride)
+                    .map(|j| (self.points[j] - self.points[first]).norm())
+                    .fold(0.0, f64::max);
+                (first, radius)
+            })
+            .collect();
         let mut run = 0;
         for i in 0..n {
             let p = self.points[i];
-            let near = (0..n).step_by(stride).find(|&j| {
-                let apart = i.abs_diff(j).min(n - i.abs_diff(j));
-                apart >= separation && (p - self.points[j]).norm_squared() < reach_squared
-            });
+            let near = blocks
+                .iter()
+                .filter(|(first, radius)| (p - self.points[*first]).norm() < reach + radius)
+                .flat_map(|(first, _)| (*first..(first + COARSE_BLOCK).min(n)).step_by(stride))
+                .find(|&j| {
+                    let apart = i.abs_diff(j).min(n - i.abs_diff(j));
+                    apart >= separation && (p - self.points[j]).norm_squared() < reach_squared
+                });
             run = if near.is_some() { run + 1 } else { 0 };
             if let (Some(j), true) = (near, run >= needed) {
                 let (s, theta, phi) = at(i + 1 - run);
