@@ -4,21 +4,44 @@ use crate::error::{Error, Result};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// How often buffered rows reach the file, so that an interrupted run keeps all but the
 /// last fraction of a second without a system call per row.
 const FLUSH_EVERY: Duration = Duration::from_millis(250);
 
+/// Rows handed to the writer thread at once.
+const BATCH_ROWS: usize = 256;
+
+/// Batches in flight to the writer thread: a writer that falls behind (a slow disk) holds
+/// the run back rather than the memory growing.
+const BATCHES_IN_FLIGHT: usize = 4;
+
+/// What the recording thread is sent.
+enum Message {
+    /// Rows of `time` and the values, one after another.
+    Rows(Vec<f64>),
+    /// Write out what is buffered; answer with the outcome when asked.
+    Flush(Option<mpsc::Sender<std::io::Result<()>>>),
+}
+
 /// Writes rows of numbers with full f64 round-trip precision: whole numbers below 2^53 as
 /// integers (Booleans as 0/1), other finite values as the shortest representation that
 /// parses back to the same bits (ryu: `0.03`, `1e-7`), and `NaN`, `inf`, `-inf`.
+///
+/// The rows are formatted and written on a thread of their own, so that a run steps
+/// while its previous rows are written; [`CsvRecorder::flush`] (and dropping the recorder)
+/// waits until everything handed over is in the file.
 pub struct CsvRecorder {
     path: PathBuf,
-    writer: BufWriter<File>,
     columns: usize,
+    batch: Vec<f64>,
     last_flush: Instant,
-    line: String,
+    to_writer: Option<mpsc::SyncSender<Message>>,
+    spare: mpsc::Receiver<Vec<f64>>,
+    writer: Option<JoinHandle<std::io::Result<()>>>,
 }
 
 impl CsvRecorder {
@@ -29,60 +52,144 @@ impl CsvRecorder {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         let file = File::create(&path).map_err(|e| Error::io(&path, e))?;
-        let mut recorder = CsvRecorder {
-            path,
-            writer: BufWriter::with_capacity(1 << 16, file),
-            columns: columns.len(),
-            last_flush: Instant::now(),
-            line: String::new(),
-        };
+        let mut file = BufWriter::with_capacity(1 << 16, file);
         let header = std::iter::once("time")
             .chain(columns.iter().map(String::as_str))
             .map(quote)
             .collect::<Vec<_>>()
             .join(",");
-        recorder.write_line(&header)?;
-        Ok(recorder)
-    }
-
-    fn write_line(&mut self, line: &str) -> Result<()> {
-        self.writer
-            .write_all(line.as_bytes())
-            .and_then(|()| self.writer.write_all(b"\n"))
-            .map_err(|e| Error::io(&self.path, e))
+        writeln!(file, "{header}").map_err(|e| Error::io(&path, e))?;
+        let (to_writer, from_recorder) = mpsc::sync_channel(BATCHES_IN_FLIGHT);
+        let (to_recorder, spare) = mpsc::channel();
+        let width = columns.len() + 1;
+        let writer = std::thread::Builder::new()
+            .name("csv-recorder".into())
+            .spawn(move || write_rows(file, width, from_recorder, to_recorder))
+            .map_err(|e| Error::io(&path, e))?;
+        Ok(CsvRecorder {
+            path,
+            columns: columns.len(),
+            batch: Vec::with_capacity(BATCH_ROWS * width),
+            last_flush: Instant::now(),
+            to_writer: Some(to_writer),
+            spare,
+            writer: Some(writer),
+        })
     }
 
     /// Appends one row.
     pub fn row(&mut self, time: f64, values: &[f64]) -> Result<()> {
         debug_assert_eq!(values.len(), self.columns);
-        let mut line = std::mem::take(&mut self.line);
-        line.clear();
-        let mut digits = ryu::Buffer::new();
-        push_number(&mut line, &mut digits, time);
-        for v in values {
-            line.push(',');
-            push_number(&mut line, &mut digits, *v);
+        self.batch.push(time);
+        self.batch.extend_from_slice(values);
+        if self.batch.len() >= BATCH_ROWS * (self.columns + 1) {
+            self.hand_over()?;
         }
-        let result = self.write_line(&line);
-        self.line = line;
-        result?;
         if self.last_flush.elapsed() >= FLUSH_EVERY {
-            self.flush()?;
+            self.hand_over()?;
+            self.last_flush = Instant::now();
+            self.send(Message::Flush(None))?;
         }
         Ok(())
     }
 
-    /// Writes everything buffered to the file.
+    /// Writes everything handed over to the file, and waits until it is there.
     pub fn flush(&mut self) -> Result<()> {
+        self.hand_over()?;
         self.last_flush = Instant::now();
-        self.writer.flush().map_err(|e| Error::io(&self.path, e))
+        let (answer, outcome) = mpsc::channel();
+        self.send(Message::Flush(Some(answer)))?;
+        match outcome.recv() {
+            Ok(result) => result.map_err(|e| Error::io(&self.path, e)),
+            Err(_) => Err(self.writer_error()),
+        }
+    }
+
+    /// Sends the rows so far to the writer, with a spare buffer (one it returned) for the
+    /// next ones.
+    fn hand_over(&mut self) -> Result<()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let mut next = self.spare.try_recv().unwrap_or_default();
+        next.clear();
+        let rows = std::mem::replace(&mut self.batch, next);
+        self.send(Message::Rows(rows))
+    }
+
+    fn send(&mut self, message: Message) -> Result<()> {
+        let sent = self.to_writer.as_ref().map(|to| to.send(message));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            _ => Err(self.writer_error()),
+        }
+    }
+
+    /// Why the writer stopped (it ends only on a write error, or a panic).
+    fn writer_error(&mut self) -> Error {
+        self.to_writer = None;
+        let outcome = self.writer.take().map(JoinHandle::join);
+        let source = match outcome {
+            Some(Ok(Err(e))) => e,
+            _ => std::io::Error::other("the CSV writer stopped"),
+        };
+        Error::io(&self.path, source)
     }
 }
 
 impl Drop for CsvRecorder {
     fn drop(&mut self) {
-        let _ = self.writer.flush();
+        let _ = self.hand_over();
+        // Closing the channel ends the writer once it has written everything.
+        self.to_writer = None;
+        if let Some(writer) = self.writer.take() {
+            let _ = writer.join();
+        }
     }
+}
+
+/// The writer thread: formats the rows it is sent (each `width` numbers), returns their
+/// buffers, flushes when asked; ends when the recorder is dropped, or at the first error.
+fn write_rows(
+    mut file: BufWriter<File>,
+    width: usize,
+    rows: mpsc::Receiver<Message>,
+    spare: mpsc::Sender<Vec<f64>>,
+) -> std::io::Result<()> {
+    let mut line = String::new();
+    let mut digits = ryu::Buffer::new();
+    for message in rows {
+        match message {
+            Message::Rows(batch) => {
+                for row in batch.chunks(width) {
+                    line.clear();
+                    for (i, v) in row.iter().enumerate() {
+                        if i > 0 {
+                            line.push(',');
+                        }
+                        push_number(&mut line, &mut digits, *v);
+                    }
+                    line.push('\n');
+                    file.write_all(line.as_bytes())?;
+                }
+                let _ = spare.send(batch);
+            }
+            Message::Flush(answer) => {
+                let result = file.flush();
+                let failed = result
+                    .as_ref()
+                    .err()
+                    .map(|e| std::io::Error::new(e.kind(), e.to_string()));
+                if let Some(answer) = answer {
+                    let _ = answer.send(result);
+                }
+                if let Some(e) = failed {
+                    return Err(e);
+                }
+            }
+        }
+    }
+    file.flush()
 }
 
 /// Appends `v` as [`CsvRecorder`] writes it.
@@ -153,6 +260,25 @@ impl Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rows are written on another thread: a write that fails there (a full disk) is
+    /// still the caller's error, at the latest when it flushes.
+    #[test]
+    fn a_failed_write_is_an_error_of_the_run() {
+        let mut rec = CsvRecorder::create("/dev/full", &["a.x".into()]).unwrap();
+        let mut failed = false;
+        for k in 0..100_000 {
+            if rec.row(k as f64, &[1.5]).is_err() {
+                failed = true;
+                break;
+            }
+        }
+        let flushed = rec.flush();
+        assert!(failed || flushed.is_err(), "a full disk went unnoticed");
+        if let Err(e) = flushed {
+            assert!(e.to_string().contains("/dev/full"), "{e}");
+        }
+    }
 
     #[test]
     fn numbers_round_trip_bit_for_bit() {

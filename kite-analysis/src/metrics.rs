@@ -179,8 +179,17 @@ pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result
         let s = match tracked {
             None => s_global,
             Some(previous) => {
-                path.closest_in(&p, previous - 0.2 * l_d, previous + 0.3 * l_d)
-                    .0
+                let (from, to) = (previous - 0.2 * l_d, previous + 0.3 * l_d);
+                // The nearest point, in the lap of `previous`: inside the window it is
+                // the window's nearest as well (the same grid, the same point but for
+                // the refinement at the window's very ends), found without a second
+                // search.
+                let image = s_global + l_d * ((previous - s_global) / l_d).round();
+                if (from..=to).contains(&image) {
+                    image
+                } else {
+                    path.closest_in(&p, from, to).0
+                }
             }
         };
         if let Some(previous) = tracked {
