@@ -42,6 +42,8 @@ pub struct CsvRecorder {
     to_writer: Option<mpsc::SyncSender<Message>>,
     spare: mpsc::Receiver<Vec<f64>>,
     writer: Option<JoinHandle<std::io::Result<()>>>,
+    /// Why the writer stopped, once it has: every later call reports it.
+    failure: Option<(std::io::ErrorKind, String)>,
 }
 
 impl CsvRecorder {
@@ -74,6 +76,7 @@ impl CsvRecorder {
             to_writer: Some(to_writer),
             spare,
             writer: Some(writer),
+            failure: None,
         })
     }
 
@@ -128,12 +131,21 @@ impl CsvRecorder {
     /// Why the writer stopped (it ends only on a write error, or a panic).
     fn writer_error(&mut self) -> Error {
         self.to_writer = None;
-        let outcome = self.writer.take().map(JoinHandle::join);
-        let source = match outcome {
-            Some(Ok(Err(e))) => e,
-            _ => std::io::Error::other("the CSV writer stopped"),
-        };
-        Error::io(&self.path, source)
+        if let Some(writer) = self.writer.take() {
+            let (kind, text) = match writer.join() {
+                Ok(Err(e)) => (e.kind(), e.to_string()),
+                _ => (
+                    std::io::ErrorKind::Other,
+                    "the CSV writer stopped".to_string(),
+                ),
+            };
+            self.failure = Some((kind, text));
+        }
+        let (kind, text) = self.failure.clone().unwrap_or((
+            std::io::ErrorKind::Other,
+            "the CSV writer stopped".to_string(),
+        ));
+        Error::io(&self.path, std::io::Error::new(kind, text))
     }
 }
 
@@ -275,8 +287,10 @@ mod tests {
         }
         let flushed = rec.flush();
         assert!(failed || flushed.is_err(), "a full disk went unnoticed");
-        if let Err(e) = flushed {
-            assert!(e.to_string().contains("/dev/full"), "{e}");
+        // Every later call reports the cause (ENOSPC), not only the first.
+        for _ in 0..2 {
+            let e = rec.flush().unwrap_err().to_string();
+            assert!(e.contains("/dev/full") && e.contains("space"), "{e}");
         }
     }
 

@@ -406,14 +406,16 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
 }
 
 /// This machine's cost of the operations [`kite_core::operations`] counts, each the best
-/// of three batches: an arithmetic operation among independent scalar multiply-adds (the
-/// throughput a perfectly scheduled sample would reach), one `sin_cos` call and one
-/// `atan2` call (the other elementary functions) \[ns\].
+/// of three batches \[ns\]: an arithmetic operation among independent multiply-adds (the
+/// throughput a perfectly scheduled sample would reach; divisions and square roots are
+/// dearer, so the floor is a lower bound), a `sin_cos` call, an `atan2` call (for every
+/// other elementary function) and a `floor` call.
 #[derive(Debug, Clone, Copy)]
 pub struct OperationCosts {
     pub arithmetic: f64,
     pub sin_cos: f64,
     pub elementary: f64,
+    pub floor: f64,
 }
 
 impl OperationCosts {
@@ -462,10 +464,22 @@ impl OperationCosts {
             black_box(sum);
             began.elapsed().as_nanos() as f64 / calls
         });
+        let floor = best(&|| {
+            let began = Instant::now();
+            let mut sum = 0.0;
+            for _ in 0..rounds {
+                for a in black_box(&angles) {
+                    sum += (a * 7.3).floor();
+                }
+            }
+            black_box(sum);
+            began.elapsed().as_nanos() as f64 / calls
+        });
         OperationCosts {
             arithmetic,
             sin_cos,
             elementary,
+            floor,
         }
     }
 
@@ -474,6 +488,7 @@ impl OperationCosts {
         operations.arithmetic * self.arithmetic
             + operations.sin_cos * self.sin_cos
             + operations.elementary * self.elementary
+            + operations.floor * self.floor
     }
 }
 

@@ -562,13 +562,15 @@ fn bench(
     let costs = harness::bench::OperationCosts::measure();
     let floor = costs.of(&counted);
     println!(
-        "kite_controller sample counted (kite_core::operations, the same flight): {:.0} arithmetic operations, {:.0} sin_cos, {:.0} other elementary calls; at this machine's {:.3} ns, {:.1} ns, {:.1} ns each they take {floor:.0} ns: the sample in flight costs {:.2}x that floor",
+        "kite_controller sample counted (kite_core::operations, the same flight): {:.0} arithmetic operations, {:.0} sin_cos, {:.0} other elementary calls, {:.0} floor; at this machine's {:.3} ns, {:.1} ns, {:.1} ns, {:.1} ns each they take {floor:.0} ns: the sample in flight costs {:.2}x that floor",
         counted.arithmetic,
         counted.sin_cos,
         counted.elementary,
+        counted.floor,
         costs.arithmetic,
         costs.sin_cos,
         costs.elementary,
+        costs.floor,
         in_flight.median / floor
     );
     let open = harness::bench::throughput(&harness::open_loop_system(), 600.0, repeats)?;

@@ -100,13 +100,18 @@ pub fn path_of(simulation: &Simulation, overrides: &[ParamOverride]) -> Option<R
 }
 
 /// [`path_of`] for many runs of one simulation: each distinct path (by its [`PathSpec`])
-/// is built once (the runs of a sweep mostly fly one path; building it is milliseconds).
+/// is built once (the runs of a sweep mostly fly one path; building it is milliseconds),
+/// and the last [`PathCache::KEPT`] are kept (a sweep over the path's own parameters
+/// keeps its memory flat).
 #[derive(Debug, Default)]
 pub struct PathCache {
     built: Mutex<Vec<(PathSpec, Arc<Path>)>>,
 }
 
 impl PathCache {
+    /// How many paths it keeps (about 100 kB each).
+    pub const KEPT: usize = 16;
+
     /// The desired path of a run, as [`path_of`] gives it.
     pub fn path_of(
         &self,
@@ -137,6 +142,9 @@ impl PathCache {
             let path = Arc::new(path);
             let mut cache = self.built.lock().unwrap_or_else(|e| e.into_inner());
             if built(&cache).is_none() {
+                if cache.len() >= Self::KEPT {
+                    cache.remove(0);
+                }
                 cache.push((spec, path.clone()));
             }
             Ok(path)

@@ -7,18 +7,21 @@
 //! addition, subtraction, multiplication, division, comparison used as a `min`/`max`, or
 //! square root is one arithmetic operation; nalgebra's dense products count at their
 //! full size (a 4×4 by 4×4 product is 64 multiplications and 48 additions).
-//! Elementary functions count apart, as calls: `sin_cos`, and the others (`sin`, `cos`,
-//! `tan`, `atan2`, `acos`, `exp`, `floor`).
+//! Library calls count apart: `sin_cos`, the other elementary functions (`sin`, `cos`,
+//! `tan`, `atan2`, `acos`, `exp`), and `floor` (a call into libm on the baseline x86-64
+//! target the FMUs are built for, which has no rounding instruction).
 //!
 //! The path searches (the guidance's scan for the circle's intersection, Eq. 11, and the
 //! closest point of the `cross_track` output) depend on where the kite is; they are
-//! counted at the sizes measured on the default flight (an instrumented run of the
-//! default closed loop from 10 s to 60 s: per sample 24 path points interpolated, 62
-//! stored samples' distances, 10 side tests of the scan, 6 geodesic distances).
+//! counted at the sizes measured on the default flight (calls counted by temporary
+//! counters in `Path::point`, the searches' sample distances, the scan's side test and
+//! `sphere::distance`, over the default closed loop from 10 s to 60 s: per sample 24 path
+//! points interpolated, 62 stored samples' distances, 10 side tests of the scan, 6
+//! geodesic distances).
 //!
 //! `harness bench` divides the measured cost of a sample by what these operations cost at
-//! the machine's own measured rates (independent scalar multiply-adds, `sin_cos` and
-//! `atan2` calls).
+//! the machine's own measured rates (independent multiply-adds, `sin_cos`, `atan2` and
+//! `floor` calls).
 
 use crate::controller::Controller;
 use crate::predict;
@@ -33,6 +36,8 @@ pub struct Operations {
     pub sin_cos: f64,
     /// Other elementary-function calls.
     pub elementary: f64,
+    /// `floor` calls.
+    pub floor: f64,
 }
 
 impl Operations {
@@ -41,6 +46,14 @@ impl Operations {
             arithmetic,
             sin_cos,
             elementary,
+            floor: 0.0,
+        }
+    }
+
+    const fn with_floors(self, floor: f64) -> Self {
+        Operations {
+            floor: self.floor + floor,
+            ..self
         }
     }
 
@@ -49,34 +62,36 @@ impl Operations {
     }
 
     const fn plus(self, o: Operations) -> Operations {
-        Operations::new(
-            self.arithmetic + o.arithmetic,
-            self.sin_cos + o.sin_cos,
-            self.elementary + o.elementary,
-        )
+        Operations {
+            arithmetic: self.arithmetic + o.arithmetic,
+            sin_cos: self.sin_cos + o.sin_cos,
+            elementary: self.elementary + o.elementary,
+            floor: self.floor + o.floor,
+        }
     }
 }
 
 impl Add for Operations {
     type Output = Operations;
     fn add(self, o: Operations) -> Operations {
-        Operations::new(
-            self.arithmetic + o.arithmetic,
-            self.sin_cos + o.sin_cos,
-            self.elementary + o.elementary,
-        )
+        self.plus(o)
     }
 }
 
 impl Mul<f64> for Operations {
     type Output = Operations;
     fn mul(self, n: f64) -> Operations {
-        Operations::new(self.arithmetic * n, self.sin_cos * n, self.elementary * n)
+        Operations {
+            arithmetic: self.arithmetic * n,
+            sin_cos: self.sin_cos * n,
+            elementary: self.elementary * n,
+            floor: self.floor * n,
+        }
     }
 }
 
-/// Eq. 1 at one state (`model::rates_with_turn`): the angles' `sin_cos`, 13 operations.
-const RATES: Operations = Operations::new(13.0, 2.0, 0.0);
+/// Eq. 1 at one state (`model::rates_with_turn`): the angles' `sin_cos`, 14 operations.
+const RATES: Operations = Operations::new(14.0, 2.0, 0.0);
 /// `model::rk4_step_with_turn`: four rates, three stage states (6 each), the weighted
 /// means and the update (8 per coordinate), `dt / 2`.
 const RK4_STEP: Operations = Operations::new(
@@ -85,7 +100,7 @@ const RK4_STEP: Operations = Operations::new(
     0.0,
 );
 /// `model::rates_jacobian`.
-const JACOBIAN: f64 = 28.0;
+const JACOBIAN: f64 = 31.0;
 /// A 4×4 by 4×4 product.
 const PRODUCT_4X4: f64 = 112.0;
 /// A 4×4 matrix by a vector.
@@ -105,31 +120,34 @@ const RK4_TANGENT_STEP: Operations = Operations::new(
 /// `predict::substeps` (a `sin`) and the sub-step length.
 const SUBSTEPS: Operations = Operations::new(10.0, 0.0, 1.0);
 /// `model::wrap_angle`.
-const WRAP: Operations = Operations::new(6.0, 0.0, 1.0);
+const WRAP: Operations = Operations::new(6.0, 0.0, 0.0).with_floors(1.0);
 /// `HeadingObserver::correct` (Joseph form): `H P Hᵀ + R`, its inverse, the gain, the
 /// update, `(I - K H) P (I - K H)ᵀ + K R Kᵀ`.
 const OBSERVER_CORRECTION: Operations = Operations::new(
-    88.0 + 11.0 + 80.0 + 2.0 + 16.0 + 2.0 + 64.0 + 224.0 + 76.0 + 16.0,
+    88.0 + 11.0 + 80.0 + 2.0 + 16.0 + 2.0 + 64.0 + 224.0 + 88.0 + 16.0,
     0.0,
     0.0,
 )
 .plus(WRAP);
 /// The LMS target of the interval just finished (two rates, two airspeeds).
-const LMS_TARGET: Operations = Operations::new(2.0 * 13.0 + 14.0, 4.0, 4.0);
+const LMS_TARGET: Operations = Operations::new(2.0 * RATES.arithmetic + 14.0, 4.0, 4.0);
 /// `delay_search::Transition::between`: one sample of the model, the midpoint, and
 /// `linearise` (rates, Jacobian, `Φ = I + Ah + (Ah)²/2`, `B`).
 const TRANSITION_LINEARISATION: Operations = Operations::new(
-    8.0 + 13.0 + JACOBIAN + ELEMENTWISE_4X4 + PRODUCT_4X4 + 3.0 * ELEMENTWISE_4X4 + 52.0,
+    8.0 + RATES.arithmetic
+        + JACOBIAN
+        + ELEMENTWISE_4X4
+        + PRODUCT_4X4
+        + 3.0 * ELEMENTWISE_4X4
+        + 52.0,
     2.0,
     0.0,
 );
 /// Per window sample of an evaluation: the corrections' recursion (`Φ q + B τ + c`, two
 /// wraps), the measured rows, the sensitivity `Φ S`, the rows' `GᵀG`, `Gᵀy`, `yᵀy`.
-const SEARCH_PER_WINDOW_SAMPLE: Operations = Operations::new(
-    PRODUCT_4X4_VECTOR + 26.0 + 12.0 + PRODUCT_4X4 + 80.0 + 4.0,
-    0.0,
-    3.0,
-);
+const SEARCH_PER_WINDOW_SAMPLE: Operations =
+    Operations::arithmetic(PRODUCT_4X4_VECTOR + 26.0 + 12.0 + PRODUCT_4X4 + 80.0 + 4.0)
+        .with_floors(3.0);
 /// Per candidate and window sample: the response `Φ b + B u` in (θ, φ, ψ), and its sums
 /// `Gᵀb`, `bᵀb`, `bᵀy` over the sample's two measured rows.
 const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 24.0;
@@ -142,10 +160,11 @@ const SEARCH_PER_EVALUATION: Operations = Operations::new(320.0, 0.0, 2.0);
 /// Both velocity angles (Eq. 3: `sin`, `cos`, `tan`, `atan2` each), the steering law and
 /// its filter, the output's rates and the wrapped headings.
 const OUTPUTS_AND_STEERING: Operations = Operations::new(
-    2.0 * 3.0 + 16.0 + 13.0 + 2.0 * 6.0,
+    2.0 * 3.0 + 16.0 + RATES.arithmetic + 2.0 * 6.0,
     2.0,
-    2.0 * 4.0 + 1.0 + 2.0,
-);
+    2.0 * 4.0,
+)
+.with_floors(3.0);
 /// The path searches at the default flight's measured sizes (see the module
 /// documentation): 24 interpolated points (25 operations and two `floor` each), 62
 /// stored samples' distances (10), 10 side tests (7), 6 geodesic distances (20 and an
@@ -154,8 +173,9 @@ const OUTPUTS_AND_STEERING: Operations = Operations::new(
 const PATH_SEARCHES: Operations = Operations::new(
     24.0 * 25.0 + 62.0 * 10.0 + 10.0 * 7.0 + 6.0 * 20.0 + 15.0 + 2.0 * 3.0 + 34.0,
     3.0 + 2.0 * 2.0,
-    24.0 * 2.0 + 6.0 + 3.0,
-);
+    6.0 + 3.0,
+)
+.with_floors(24.0 * 2.0);
 
 /// The operations of the controller's next sample, counted for its present sizes (the
 /// sub-steps at its present estimate). A controller without its observer or its delay
@@ -204,10 +224,13 @@ pub fn controller_sample(controller: &Controller) -> Operations {
             + SEARCH_PER_WINDOW_SAMPLE * w
             + Operations::arithmetic(SEARCH_PER_CANDIDATE_SAMPLE * c * w)
             + SEARCH_PER_CANDIDATE * c;
+        // Every sample: the transition to the new sample, and the best candidate for the
+        // `delay_best` output (a comparison per candidate).
         total = total
             + SUBSTEPS
             + RK4_STEP * n
             + TRANSITION_LINEARISATION
+            + Operations::arithmetic(c)
             + evaluation * (1.0 / search.every as f64);
     }
     total
@@ -219,8 +242,10 @@ mod tests {
     use crate::controller::ControllerConfig;
     use crate::path::{FigureEight, Path};
 
-    /// The default controller's count, by hand from the formulas above: l = 20, N_d = 6,
-    /// one sub-step, W = 15 samples, C = 21 candidates, an evaluation every 3 samples.
+    /// The default controller's count, summed by hand from the blocks' counts above: checks
+    /// which blocks the count composes, how often, and with which sizes (l = 20, N_d = 9
+    /// at the start, one sub-step, W = 15 samples, C = 21 candidates, an evaluation every 3
+    /// samples). The blocks' own counts are read from their code.
     #[test]
     fn the_default_sample_counts_as_the_formulas_say() {
         let path = Path::figure_eight(&FigureEight::default()).unwrap();
@@ -241,22 +266,23 @@ mod tests {
         );
         assert_eq!((controller.lms.len(), controller.n_d), (20, 9));
         let counted = controller_sample(&controller);
-        // Outputs 47 + paths 1465 + LMS 123 + 120 + 40 + observer 10 + 864 + 256 + 585,
-        // prediction 9 × (10 + 96 + 40), search 10 + 96 + 277 + (320 + 15 × 262 +
+        // Outputs 48 + paths 1465 + LMS 123 + 120 + 42 + observer 10 + 880 + 256 + 597,
+        // prediction 9 × (10 + 100 + 40), search 10 + 100 + 281 + 21 + (320 + 15 × 262 +
         // 21 × 15 × 45 + 21 × 142) / 3.
-        let by_hand = 47.0
+        let by_hand = 48.0
             + 1465.0
             + 123.0
             + 120.0
-            + 40.0
+            + 42.0
             + 10.0
-            + 864.0
+            + 880.0
             + 256.0
-            + 585.0
-            + 9.0 * 146.0
+            + 597.0
+            + 9.0 * 150.0
             + 10.0
-            + 96.0
-            + 277.0
+            + 100.0
+            + 281.0
+            + 21.0
             + (320.0 + 15.0 * 262.0 + 21.0 * 15.0 * 45.0 + 21.0 * 142.0) / 3.0;
         assert!(
             (counted.arithmetic - by_hand).abs() < 1e-9,
@@ -264,5 +290,12 @@ mod tests {
         );
         // sin_cos: outputs 2, paths 7, target 4, observer 8, prediction 72, search 8 + 2.
         assert!((counted.sin_cos - 103.0).abs() < 1e-9, "{counted:?}");
+        // Others: outputs 8, paths 9, target 4, observer 1, prediction 9, search 1 +
+        // (21 + 2) / 3; floors: outputs 3, paths 48, observer 1, search 15 × 3 / 3.
+        assert!(
+            (counted.elementary - (32.0 + 23.0 / 3.0)).abs() < 1e-9,
+            "{counted:?}"
+        );
+        assert!((counted.floor - 67.0).abs() < 1e-9, "{counted:?}");
     }
 }

@@ -559,7 +559,9 @@ impl Path {
             let p = self.points[i];
             let near = blocks
                 .iter()
-                .filter(|(first, radius)| (p - self.points[*first]).norm() < reach + radius)
+                // (With a margin for the rounding of the norms: a block is skipped only when
+                // it holds no near sample, as the scan of every candidate finds them.)
+                .filter(|(first, radius)| (p - self.points[*first]).norm() < reach + radius + 1e-12)
                 .flat_map(|(first, _)| (*first..(first + COARSE_BLOCK).min(n)).step_by(stride))
                 .find(|&j| {
                     let apart = i.abs_diff(j).min(n - i.abs_diff(j));
