@@ -343,9 +343,12 @@ impl<M: Model> Instance<M> {
     pub(crate) fn ensure_model(&mut self) -> Result<&mut M, String> {
         if self.core.model_stale || self.model.is_none() {
             let model = self.guarded(
-                |_, values, context| {
-                    M::initialize(values, context)
-                        .map_err(|e| format!("initialization failed: {e}"))
+                |model, values, context| {
+                    match model.take() {
+                        Some(previous) => M::rebuild(previous, values, context),
+                        None => M::initialize(values, context),
+                    }
+                    .map_err(|e| format!("initialization failed: {e}"))
                 },
                 |name, x| {
                     format!(

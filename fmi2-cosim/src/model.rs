@@ -71,6 +71,15 @@ pub trait Model: Sized + 'static {
     /// initialization mode after a value changed, and once more when initialization ends.
     fn initialize(values: &mut Values, context: &Context) -> Result<Self, ModelError>;
 
+    /// [`Model::initialize`] again during initialization mode, when a value changed since
+    /// `previous` was built from them; the default builds afresh. A model whose build is
+    /// costly may keep from `previous` what the changed values do not touch (a master
+    /// that sets the inputs between reads of the initial outputs rebuilds it each time).
+    fn rebuild(previous: Self, values: &mut Values, context: &Context) -> Result<Self, ModelError> {
+        drop(previous);
+        Self::initialize(values, context)
+    }
+
     /// Advances from `time` to `time + step` with the inputs in `values`, then writes the
     /// outputs at the new time.
     fn do_step(

@@ -187,6 +187,33 @@ pub struct KiteController {
     /// Measurements outside the model's domain were warned about (once until a usable
     /// one comes again).
     ignored_warned: bool,
+    /// The setup it was built from, during initialization mode (not saved: a restored
+    /// model is built afresh if it must be rebuilt).
+    #[serde(skip)]
+    built_from: Option<Setup>,
+}
+
+impl KiteController {
+    /// The outputs before the first sample: neutral steering, the estimates at the
+    /// measurement, the delay in use.
+    fn write_initial_outputs(&self, values: &mut Values) {
+        let controller = &self.controller;
+        let delay = controller.n_d as f64 * controller.config.ts;
+        let idle = ControlSample {
+            theta_est: values.real(THETA),
+            phi_est: values.real(PHI),
+            theta_hat: values.real(THETA),
+            phi_hat: values.real(PHI),
+            n_d: controller.n_d,
+            w_est: values.real(W_HAT),
+            delay,
+            delay_best: delay,
+            delay_confidence: controller.search.as_ref().map_or(1.0, |s| s.confidence()),
+            ..ControlSample::default()
+        };
+        write_outputs(values, &idle);
+        values.set_real(PATH_LENGTH, controller.path.length());
+    }
 }
 
 /// What the controller is built from: the fields its parameters bind to.
@@ -254,29 +281,45 @@ impl Model for KiteController {
         let setup = Setup::of(values);
         let path = setup.path(context)?;
         let controller =
-            Controller::new(setup.config, path).map_err(|e| ModelError(e.to_string()))?;
-        let delay = controller.n_d as f64 * controller.config.ts;
-        let idle = ControlSample {
-            theta_est: values.real(THETA),
-            phi_est: values.real(PHI),
-            theta_hat: values.real(THETA),
-            phi_hat: values.real(PHI),
-            n_d: controller.n_d,
-            w_est: values.real(W_HAT),
-            delay,
-            delay_best: delay,
-            delay_confidence: controller.search.as_ref().map_or(1.0, |s| s.confidence()),
-            ..ControlSample::default()
-        };
-        write_outputs(values, &idle);
-        values.set_real(PATH_LENGTH, controller.path.length());
-        Ok(KiteController {
+            Controller::new(setup.config.clone(), path).map_err(|e| ModelError(e.to_string()))?;
+        let model = KiteController {
             controller,
             start_time: context.start_time,
             edge_warned: false,
             long_step_warned: false,
             ignored_warned: false,
-        })
+            built_from: Some(setup),
+        };
+        model.write_initial_outputs(values);
+        Ok(model)
+    }
+
+    /// The controller is kept when only the inputs changed (a master that sets them
+    /// between reads of the initial outputs): its build (the path, its checks) takes
+    /// milliseconds, and depends on the parameters alone.
+    fn rebuild(
+        previous: Self,
+        values: &mut Values,
+        context: &fmi2_cosim::Context,
+    ) -> Result<Self, ModelError> {
+        let unchanged = previous.controller.k == 0
+            && previous.start_time == context.start_time
+            && previous.built_from.as_ref() == Some(&Setup::of(values));
+        if !unchanged {
+            return Self::initialize(values, context);
+        }
+        previous.write_initial_outputs(values);
+        Ok(previous)
+    }
+
+    fn exit_initialization(
+        &mut self,
+        _values: &mut Values,
+        _context: &fmi2_cosim::Context,
+    ) -> Result<(), ModelError> {
+        // No rebuild after initialization: what it was built from need not be kept.
+        self.built_from = None;
+        Ok(())
     }
 
     fn do_step(
@@ -439,6 +482,24 @@ mod tests {
         );
     }
 
+    /// During initialization mode a changed input keeps the built controller (its outputs
+    /// follow the input); a changed parameter builds it afresh, as initialization would.
+    #[test]
+    fn a_rebuild_keeps_the_controller_for_new_inputs_only() {
+        let context = fmi2_cosim::Context::at(0.0);
+        let mut values = Values::from_start(VARIABLES);
+        let built = KiteController::initialize(&mut values, &context).unwrap();
+        values.set_real(THETA, 0.61);
+        let kept = KiteController::rebuild(built.clone(), &mut values, &context).unwrap();
+        assert_eq!(kept, built);
+        assert_eq!(values.real(THETA_EST), 0.61);
+        values.set_real(TAU_HAT, 0.27);
+        let rebuilt = KiteController::rebuild(kept, &mut values, &context).unwrap();
+        let fresh = KiteController::initialize(&mut values.clone(), &context).unwrap();
+        assert_eq!(rebuilt, fresh);
+        assert_ne!(rebuilt.controller.n_d, built.controller.n_d);
+    }
+
     #[test]
     fn every_parameter_and_output_is_bound_but_the_alias_and_the_path_length() {
         assert_eq!(unbound(), ["path_length", "online_delay_identification"]);
@@ -469,8 +530,9 @@ mod tests {
             let start = path.engaged_state(0.0, p.e);
             let mut values = Values::from_start(VARIABLES);
             set(&mut values);
-            let model =
-                KiteController::initialize(&mut values, &fmi2_cosim::Context::at(0.0)).unwrap();
+            let context = fmi2_cosim::Context::at(0.0);
+            let mut model = KiteController::initialize(&mut values, &context).unwrap();
+            model.exit_initialization(&mut values, &context).unwrap();
             let disturbances = kite_core::plant::Disturbances {
                 steering: kite_core::plant::SteeringParams {
                     lag,
