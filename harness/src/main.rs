@@ -588,7 +588,8 @@ fn bench(
     for jobs in [1, cores] {
         let options = kite_analysis::sweep::SweepOptions {
             axes: Vec::new(),
-            seeds: (1..=(4 * cores as i64).max(8)).collect(),
+            // Enough runs that the threads' start and the last run's tail do not dominate.
+            seeds: (1..=(16 * cores as i64).max(32)).collect(),
             seed_parameter: "plant.seed".into(),
             params: Vec::new(),
             stop: Some(30.0),
