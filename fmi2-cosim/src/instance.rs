@@ -500,14 +500,15 @@ impl<M: Model> Instance<M> {
 
     /// The first Real output that is not finite, if any.
     fn non_finite_output(&self) -> Option<(&'static str, f64)> {
-        M::INFO.variables.iter().find_map(|decl| {
-            match (decl.causality, decl.kind, self.values.get(decl.vr)) {
-                (Causality::Output, Kind::Real, Some(Value::Real(x))) if !x.is_finite() => {
-                    Some((decl.name, *x))
+        // The outputs are the ones noted before every call, in the table's order.
+        self.outputs_before
+            .iter()
+            .find_map(|(vr, _)| match self.values.get(*vr) {
+                Some(Value::Real(x)) if !x.is_finite() => {
+                    Some((M::INFO.variables[*vr as usize].name, *x))
                 }
                 _ => None,
-            }
-        })
+            })
     }
 
     pub(crate) fn do_step(&mut self, t: f64, h: f64) -> Result<Status, String> {

@@ -196,12 +196,25 @@ impl DomainExit {
 pub fn domain_exit(s: &KiteState) -> Option<DomainExit> {
     if !(s.theta.is_finite() && s.phi.is_finite() && s.psi.is_finite()) {
         Some(DomainExit::NotFinite)
-    } else if s.theta.sin() * s.phi.cos() <= 0.0 || s.theta <= 0.0 {
+    } else if touches_ground(s) {
         Some(DomainExit::Ground)
     } else if s.theta >= FRAC_PI_2 {
         Some(DomainExit::Zenith)
     } else {
         None
+    }
+}
+
+/// `z = L sin θ cos φ <= 0` or `θ <= 0`, decided without trigonometry where it can be
+/// (the plant asks at every sub-step): for `1e-150 < θ <= π` (f64's π lies below the true
+/// π, so sin θ > 0, and the product cannot underflow) and `|φ| <= 4.7` (below 3π/2) the
+/// sign of z is that of cos φ, positive exactly for `|φ| <= π/2` in f64 (whose π/2 lies
+/// below the true one). Elsewhere the product itself.
+fn touches_ground(s: &KiteState) -> bool {
+    if s.theta > 1e-150 && s.theta <= std::f64::consts::PI && s.phi.abs() <= 4.7 {
+        s.phi.abs() > FRAC_PI_2
+    } else {
+        s.theta.sin() * s.phi.cos() <= 0.0 || s.theta <= 0.0
     }
 }
 
@@ -381,6 +394,52 @@ mod tests {
             }),
             None
         );
+    }
+
+    /// The ground test without trigonometry decides as `sin θ cos φ <= 0 || θ <= 0` does:
+    /// around φ = ±π/2 to the last bits, across the range, and where it falls back.
+    #[test]
+    fn the_ground_test_agrees_with_the_height() {
+        let by_height = |s: &KiteState| s.theta.sin() * s.phi.cos() <= 0.0 || s.theta <= 0.0;
+        let mut phis: Vec<f64> = Vec::new();
+        for edge in [FRAC_PI_2, -FRAC_PI_2, 4.7, -4.7] {
+            let mut x = edge;
+            for _ in 0..64 {
+                x = f64::from_bits(x.to_bits() - 1);
+            }
+            for _ in 0..128 {
+                phis.push(x);
+                x = f64::from_bits(x.to_bits() + 1);
+            }
+        }
+        let mut rng = crate::random::Stream::new(7, 3);
+        phis.extend((0..2000).map(|_| -6.0 + 12.0 * rng.uniform()));
+        let thetas = [
+            -0.1,
+            0.0,
+            1e-300,
+            1e-150,
+            1e-100,
+            0.3,
+            FRAC_PI_2,
+            3.0,
+            std::f64::consts::PI,
+            3.2,
+        ];
+        for &theta in &thetas {
+            for &phi in &phis {
+                let s = KiteState {
+                    theta,
+                    phi,
+                    psi: 0.0,
+                };
+                assert_eq!(
+                    touches_ground(&s),
+                    by_height(&s),
+                    "theta {theta}, phi {phi:e}"
+                );
+            }
+        }
     }
 
     #[test]
