@@ -296,15 +296,21 @@ impl Model for KiteController {
 
     /// The controller is kept when only the inputs changed (a master that sets them
     /// between reads of the initial outputs): its build (the path, its checks) takes
-    /// milliseconds, and depends on the parameters alone.
+    /// milliseconds, and depends on the parameters alone (and a path file's text, so a
+    /// controller flying one is always built afresh).
     fn rebuild(
         previous: Self,
         values: &mut Values,
         context: &fmi2_cosim::Context,
     ) -> Result<Self, ModelError> {
+        let setup = Setup::of(values);
+        // The same parameters to the bit (`==` takes -0.0 for 0.0; the printed values do
+        // not), and no path file, whose text may have changed since it was read.
+        let same = |built: &Setup| built == &setup && format!("{built:?}") == format!("{setup:?}");
         let unchanged = previous.controller.k == 0
             && previous.start_time == context.start_time
-            && previous.built_from.as_ref() == Some(&Setup::of(values));
+            && setup.path.file.is_empty()
+            && previous.built_from.as_ref().is_some_and(same);
         if !unchanged {
             return Self::initialize(values, context);
         }
@@ -493,6 +499,17 @@ mod tests {
         let kept = KiteController::rebuild(built.clone(), &mut values, &context).unwrap();
         assert_eq!(kept, built);
         assert_eq!(values.real(THETA_EST), 0.61);
+        // The sign of a zero is a change.
+        values.set_real(PATH_PHI_C, -0.0);
+        let signed = KiteController::rebuild(kept.clone(), &mut values, &context).unwrap();
+        assert!(signed
+            .built_from
+            .as_ref()
+            .unwrap()
+            .path
+            .shape
+            .phi_c
+            .is_sign_negative());
         values.set_real(TAU_HAT, 0.27);
         let rebuilt = KiteController::rebuild(kept, &mut values, &context).unwrap();
         let fresh = KiteController::initialize(&mut values.clone(), &context).unwrap();
