@@ -427,7 +427,6 @@ impl OperationCosts {
             .map(|i| -3.0 + 6.0 * f64::from(i) / 1024.0)
             .collect();
         let rounds = 2000;
-        let calls = (rounds * angles.len()) as f64;
         let arithmetic = best(&|| {
             let (x, y) = (black_box(1.000_000_1), black_box(1e-9));
             let mut sums = [0.0f64; 8];
@@ -441,40 +440,12 @@ impl OperationCosts {
             black_box(sums);
             began.elapsed().as_nanos() as f64 / (iterations * 8 * 2) as f64
         });
-        let sin_cos = best(&|| {
-            let began = Instant::now();
-            let mut sum = 0.0;
-            for _ in 0..rounds {
-                for a in black_box(&angles) {
-                    let (s, c) = a.sin_cos();
-                    sum += s + c;
-                }
-            }
-            black_box(sum);
-            began.elapsed().as_nanos() as f64 / calls
+        let sin_cos = ns_per_call(&angles, rounds, |a| {
+            let (s, c) = a.sin_cos();
+            s + c
         });
-        let elementary = best(&|| {
-            let began = Instant::now();
-            let mut sum = 0.0;
-            for _ in 0..rounds {
-                for a in black_box(&angles) {
-                    sum += a.atan2(1.5);
-                }
-            }
-            black_box(sum);
-            began.elapsed().as_nanos() as f64 / calls
-        });
-        let floor = best(&|| {
-            let began = Instant::now();
-            let mut sum = 0.0;
-            for _ in 0..rounds {
-                for a in black_box(&angles) {
-                    sum += (a * 7.3).floor();
-                }
-            }
-            black_box(sum);
-            began.elapsed().as_nanos() as f64 / calls
-        });
+        let elementary = ns_per_call(&angles, rounds, |a| a.atan2(1.5));
+        let floor = ns_per_call(&angles, rounds, |a| (a * 7.3).floor());
         OperationCosts {
             arithmetic,
             sin_cos,
@@ -490,6 +461,26 @@ impl OperationCosts {
             + operations.elementary * self.elementary
             + operations.floor * self.floor
     }
+}
+
+/// Nanoseconds per call of `f` over `angles`, `rounds` times over, its results summed: the
+/// best of three batches.
+fn ns_per_call(angles: &[f64], rounds: usize, f: impl Fn(f64) -> f64) -> f64 {
+    use std::hint::black_box;
+    let calls = (rounds * angles.len()) as f64;
+    (0..3)
+        .map(|_| {
+            let began = Instant::now();
+            let mut sum = 0.0;
+            for _ in 0..rounds {
+                for a in black_box(angles) {
+                    sum += f(*a);
+                }
+            }
+            black_box(sum);
+            began.elapsed().as_nanos() as f64 / calls
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The operations of a sample of the default controller in flight: the kite-core loop of
