@@ -411,15 +411,12 @@ impl DelaySearch {
         let overlap = (self.window as f64 / since as f64).max(1.0);
         let forget = (-(since as f64) * self.ts / self.tuning.memory).exp();
         let gain_forget = (-(since as f64) * self.ts / self.tuning.gain_memory).exp();
-        let evidence: Vec<f64> = fits
-            .iter()
-            .map(|fit| 0.5 * fit.sse / self.noise_variance / overlap)
-            .collect();
-        if !evidence.iter().all(|e| e.is_finite()) {
+        let evidence = |fit: &Fit| 0.5 * fit.sse / self.noise_variance / overlap;
+        if !fits.iter().all(|fit| evidence(fit).is_finite()) {
             return None;
         }
-        for (i, (fit, evidence)) in fits.iter().zip(evidence).enumerate() {
-            self.scores[i] = forget * self.scores[i] + evidence;
+        for (i, fit) in fits.iter().enumerate() {
+            self.scores[i] = forget * self.scores[i] + evidence(fit);
             // The gain, a property of the kite, is averaged over a longer memory, from g:
             // the first windows' fits are biased, linearised about an observer that still
             // flies the starting delay.
@@ -459,10 +456,12 @@ impl DelaySearch {
         // n acts with u_{k-1-(w-1-i+n)}.
         let commands: Vec<f64> = (0..w + self.n_max).map(|j| history.ago(j)).collect();
         let input = |i: usize, n: usize| commands[w - 1 - i + n];
-        let mut phis: Vec<Matrix4<f64>> = Vec::with_capacity(w);
-        let mut bs: Vec<Vector4<f64>> = Vec::with_capacity(w);
+        // Each step's (θ, φ, ψ) block of Φ and of B, and whether its end was measured: only
+        // (θ, φ, ψ) respond to a turn (it does not move the wind scale: Φ's last row is the
+        // identity's, B's last entry 0), so a response's fourth component stays 0 and Φ's
+        // fourth column is never needed.
+        let mut steps: Vec<(Matrix3<f64>, Vector3<f64>, bool)> = Vec::with_capacity(w);
         let mut y: Vec<f64> = Vec::with_capacity(2 * w);
-        let mut measured_at: Vec<usize> = Vec::with_capacity(w);
         let mut q = Vector4::<f64>::zeros();
         for i in 0..w {
             let to = &self.samples[i + 1];
@@ -474,13 +473,15 @@ impl DelaySearch {
             correction[1] = model::wrap_angle(correction[1]);
             correction[2] = model::wrap_angle(correction[2]);
             q = phi * q + b * turn + correction;
-            phis.push(phi);
-            bs.push(b);
+            steps.push((
+                phi.fixed_view::<3, 3>(0, 0).into(),
+                b.fixed_rows::<3>(0).into(),
+                to.measured.is_some(),
+            ));
             if !q.iter().all(|v| v.is_finite()) {
                 return None;
             }
             if let Some((theta, phi_m)) = to.measured {
-                measured_at.push(i + 1);
                 y.push(theta - to.state[0] + q[0]);
                 y.push(model::wrap_angle(phi_m - to.state[1]) + q[1]);
             }
@@ -492,39 +493,21 @@ impl DelaySearch {
         // Sensitivity of the measured positions to the start state.
         let mut sensitivity = Matrix4::<f64>::identity();
         let mut g_rows: Vec<Vector4<f64>> = Vec::with_capacity(rows);
-        let mut next = 0;
-        for (i, phi) in phis.iter().enumerate() {
-            sensitivity = phi * sensitivity;
-            if measured_at.get(next) == Some(&(i + 1)) {
+        for (transition, (_, _, measured)) in self.transitions.iter().zip(&steps) {
+            sensitivity = transition.phi * sensitivity;
+            if *measured {
                 for r in 0..2 {
                     g_rows.push(sensitivity.row(r).transpose());
                 }
-                next += 1;
             }
         }
         // The response `b` of the measured positions to a unit-gain turn `u_{k-n}`, as the
         // sums the normal equations need: `Gᵀb`, `bᵀb`, `bᵀy`.
-        // Only (θ, φ, ψ) respond to a turn: it does not move the wind scale (Φ's last row
-        // is the identity's, B's last entry 0), so the response's fourth component stays 0
-        // and Φ's fourth column is never needed.
-        let response_steps: Vec<(Matrix3<f64>, Vector3<f64>, bool)> = phis
-            .iter()
-            .zip(&bs)
-            .enumerate()
-            .map(|(i, (phi, b))| {
-                let measured = measured_at.binary_search(&(i + 1)).is_ok();
-                (
-                    phi.fixed_view::<3, 3>(0, 0).into(),
-                    b.fixed_rows::<3>(0).into(),
-                    measured,
-                )
-            })
-            .collect();
         let response = |n: usize| -> (Vector4<f64>, f64, f64) {
             let (mut gtb, mut btb, mut bty) = (Vector4::zeros(), 0.0, 0.0);
             let mut z = Vector3::zeros();
             let mut row = 0;
-            for (i, (phi, b, measured)) in response_steps.iter().enumerate() {
+            for (i, (phi, b, measured)) in steps.iter().enumerate() {
                 z = phi * z + b * input(i, n);
                 if *measured {
                     for r in 0..2 {
@@ -570,13 +553,16 @@ impl DelaySearch {
                     .collect(),
             );
         };
-        let state_only = state_factor.solve(&state_rhs);
+        // The block's inverse, from its factor once: each candidate's solve is then a
+        // product.
+        let state_inverse = state_factor.inverse();
+        let state_only = state_inverse * state_rhs;
         let fits = self
             .candidates()
             .map(|n| {
                 let (gtb, btb, bty) = response(n);
                 let coupling = gtb / sigma2;
-                let along = state_factor.solve(&coupling);
+                let along = state_inverse * coupling;
                 let schur = btb / sigma2 + gain_precision - coupling.dot(&along);
                 if schur.is_nan() || schur <= 0.0 {
                     return Fit::unusable(self.model.g, dof);
