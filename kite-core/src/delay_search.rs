@@ -454,7 +454,7 @@ impl DelaySearch {
         // The input commanded at window sample i (0 = the window's start) delayed by n.
         // The inputs the window's candidates read, newest first: window sample i delayed by
         // n acts with u_{k-1-(w-1-i+n)}.
-        let commands: Vec<f64> = (0..w + self.n_max).map(|j| history.ago(j)).collect();
+        let commands: Vec<f64> = history.since(0).take(w + self.n_max).collect();
         let input = |i: usize, n: usize| commands[w - 1 - i + n];
         // Each step's (θ, φ, ψ) block of Φ and of B, and whether its end was measured: only
         // (θ, φ, ψ) respond to a turn (it does not move the wind scale: Φ's last row is the

@@ -56,8 +56,8 @@ impl TurnRateLms {
     pub fn turn(&self, history: &InputHistory, lag: usize) -> f64 {
         self.weights
             .iter()
-            .enumerate()
-            .map(|(i, h)| h * history.ago(lag + i))
+            .zip(history.since(lag))
+            .map(|(h, u)| h * u)
             .sum()
     }
 
@@ -121,7 +121,17 @@ impl InputHistory {
     /// `lag = N_d` is the interval just finished (the LMS update); `lag = N_d - 1 - j` the
     /// j-th interval of the prediction.
     pub fn regressor(&self, lag: usize, l: usize) -> Vec<f64> {
-        (0..l).map(|i| self.ago(lag + i)).collect()
+        self.since(lag).take(l).collect()
+    }
+
+    /// `ago(lag)`, `ago(lag + 1)`, ... without end (the oldest input repeats), read in
+    /// order from the buffer rather than looked up one by one.
+    pub fn since(&self, lag: usize) -> impl Iterator<Item = f64> + '_ {
+        let oldest = self.inputs.back().copied().unwrap_or_default();
+        self.inputs
+            .range(lag.min(self.inputs.len())..)
+            .copied()
+            .chain(std::iter::repeat(oldest))
     }
 }
 
@@ -174,5 +184,8 @@ mod tests {
         assert_eq!(h.regressor(1, 3), vec![5.0, 4.0, 3.0]);
         assert_eq!(h.ago(0), 6.0);
         assert_eq!(h.ago(20), 0.0, "before the first command");
+        let read: Vec<f64> = h.since(4).take(9).collect();
+        assert_eq!(read, (4..13).map(|j| h.ago(j)).collect::<Vec<_>>());
+        assert_eq!(read, [2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
     }
 }
