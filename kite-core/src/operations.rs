@@ -154,8 +154,8 @@ const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 24.0;
 /// Per candidate: its gain's Schur complement and residual, its score and gain updates,
 /// its share of the confidence (an `exp`).
 const SEARCH_PER_CANDIDATE: Operations = Operations::new(130.0 + 10.0 + 2.0, 0.0, 1.0);
-/// Per evaluation: the priors' inverse, the state block's Cholesky factor and solve, the
-/// residual variance, the forgetting factors (two `exp`).
+/// Per evaluation: the priors' inverse, the state block's Cholesky factor and inverse,
+/// the residual variance, the forgetting factors (two `exp`).
 const SEARCH_PER_EVALUATION: Operations = Operations::new(320.0, 0.0, 2.0);
 /// Both velocity angles (Eq. 3: `sin`, `cos`, `tan`, `atan2` each), the steering law and
 /// its filter, the output's rates and the wrapped headings.
