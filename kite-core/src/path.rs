@@ -540,27 +540,41 @@ impl Path {
         let needed = (OVERLAP_LENGTH / self.ds).ceil() as usize;
         // Chords, not arcs: the same at these distances, and no arccosine in the O(n²) loop.
         let reach_squared = reach * reach;
-        // The candidates j in blocks of COARSE_BLOCK samples, each with the farthest of its
-        // candidates from its first: a block whose first is farther than that plus `reach`
-        // from p holds none near it, and is skipped (the first near j is the same).
-        let blocks: Vec<(usize, f64)> = (0..n)
+        // The samples in blocks of COARSE_BLOCK, each block with the farthest of its samples
+        // and of its candidates j from its first. By the triangle inequality a block of
+        // candidates whose first is farther than their two radii and `reach` from another
+        // block's first holds no candidate near any of that block's samples, and one whose
+        // first is farther than its radius and `reach` from p none near p: such blocks are
+        // skipped, so the first near j is the one a scan of every candidate finds. (A
+        // margin of 1e-12 covers the norms' rounding.)
+        let radius = |first: usize, step: usize| {
+            (first..(first + COARSE_BLOCK).min(n))
+                .step_by(step)
+                .map(|j| (self.points[j] - self.points[first]).norm())
+                .fold(0.0, f64::max)
+        };
+        let blocks: Vec<(usize, f64, f64)> = (0..n)
             .step_by(COARSE_BLOCK)
-            .map(|first| {
-                let end = (first + COARSE_BLOCK).min(n);
-                let radius = (first..end)
-                    .step_by(stride)
-                    .map(|j| (self.points[j] - self.points[first]).norm())
-                    .fold(0.0, f64::max);
-                (first, radius)
+            .map(|first| (first, radius(first, 1), radius(first, stride)))
+            .collect();
+        let near_blocks: Vec<Vec<(usize, f64)>> = blocks
+            .iter()
+            .map(|&(first, samples, _)| {
+                blocks
+                    .iter()
+                    .filter(|&&(other, _, candidates)| {
+                        (self.points[first] - self.points[other]).norm()
+                            < reach + samples + candidates + 1e-12
+                    })
+                    .map(|&(other, _, candidates)| (other, candidates))
+                    .collect()
             })
             .collect();
         let mut run = 0;
         for i in 0..n {
             let p = self.points[i];
-            let near = blocks
+            let near = near_blocks[i / COARSE_BLOCK]
                 .iter()
-                // (With a margin for the rounding of the norms: a block is skipped only when
-                // it holds no near sample, as the scan of every candidate finds them.)
                 .filter(|(first, radius)| (p - self.points[*first]).norm() < reach + radius + 1e-12)
                 .flat_map(|(first, _)| (*first..(first + COARSE_BLOCK).min(n)).step_by(stride))
                 .find(|&j| {
@@ -857,6 +871,63 @@ mod tests {
         (0..n)
             .map(|k| sphere::angles(&eight.point(eight.length() * k as f64 / n as f64)))
             .collect()
+    }
+
+    /// The overlap test with its block pruning finds what the scan of every candidate
+    /// finds: where the run starts, and the first near candidate of its last sample.
+    #[test]
+    fn the_pruned_overlap_test_finds_what_the_full_scan_finds() {
+        fn full_scan(path: &Path) -> Option<(f64, f64)> {
+            let n = path.points.len();
+            let reach = OVERLAP_TOLERANCE + 0.5 * COARSE_STRIDE as f64 * path.ds;
+            let separation = (OVERLAP_SEPARATION / path.ds).ceil() as usize;
+            let needed = (OVERLAP_LENGTH / path.ds).ceil() as usize;
+            let mut run = 0;
+            for i in 0..n {
+                let near = (0..n).step_by(COARSE_STRIDE).find(|&j| {
+                    let apart = i.abs_diff(j).min(n - i.abs_diff(j));
+                    apart >= separation
+                        && (path.points[i] - path.points[j]).norm_squared() < reach * reach
+                });
+                run = if near.is_some() { run + 1 } else { 0 };
+                if let (Some(j), true) = (near, run >= needed) {
+                    return Some(((i + 1 - run) as f64 * path.ds, j as f64 * path.ds));
+                }
+            }
+            None
+        }
+        let once: Vec<(f64, f64)> = (0..80)
+            .map(|k| {
+                let t = std::f64::consts::TAU * k as f64 / 80.0;
+                (0.5 + 0.15 * (2.0 * t).sin(), 0.4 * t.sin())
+            })
+            .collect();
+        let twice: Vec<(f64, f64)> = once.iter().chain(&once).copied().collect();
+        // Part of a lap again, a little apart: near, or just beyond the tolerance.
+        let shifted = |offset: f64| -> Vec<(f64, f64)> {
+            once.iter()
+                .copied()
+                .chain(once[..40].iter().map(|&(theta, phi)| (theta + offset, phi)))
+                .collect()
+        };
+        let paths = [
+            Path::through(&once).unwrap(),
+            Path::through(&twice).unwrap(),
+            Path::through(&shifted(2e-4)).unwrap(),
+            Path::through(&shifted(3e-3)).unwrap(),
+            Path::figure_eight(&FigureEight::default()).unwrap(),
+        ];
+        let mut found = 0;
+        for path in &paths {
+            let expected = full_scan(path);
+            let got = match path.check_shape() {
+                Err(PathError::Overlaps { s, other, .. }) => Some((s, other)),
+                _ => None,
+            };
+            assert_eq!(got, expected);
+            found += usize::from(expected.is_some());
+        }
+        assert!(found >= 2, "the overlapping paths are refused");
     }
 
     #[test]
