@@ -553,16 +553,13 @@ impl DelaySearch {
                     .collect(),
             );
         };
-        // The block's inverse, from its factor once: each candidate's solve is then a
-        // product.
-        let state_inverse = state_factor.inverse();
-        let state_only = state_inverse * state_rhs;
+        let state_only = state_factor.solve(&state_rhs);
         let fits = self
             .candidates()
             .map(|n| {
                 let (gtb, btb, bty) = response(n);
                 let coupling = gtb / sigma2;
-                let along = state_inverse * coupling;
+                let along = state_factor.solve(&coupling);
                 let schur = btb / sigma2 + gain_precision - coupling.dot(&along);
                 if schur.is_nan() || schur <= 0.0 {
                     return Fit::unusable(self.model.g, dof);
