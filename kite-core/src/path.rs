@@ -532,21 +532,44 @@ impl Path {
                 });
             }
         }
-        // Every sample against every COARSE_STRIDE-th far along the path (the tolerance
-        // widened by the stride's chord), looking for a long run of near samples.
+        // A long run of samples near another stretch of the path.
+        let needed = (OVERLAP_LENGTH / self.ds).ceil() as usize;
+        let mut run = 0;
+        for (i, near) in self.near_candidates().into_iter().enumerate() {
+            run = if near.is_some() { run + 1 } else { 0 };
+            if let (Some(j), true) = (near, run >= needed) {
+                let (s, theta, phi) = at(i + 1 - run);
+                return Err(PathError::Overlaps {
+                    length: run as f64 * self.ds,
+                    s,
+                    other: j as f64 * self.ds,
+                    tolerance: OVERLAP_TOLERANCE,
+                    theta,
+                    phi,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// For every sample, the first candidate (every `COARSE_STRIDE`-th sample, in order)
+    /// at least `OVERLAP_SEPARATION` along the path from it and within the overlap
+    /// tolerance, widened by the stride's chord: chords, not arcs (the same at these
+    /// distances, and no arccosine in what would be an O(n²) scan).
+    ///
+    /// The samples are taken in blocks of `COARSE_BLOCK`, each with the farthest of its
+    /// samples and of its candidates from its first. By the triangle inequality a block of
+    /// candidates whose first is farther than the two radii and the reach from another
+    /// block's first holds no candidate near any of that block's samples, and one whose
+    /// first is farther than its radius and the reach from a sample none near it: such
+    /// blocks are skipped, so the first near candidate is the one a scan of every
+    /// candidate finds (a test compares). A margin of 1e-12 covers the norms' rounding.
+    fn near_candidates(&self) -> Vec<Option<usize>> {
+        let n = self.points.len();
         let stride = COARSE_STRIDE;
         let reach = OVERLAP_TOLERANCE + 0.5 * stride as f64 * self.ds;
         let separation = (OVERLAP_SEPARATION / self.ds).ceil() as usize;
-        let needed = (OVERLAP_LENGTH / self.ds).ceil() as usize;
-        // Chords, not arcs: the same at these distances, and no arccosine in the O(n²) loop.
         let reach_squared = reach * reach;
-        // The samples in blocks of COARSE_BLOCK, each block with the farthest of its samples
-        // and of its candidates j from its first. By the triangle inequality a block of
-        // candidates whose first is farther than their two radii and `reach` from another
-        // block's first holds no candidate near any of that block's samples, and one whose
-        // first is farther than its radius and `reach` from p none near p: such blocks are
-        // skipped, so the first near j is the one a scan of every candidate finds. (A
-        // margin of 1e-12 covers the norms' rounding.)
         let radius = |first: usize, step: usize| {
             (first..(first + COARSE_BLOCK).min(n))
                 .step_by(step)
@@ -570,31 +593,21 @@ impl Path {
                     .collect()
             })
             .collect();
-        let mut run = 0;
-        for i in 0..n {
-            let p = self.points[i];
-            let near = near_blocks[i / COARSE_BLOCK]
-                .iter()
-                .filter(|(first, radius)| (p - self.points[*first]).norm() < reach + radius + 1e-12)
-                .flat_map(|(first, _)| (*first..(first + COARSE_BLOCK).min(n)).step_by(stride))
-                .find(|&j| {
-                    let apart = i.abs_diff(j).min(n - i.abs_diff(j));
-                    apart >= separation && (p - self.points[j]).norm_squared() < reach_squared
-                });
-            run = if near.is_some() { run + 1 } else { 0 };
-            if let (Some(j), true) = (near, run >= needed) {
-                let (s, theta, phi) = at(i + 1 - run);
-                return Err(PathError::Overlaps {
-                    length: run as f64 * self.ds,
-                    s,
-                    other: j as f64 * self.ds,
-                    tolerance: OVERLAP_TOLERANCE,
-                    theta,
-                    phi,
-                });
-            }
-        }
-        Ok(())
+        (0..n)
+            .map(|i| {
+                let p = self.points[i];
+                near_blocks[i / COARSE_BLOCK]
+                    .iter()
+                    .filter(|(first, radius)| {
+                        (p - self.points[*first]).norm() < reach + radius + 1e-12
+                    })
+                    .flat_map(|(first, _)| (*first..(first + COARSE_BLOCK).min(n)).step_by(stride))
+                    .find(|&j| {
+                        let apart = i.abs_diff(j).min(n - i.abs_diff(j));
+                        apart >= separation && (p - self.points[j]).norm_squared() < reach_squared
+                    })
+            })
+            .collect()
     }
 
     /// The arc length in `[from, to]` closest to `p`, and the geodesic distance there.
@@ -873,61 +886,62 @@ mod tests {
             .collect()
     }
 
-    /// The overlap test with its block pruning finds what the scan of every candidate
-    /// finds: where the run starts, and the first near candidate of its last sample.
+    /// The overlap test's block pruning finds, for every sample, the first near candidate
+    /// a scan of every candidate finds: on paths that overlap from their start, in their
+    /// middle, just within and just beyond the tolerance, and that do not.
     #[test]
-    fn the_pruned_overlap_test_finds_what_the_full_scan_finds() {
-        fn full_scan(path: &Path) -> Option<(f64, f64)> {
+    fn the_pruned_overlap_search_finds_what_the_full_scan_finds() {
+        fn full_scan(path: &Path) -> Vec<Option<usize>> {
             let n = path.points.len();
             let reach = OVERLAP_TOLERANCE + 0.5 * COARSE_STRIDE as f64 * path.ds;
             let separation = (OVERLAP_SEPARATION / path.ds).ceil() as usize;
-            let needed = (OVERLAP_LENGTH / path.ds).ceil() as usize;
-            let mut run = 0;
-            for i in 0..n {
-                let near = (0..n).step_by(COARSE_STRIDE).find(|&j| {
-                    let apart = i.abs_diff(j).min(n - i.abs_diff(j));
-                    apart >= separation
-                        && (path.points[i] - path.points[j]).norm_squared() < reach * reach
-                });
-                run = if near.is_some() { run + 1 } else { 0 };
-                if let (Some(j), true) = (near, run >= needed) {
-                    return Some(((i + 1 - run) as f64 * path.ds, j as f64 * path.ds));
-                }
-            }
-            None
+            (0..n)
+                .map(|i| {
+                    (0..n).step_by(COARSE_STRIDE).find(|&j| {
+                        let apart = i.abs_diff(j).min(n - i.abs_diff(j));
+                        apart >= separation
+                            && (path.points[i] - path.points[j]).norm_squared() < reach * reach
+                    })
+                })
+                .collect()
         }
-        let once: Vec<(f64, f64)> = (0..80)
-            .map(|k| {
-                let t = std::f64::consts::TAU * k as f64 / 80.0;
-                (0.5 + 0.15 * (2.0 * t).sin(), 0.4 * t.sin())
-            })
-            .collect();
-        let twice: Vec<(f64, f64)> = once.iter().chain(&once).copied().collect();
-        // Part of a lap again, a little apart: near, or just beyond the tolerance.
-        let shifted = |offset: f64| -> Vec<(f64, f64)> {
-            once.iter()
-                .copied()
-                .chain(once[..40].iter().map(|&(theta, phi)| (theta + offset, phi)))
+        let lap = |phase: f64| -> Vec<(f64, f64)> {
+            (0..80)
+                .map(|k| {
+                    let t = std::f64::consts::TAU * k as f64 / 80.0 + phase;
+                    (0.5 + 0.15 * (2.0 * t).sin(), 0.4 * t.sin())
+                })
                 .collect()
         };
+        let once = lap(0.0);
+        // Half a lap again beside the first, `offset` apart, starting mid-lap.
+        let beside = |offset: f64| -> Vec<(f64, f64)> {
+            let second = lap(1.3);
+            once.iter()
+                .copied()
+                .chain(
+                    second[..40]
+                        .iter()
+                        .map(|&(theta, phi)| (theta + offset, phi)),
+                )
+                .collect()
+        };
+        let twice: Vec<(f64, f64)> = once.iter().chain(&once).copied().collect();
         let paths = [
             Path::through(&once).unwrap(),
             Path::through(&twice).unwrap(),
-            Path::through(&shifted(2e-4)).unwrap(),
-            Path::through(&shifted(3e-3)).unwrap(),
+            Path::through(&beside(5e-4)).unwrap(),
+            Path::through(&beside(3e-3)).unwrap(),
+            Path::through(&beside(6e-3)).unwrap(),
             Path::figure_eight(&FigureEight::default()).unwrap(),
         ];
-        let mut found = 0;
+        let mut near = 0;
         for path in &paths {
             let expected = full_scan(path);
-            let got = match path.check_shape() {
-                Err(PathError::Overlaps { s, other, .. }) => Some((s, other)),
-                _ => None,
-            };
-            assert_eq!(got, expected);
-            found += usize::from(expected.is_some());
+            assert_eq!(path.near_candidates(), expected);
+            near += expected.iter().filter(|j| j.is_some()).count();
         }
-        assert!(found >= 2, "the overlapping paths are refused");
+        assert!(near > 1000, "{near} samples near another stretch");
     }
 
     #[test]
