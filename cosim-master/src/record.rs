@@ -128,24 +128,18 @@ impl CsvRecorder {
         }
     }
 
-    /// Why the writer stopped (it ends only on a write error, or a panic).
+    /// Why the writer stopped (it ends only on a write error, or a panic), the same on
+    /// every call.
     fn writer_error(&mut self) -> Error {
         self.to_writer = None;
-        if let Some(writer) = self.writer.take() {
-            let (kind, text) = match writer.join() {
-                Ok(Err(e)) => (e.kind(), e.to_string()),
-                _ => (
-                    std::io::ErrorKind::Other,
-                    "the CSV writer stopped".to_string(),
-                ),
-            };
-            self.failure = Some((kind, text));
-        }
-        let (kind, text) = self.failure.clone().unwrap_or((
-            std::io::ErrorKind::Other,
-            "the CSV writer stopped".to_string(),
-        ));
-        Error::io(&self.path, std::io::Error::new(kind, text))
+        let writer = self.writer.take();
+        let (kind, text) = self
+            .failure
+            .get_or_insert_with(|| match writer.map(JoinHandle::join) {
+                Some(Ok(Err(e))) => (e.kind(), e.to_string()),
+                _ => (std::io::ErrorKind::Other, "the CSV writer stopped".into()),
+            });
+        Error::io(&self.path, std::io::Error::new(*kind, text.clone()))
     }
 }
 

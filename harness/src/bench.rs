@@ -422,12 +422,11 @@ impl OperationCosts {
     /// Measures them.
     pub fn measure() -> Self {
         use std::hint::black_box;
-        let best = |batch: &dyn Fn() -> f64| (0..3).map(|_| batch()).fold(f64::INFINITY, f64::min);
         let angles: Vec<f64> = (0..1024)
             .map(|i| -3.0 + 6.0 * f64::from(i) / 1024.0)
             .collect();
         let rounds = 2000;
-        let arithmetic = best(&|| {
+        let arithmetic = best_of_three(|| {
             let (x, y) = (black_box(1.000_000_1), black_box(1e-9));
             let mut sums = [0.0f64; 8];
             let iterations = 4_000_000;
@@ -463,24 +462,27 @@ impl OperationCosts {
     }
 }
 
-/// Nanoseconds per call of `f` over `angles`, `rounds` times over, its results summed: the
-/// best of three batches.
+/// Nanoseconds per call of `f` over `angles`, `rounds` times over, its results summed (the
+/// best of three batches).
 fn ns_per_call(angles: &[f64], rounds: usize, f: impl Fn(f64) -> f64) -> f64 {
     use std::hint::black_box;
     let calls = (rounds * angles.len()) as f64;
-    (0..3)
-        .map(|_| {
-            let began = Instant::now();
-            let mut sum = 0.0;
-            for _ in 0..rounds {
-                for a in black_box(angles) {
-                    sum += f(*a);
-                }
+    best_of_three(|| {
+        let began = Instant::now();
+        let mut sum = 0.0;
+        for _ in 0..rounds {
+            for a in black_box(angles) {
+                sum += f(*a);
             }
-            black_box(sum);
-            began.elapsed().as_nanos() as f64 / calls
-        })
-        .fold(f64::INFINITY, f64::min)
+        }
+        black_box(sum);
+        began.elapsed().as_nanos() as f64 / calls
+    })
+}
+
+/// The least of three runs of `batch`.
+fn best_of_three(batch: impl Fn() -> f64) -> f64 {
+    (0..3).map(|_| batch()).fold(f64::INFINITY, f64::min)
 }
 
 /// The operations of a sample of the default controller in flight: the kite-core loop of

@@ -226,14 +226,10 @@ pub fn rk4_step(p: &KiteParams, s: &KiteState, u_delayed: f64, dt: f64) -> KiteS
 /// [`rk4_step`] with the steering term `g u` given (see [`rates_with_turn`]).
 pub fn rk4_step_with_turn(p: &KiteParams, s: &KiteState, g_u: f64, dt: f64) -> KiteState {
     let k1 = rates_with_turn(p, s, g_u);
-    let k2 = rates_with_turn(p, &add(s, &k1, dt / 2.0), g_u);
-    let k3 = rates_with_turn(p, &add(s, &k2, dt / 2.0), g_u);
-    let k4 = rates_with_turn(p, &add(s, &k3, dt), g_u);
-    KiteState {
-        theta: s.theta + dt * rk4_mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
-        phi: s.phi + dt * rk4_mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
-        psi: s.psi + dt * rk4_mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
-    }
+    let k2 = rates_with_turn(p, &rk4_stage(s, &k1, dt / 2.0), g_u);
+    let k3 = rates_with_turn(p, &rk4_stage(s, &k2, dt / 2.0), g_u);
+    let k4 = rates_with_turn(p, &rk4_stage(s, &k3, dt), g_u);
+    rk4_update(s, [&k1, &k2, &k3, &k4], dt)
 }
 
 /// [`rk4_step_with_turn`] (the same state, to the bit) for the state `(θ, φ, ψ, c)` with
@@ -254,22 +250,17 @@ pub fn rk4_step_with_jacobian(
         (rates, rates_jacobian(p, &angles, &rates, g_u, c) * tangent)
     };
     let (k1, d1) = stage(s, jacobian);
-    let (k2, d2) = stage(&add(s, &k1, dt / 2.0), &(jacobian + d1 * (dt / 2.0)));
-    let (k3, d3) = stage(&add(s, &k2, dt / 2.0), &(jacobian + d2 * (dt / 2.0)));
-    let (k4, d4) = stage(&add(s, &k3, dt), &(jacobian + d3 * dt));
-    let next = KiteState {
-        theta: s.theta + dt * rk4_mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
-        phi: s.phi + dt * rk4_mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
-        psi: s.psi + dt * rk4_mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
-    };
+    let (k2, d2) = stage(&rk4_stage(s, &k1, dt / 2.0), &(jacobian + d1 * (dt / 2.0)));
+    let (k3, d3) = stage(&rk4_stage(s, &k2, dt / 2.0), &(jacobian + d2 * (dt / 2.0)));
+    let (k4, d4) = stage(&rk4_stage(s, &k3, dt), &(jacobian + d3 * dt));
     (
-        next,
+        rk4_update(s, [&k1, &k2, &k3, &k4], dt),
         jacobian + (d1 + d2 * 2.0 + d3 * 2.0 + d4) * (dt / 6.0),
     )
 }
 
 /// An RK4 stage's state: `s + f k`.
-fn add(s: &KiteState, k: &KiteRates, f: f64) -> KiteState {
+pub(crate) fn rk4_stage(s: &KiteState, k: &KiteRates, f: f64) -> KiteState {
     KiteState {
         theta: s.theta + f * k.theta_dot,
         phi: s.phi + f * k.phi_dot,
@@ -278,8 +269,18 @@ fn add(s: &KiteState, k: &KiteRates, f: f64) -> KiteState {
 }
 
 /// RK4's weighted mean of the four stages' rates.
-fn rk4_mean(a: f64, b: f64, c: f64, d: f64) -> f64 {
+pub(crate) fn rk4_mean(a: f64, b: f64, c: f64, d: f64) -> f64 {
     (a + 2.0 * b + 2.0 * c + d) / 6.0
+}
+
+/// The state after an RK4 step of `dt` from `s` with the stages' rates `k`.
+pub(crate) fn rk4_update(s: &KiteState, k: [&KiteRates; 4], dt: f64) -> KiteState {
+    let [k1, k2, k3, k4] = k;
+    KiteState {
+        theta: s.theta + dt * rk4_mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
+        phi: s.phi + dt * rk4_mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
+        psi: s.psi + dt * rk4_mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
+    }
 }
 
 /// The heading ψ that gives velocity angle γ at θ (Eq. 3 inverted): the root of

@@ -321,23 +321,14 @@ impl Plant {
         if self.steering.is_ideal() {
             return (model::rk4_step(p, s, u, dt), u);
         }
-        let add = |s: &KiteState, k: &KiteRates, f: f64| KiteState {
-            theta: s.theta + f * k.theta_dot,
-            phi: s.phi + f * k.phi_dot,
-            psi: s.psi + f * k.psi_dot,
-        };
+        let stage = model::rk4_stage;
         let (k1, d1) = self.rates(p, s, delta, u);
-        let (k2, d2) = self.rates(p, &add(s, &k1, dt / 2.0), delta + dt / 2.0 * d1, u);
-        let (k3, d3) = self.rates(p, &add(s, &k2, dt / 2.0), delta + dt / 2.0 * d2, u);
-        let (k4, d4) = self.rates(p, &add(s, &k3, dt), delta + dt * d3, u);
-        let mean = |a: f64, b: f64, c: f64, d: f64| (a + 2.0 * b + 2.0 * c + d) / 6.0;
-        let state = KiteState {
-            theta: s.theta + dt * mean(k1.theta_dot, k2.theta_dot, k3.theta_dot, k4.theta_dot),
-            phi: s.phi + dt * mean(k1.phi_dot, k2.phi_dot, k3.phi_dot, k4.phi_dot),
-            psi: s.psi + dt * mean(k1.psi_dot, k2.psi_dot, k3.psi_dot, k4.psi_dot),
-        };
+        let (k2, d2) = self.rates(p, &stage(s, &k1, dt / 2.0), delta + dt / 2.0 * d1, u);
+        let (k3, d3) = self.rates(p, &stage(s, &k2, dt / 2.0), delta + dt / 2.0 * d2, u);
+        let (k4, d4) = self.rates(p, &stage(s, &k3, dt), delta + dt * d3, u);
+        let state = model::rk4_update(s, [&k1, &k2, &k3, &k4], dt);
         let delta = if self.steering.lag > 0.0 {
-            delta + dt * mean(d1, d2, d3, d4)
+            delta + dt * model::rk4_mean(d1, d2, d3, d4)
         } else {
             u
         };
