@@ -284,3 +284,63 @@ fn the_inertial_kite_flies_the_default_figure_of_eight_with_the_same_controller(
         assert_regression(&m, regression.0, regression.1);
     }
 }
+
+#[test]
+fn a_pinned_input_replaces_its_connection_and_a_bad_pin_changes_nothing() {
+    use cosim_master::live::{Applied, Forcing, Pin};
+    let dir = kitefmu_tests::scratch();
+    let system = harness::default_system();
+    let run = |name: &str, forcing: Option<std::sync::Arc<Forcing>>| {
+        let mut options = RunOptions::new(dir.path().join(name));
+        // Short: held to one command from its engaged start, the kite reaches the ground
+        // in half a second.
+        options.stop = Some(0.42);
+        options.forcing = forcing;
+        kitefmu_tests::run(&system, &options).1
+    };
+    // Pinned before the run, in force from its first step on: the plant gets 0.05, one
+    // delay (tau = 0.18 s) later it flies it, whatever the controller commands.
+    let forcing = Forcing::new();
+    let generation = forcing.set(vec![Pin::new("plant", "u", "0.05")]);
+    let pinned = run("pinned.csv", Some(forcing.clone()));
+    assert_eq!(
+        forcing.applied(generation),
+        Some(Applied::From { time: 0.0 })
+    );
+    let (time, delayed, commanded) = (
+        pinned.column("time").unwrap(),
+        pinned.column("plant.u_delayed").unwrap(),
+        pinned.column("controller.u").unwrap(),
+    );
+    let after: Vec<usize> = (0..time.len())
+        .filter(|&k| time[k] >= 0.18 + 0.03)
+        .collect();
+    assert_eq!(time.last(), Some(&0.42));
+    assert!(after.len() >= 6, "{time:?}");
+    assert!(after.iter().all(|&k| delayed[k] == 0.05), "{delayed:?}");
+    assert!(after.iter().any(|&k| commanded[k] != 0.05));
+
+    // Pins on an output, an unknown variable or with a value of the wrong type are
+    // refused whole, and the run is the plain run to the bit.
+    let plain = run("plain.csv", None);
+    for bad in [
+        vec![
+            Pin::new("plant", "u", "0.05"),
+            Pin::new("plant", "theta", "0.5"),
+        ],
+        vec![Pin::new("plant", "no_such", "1")],
+        vec![Pin::new("nobody", "u", "1")],
+        vec![Pin::new("plant", "u", "fast")],
+        vec![Pin::new("plant", "u", "NaN")],
+    ] {
+        let forcing = Forcing::new();
+        let generation = forcing.set(bad.clone());
+        let refused = run("refused.csv", Some(forcing.clone()));
+        assert!(
+            matches!(forcing.applied(generation), Some(Applied::Refused(_))),
+            "{bad:?}: {:?}",
+            forcing.applied(generation)
+        );
+        assert_eq!(refused.rows, plain.rows, "{bad:?}");
+    }
+}

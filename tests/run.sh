@@ -7,8 +7,9 @@
 #      the two real-time test binaries of kitefmu-tests (that is, the other crates, then
 #      kitefmu-tests' library and its other test binaries, listed from tests/Cargo.toml,
 #      so a new one is included; kitefmu-tests has no doc tests);
-#   2. "real-time tests": `--test device_sim --test hardware` (a device-simulator thread
-#      ticking at 100 Hz over a pty, paced steps, real-time flights), under their own
+#   2. "real-time tests": `--test device_sim --test hardware --test monitor` (a
+#      device-simulator thread ticking at 100 Hz over a pty, paced steps, real-time flights,
+#      the live monitor's page in headless Chromium), under their own
 #      heading, so that a run on a slow or loaded machine is recognisable. They assert no
 #      wall-clock timing (the device's clock, the adapter's own ages, counts and orders);
 #      `harness bench` measures the timing.
@@ -28,7 +29,7 @@ export KITEFMU_PYTHON="$PWD/$venv/bin/python"
 
 # The test binaries of kitefmu-tests ([[test]] names in tests/Cargo.toml), less the
 # real-time ones.
-real_time=(device_sim hardware)
+real_time=(device_sim hardware monitor)
 others=()
 while read -r name; do
     [[ " ${real_time[*]} " == *" $name "* ]] || others+=(--test "$name")
@@ -37,5 +38,5 @@ done < <(sed -n '/^\[\[test\]\]/,/^name/ s/^name = "\(.*\)"/\1/p' tests/Cargo.to
 echo "== tests (not on the wall clock) =="
 cargo test --workspace --exclude kitefmu-tests "$@"
 cargo test -p kitefmu-tests --lib "${others[@]}" "$@"
-echo "== real-time tests (device simulator, hardware adapter, real-time flights) =="
-cargo test -p kitefmu-tests --test device_sim --test hardware "$@"
+echo "== real-time tests (device simulator, hardware adapter, real-time flights, the live monitor) =="
+cargo test -p kitefmu-tests --test device_sim --test hardware --test monitor "$@"

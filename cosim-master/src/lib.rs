@@ -6,7 +6,8 @@
 //! versions); reads systems from SSP 1.0 files and archives
 //! ([`ssp`]); steps them with a fixed-step master, Gauss-Seidel or Jacobi, optionally at
 //! wall-clock pace ([`master`], [`realtime`]); feeds inputs from signals ([`signal`]) and
-//! records CSV ([`record`]). [`archive`] writes `.fmu` and `.ssp` archives whole.
+//! records CSV ([`record`]); a run can be watched and its inputs pinned while it goes on
+//! ([`live`]). [`archive`] writes `.fmu` and `.ssp` archives whole.
 
 pub mod archive;
 pub mod error;
@@ -14,6 +15,7 @@ pub mod ffi;
 pub mod ffi3;
 pub mod fmu;
 pub mod instance;
+pub mod live;
 pub mod master;
 pub mod model_description;
 pub mod realtime;

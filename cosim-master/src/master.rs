@@ -8,6 +8,7 @@
 use crate::error::{Error, Result};
 use crate::fmu::Fmu;
 use crate::instance::{Echo, Instance, StepStatus};
+use crate::live::{Applied, Forcing, LiveEvent, LiveFeed, LiveRow, Pin};
 use crate::model_description::{ScalarVariable, VarType};
 use crate::realtime::{LoopTiming, Pacing};
 use crate::record::{CsvRecorder, Table};
@@ -114,6 +115,10 @@ pub struct RunOptions {
     /// Set (by a Ctrl-C handler) to end the run after the current step: every component
     /// is terminated, so hardware goes to neutral, and the log is complete up to there.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Every step's recorded row, offered to a live observer (a monitor) without waiting.
+    pub live: Option<LiveFeed>,
+    /// Inputs another thread pins to values while the run goes on (a monitor's neutral).
+    pub forcing: Option<Arc<Forcing>>,
 }
 
 impl RunOptions {
@@ -141,6 +146,8 @@ impl RunOptions {
             progress: false,
             real_time: false,
             interrupt: None,
+            live: None,
+            forcing: None,
         }
     }
 }
@@ -160,6 +167,24 @@ pub enum Outcome {
     Failed { component: String, error: String },
     /// The run was interrupted (Ctrl-C) after the step that ended at `time`.
     Interrupted { time: f64 },
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Outcome::Completed => write!(f, "completed"),
+            Outcome::Discarded {
+                component,
+                time,
+                reason,
+            } => write!(
+                f,
+                "{component} discarded the step at t = {time} s and stopped: {reason}"
+            ),
+            Outcome::Failed { component, error } => write!(f, "{component} failed: {error}"),
+            Outcome::Interrupted { time } => write!(f, "interrupted after t = {time} s"),
+        }
+    }
 }
 
 /// What a run did.
@@ -215,6 +240,8 @@ struct Slot {
     links: Vec<(u32, usize, Port)>,
     /// External input signals: destination vr and signal.
     signals: Vec<(u32, Signal)>,
+    /// Inputs pinned by a [`Forcing`]: destination vr and value, over links and signals.
+    pinned: Vec<(u32, ParsedValue)>,
     // Reused buffers for setting inputs.
     set_real_vrs: Vec<u32>,
     set_reals: Vec<f64>,
@@ -240,6 +267,7 @@ impl Slot {
             ports: Vec::new(),
             links: Vec::new(),
             signals: Vec::new(),
+            pinned: Vec::new(),
             set_real_vrs: Vec::new(),
             set_reals: Vec::new(),
         };
@@ -323,6 +351,21 @@ fn set_inputs(slots: &mut [Slot], i: usize, t: f64) -> Result<()> {
         vrs.push(*vr);
         reals.push(signal.value_at(t));
     }
+    for (vr, value) in &slots[i].pinned {
+        match value {
+            ParsedValue::Real(x) => match vrs.iter().position(|v| v == vr) {
+                Some(k) => reals[k] = *x,
+                None => {
+                    vrs.push(*vr);
+                    reals.push(*x);
+                }
+            },
+            ParsedValue::Integer(k) => pin(&mut integers, *vr, *k),
+            ParsedValue::Boolean(b) => pin(&mut booleans, *vr, *b),
+            // Refused when pinned.
+            ParsedValue::String(_) => {}
+        }
+    }
     let slot = &mut slots[i];
     let result = (|| {
         if !vrs.is_empty() {
@@ -339,6 +382,14 @@ fn set_inputs(slots: &mut [Slot], i: usize, t: f64) -> Result<()> {
     slot.set_real_vrs = vrs;
     slot.set_reals = reals;
     result
+}
+
+/// Sets `vr` to `value` in a list of inputs to set: replaces its entry, or adds one.
+fn pin<T>(inputs: &mut Vec<(u32, T)>, vr: u32, value: T) {
+    match inputs.iter_mut().find(|(v, _)| *v == vr) {
+        Some(entry) => entry.1 = value,
+        None => inputs.push((vr, value)),
+    }
 }
 
 fn parse_value(var: &ScalarVariable, text: &str, component: &str) -> Result<ParsedValue> {
@@ -364,6 +415,7 @@ fn parse_value(var: &ScalarVariable, text: &str, component: &str) -> Result<Pars
     })
 }
 
+#[derive(Debug, Clone)]
 enum ParsedValue {
     Real(f64),
     Integer(i32),
@@ -568,6 +620,28 @@ impl Simulation {
         }
         fill(&slots, &mut row);
         record(&mut recorder, start, &row)?;
+        let live = options.live.as_ref();
+        let offer_row = |time: f64, row: &[f64], pacing: Option<&Pacing>| {
+            if let Some(feed) = live {
+                let (lateness, overrun) = pacing
+                    .and_then(Pacing::last)
+                    .map_or((None, false), |(late, over)| (Some(late), over));
+                feed.offer(LiveEvent::Row(LiveRow {
+                    time,
+                    values: row.to_vec(),
+                    lateness,
+                    overrun,
+                }));
+            }
+        };
+        if let Some(feed) = live {
+            feed.offer(LiveEvent::Columns(
+                columns.iter().map(|c| c.0.clone()).collect(),
+            ));
+        }
+        offer_row(start, &row, None);
+        let mut pins_seen = 0;
+        let mut unreported: Option<(u64, Applied)> = None;
 
         let mut progress = Progress::new(options.progress, grid.len() - 1);
         let mut outcome = Outcome::Completed;
@@ -587,6 +661,30 @@ impl Simulation {
             }
             if let Some(pacing) = pacing.as_mut() {
                 pacing.wait_for_step(t, h);
+            }
+            if let Some(forcing) = &options.forcing {
+                if let Some((generation, applied)) = unreported.take() {
+                    if !forcing.try_report(generation, applied.clone()) {
+                        unreported = Some((generation, applied));
+                    }
+                }
+                if forcing.generation() != pins_seen {
+                    if let Some((generation, pins)) = forcing.try_take() {
+                        pins_seen = generation;
+                        let applied = match self.resolve_pins(&pins) {
+                            Ok(pinned) => {
+                                for (slot, pinned) in slots.iter_mut().zip(pinned) {
+                                    slot.pinned = pinned;
+                                }
+                                Applied::From { time: t }
+                            }
+                            Err(e) => Applied::Refused(e.to_string()),
+                        };
+                        if !forcing.try_report(generation, applied.clone()) {
+                            unreported = Some((generation, applied));
+                        }
+                    }
+                }
             }
             let order: Vec<usize> = (0..slots.len()).collect();
             if options.algorithm == Algorithm::Jacobi {
@@ -620,6 +718,7 @@ impl Simulation {
                         let _ = slots[i].refresh();
                         fill(&slots, &mut row);
                         record(&mut recorder, last_successful_time, &row)?;
+                        offer_row(last_successful_time, &row, None);
                         end_time = last_successful_time;
                         outcome = Outcome::Discarded {
                             component: slots[i].name.clone(),
@@ -647,9 +746,21 @@ impl Simulation {
             }
             fill(&slots, &mut row);
             record(&mut recorder, t_next, &row)?;
+            offer_row(t_next, &row, pacing.as_ref());
             end_time = t_next;
             steps += 1;
             progress.tick(steps, wall_start);
+        }
+        if let Some(forcing) = &options.forcing {
+            if let Some((generation, applied)) = unreported.take() {
+                // The run is over: no step to wait for, so the report may wait.
+                while !forcing.try_report(generation, applied.clone()) {
+                    std::thread::yield_now();
+                }
+            }
+        }
+        if let Some(feed) = live {
+            feed.offer(LiveEvent::Ended(outcome.to_string()));
         }
         if let Some(recorder) = recorder.as_mut() {
             recorder.flush()?;
@@ -691,6 +802,38 @@ impl Simulation {
             kept,
             timing,
         })
+    }
+
+    /// Each component's pinned inputs: vr and typed value; refused whole if any pin names
+    /// an unknown component or variable, a variable that is no input, a String input or a
+    /// value its type cannot hold.
+    fn resolve_pins(&self, pins: &[Pin]) -> Result<Vec<Vec<(u32, ParsedValue)>>> {
+        let components = &self.system.components;
+        let mut pinned = vec![Vec::new(); components.len()];
+        for p in pins {
+            let i = components
+                .iter()
+                .position(|c| c.name == p.component)
+                .ok_or_else(|| {
+                    Error::Usage(format!(
+                        "pin {}.{}: no such component",
+                        p.component, p.variable
+                    ))
+                })?;
+            let var = self.fmus[i]
+                .model_description
+                .require(&p.variable, &p.component)?;
+            if var.causality != "input" || var.var_type() == Some(VarType::String) {
+                return Err(Error::Usage(format!(
+                    "pin {}.{}: not a Real, Integer or Boolean input",
+                    p.component, p.variable
+                )));
+            }
+            let value = parse_value(var, &p.value, &p.component)?;
+            pinned[i].retain(|(vr, _)| *vr != var.value_reference);
+            pinned[i].push((var.value_reference, value));
+        }
+        Ok(pinned)
     }
 
     fn instantiate(&self, options: &RunOptions, start: f64, stop: f64) -> Result<Vec<Slot>> {

@@ -26,6 +26,8 @@ pub struct Pacing {
     busy: Vec<f64>,
     overruns: usize,
     re_anchors: usize,
+    /// The last finished step overran.
+    last_overrun: bool,
 }
 
 /// Loop-timing statistics of a paced run.
@@ -86,6 +88,7 @@ impl Pacing {
             busy: Vec::new(),
             overruns: 0,
             re_anchors: 0,
+            last_overrun: false,
         }
     }
 
@@ -120,9 +123,15 @@ impl Pacing {
         if let Some(start) = self.started.take() {
             self.busy.push((now - start).as_secs_f64());
         }
-        if now > self.due(t_next) + OVERRUN_TOLERANCE {
+        self.last_overrun = now > self.due(t_next) + OVERRUN_TOLERANCE;
+        if self.last_overrun {
             self.overruns += 1;
         }
+    }
+
+    /// The last step's start lateness \[s\] and whether it overran; `None` before a step.
+    pub fn last(&self) -> Option<(f64, bool)> {
+        self.lateness.last().map(|late| (*late, self.last_overrun))
     }
 
     /// The statistics so far.

@@ -266,6 +266,8 @@ pub struct FlightFigures {
     pub reaction: Spread,
     /// The wall time from a fault (stall, deaf, disconnect) to the adapter's fmi2Error \[s\].
     pub losses: Vec<(&'static str, Spread)>,
+    /// The same flight again with the live monitor and one page reading its events.
+    pub monitored: LoopTiming,
 }
 
 /// The flight loop at 33 Hz over a pty: `harness/systems/fly.ssd` against the device
@@ -294,17 +296,42 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
     options.params = vec![cosim_master::master::ParamOverride::parse(&format!(
         "hardware.port={port}"
     ))?];
-    let report = simulation.run(&options)?;
-    if report.outcome != cosim_master::Outcome::Completed {
-        return Err(cosim_master::Error::Usage(format!(
-            "the benchmark flight did not complete: {:?}",
-            report.outcome
-        )));
-    }
-    let timing = report
-        .timing
-        .clone()
-        .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))?;
+    let timing_of = |options: &RunOptions| -> Result<LoopTiming> {
+        let report = simulation.run(options)?;
+        if report.outcome != cosim_master::Outcome::Completed {
+            return Err(cosim_master::Error::Usage(format!(
+                "the benchmark flight did not complete: {}",
+                report.outcome
+            )));
+        }
+        report
+            .timing
+            .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))
+    };
+    let timing = timing_of(&options)?;
+    let monitored = {
+        let mut options = options.clone();
+        options.output = Some(dir.path().join("monitored.csv"));
+        let monitor = crate::monitor::Monitor::watch(
+            &simulation,
+            "hardware",
+            &mut options,
+            &crate::monitor::MonitorOptions {
+                addr: "127.0.0.1:0".into(),
+                token: None,
+            },
+        )?;
+        let page = page_reading_events(monitor.local_addr())?;
+        let timing = timing_of(&options)?;
+        drop(monitor);
+        let events = page.join().unwrap_or(0);
+        if events == 0 {
+            return Err(cosim_master::Error::Usage(
+                "the monitored flight's page read no events".into(),
+            ));
+        }
+        timing
+    };
     let table = cosim_master::record::Table::read(&flight_log)?;
     let stale_steps = table
         .column("hardware.link_ok")
@@ -402,7 +429,25 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
         ticks: (time.len(), skipped),
         reaction: Spread::of(reactions),
         losses,
+        monitored,
     })
+}
+
+/// A client of the monitor's event stream that reads every event, as an open page does;
+/// the thread returns the events read when the stream ends.
+fn page_reading_events(addr: std::net::SocketAddr) -> Result<std::thread::JoinHandle<usize>> {
+    use std::io::{BufRead, Write};
+    let mut stream = std::net::TcpStream::connect(addr)
+        .map_err(|e| cosim_master::Error::Usage(format!("the monitor at {addr}: {e}")))?;
+    write!(stream, "GET /events HTTP/1.1\r\nHost: {addr}\r\n\r\n")
+        .map_err(|e| cosim_master::Error::Usage(format!("the monitor at {addr}: {e}")))?;
+    Ok(std::thread::spawn(move || {
+        std::io::BufReader::new(stream)
+            .lines()
+            .map_while(std::result::Result::ok)
+            .filter(|line| line.starts_with("data: "))
+            .count()
+    }))
 }
 
 /// This machine's cost of the operations [`kite_core::operations`] counts, each the best

@@ -229,6 +229,15 @@ struct SimulateArgs {
     /// Pace the steps to the wall clock and report the loop's timing (always on for `fly`).
     #[arg(long)]
     real_time: bool,
+    /// Serve a live page of the flight at ADDR (HOST:PORT, or a port on 127.0.0.1;
+    /// default 127.0.0.1:8080; port 0 picks one): the wind window, the command, the link,
+    /// the loop's timing, and a neutral control (needs --real-time with `simulate`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = harness::monitor::DEFAULT_ADDR)]
+    monitor: Option<String>,
+    /// The token every control request of the page must carry; required when --monitor
+    /// binds beyond loopback. Open the page as http://HOST:PORT/#token=TOKEN.
+    #[arg(long, value_name = "TOKEN", requires = "monitor")]
+    monitor_token: Option<String>,
 }
 
 /// A run's report and, for a system with the controller, its path-following metrics.
@@ -448,7 +457,6 @@ fn simulate(
         options.interrupt = Some(interrupt);
     }
     let simulation = Simulation::load(system)?;
-    let report = simulation.run(&options)?;
     // The kite's position comes from the plant, or in flight from the hardware adapter.
     let kite = ["plant", "hardware"].into_iter().find(|name| {
         simulation
@@ -457,6 +465,29 @@ fn simulate(
             .iter()
             .any(|c| c.name == *name)
     });
+    // Kept until the run's end: dropping it stops the page.
+    let _monitor = match &args.monitor {
+        Some(addr) => {
+            let kite = kite.ok_or_else(|| {
+                cosim_master::Error::Usage(
+                    "--monitor: the system has no plant or hardware component".into(),
+                )
+            })?;
+            let monitor = harness::monitor::Monitor::watch(
+                &simulation,
+                kite,
+                &mut options,
+                &harness::monitor::MonitorOptions {
+                    addr: addr.clone(),
+                    token: args.monitor_token.clone(),
+                },
+            )?;
+            eprintln!("monitor: page at {}", monitor.url());
+            Some(monitor)
+        }
+        None => None,
+    };
+    let report = simulation.run(&options)?;
     let metrics = match kite {
         Some(kite) => metrics::path_of(&simulation, &options.params).map(|path| {
             let evaluate = EvaluateOptions {
@@ -506,20 +537,7 @@ fn print_report(report: &RunReport) {
         report.wall.as_secs_f64(),
         report.real_time_factor()
     );
-    match &report.outcome {
-        Outcome::Completed => println!("outcome: completed"),
-        Outcome::Discarded {
-            component,
-            time,
-            reason,
-        } => {
-            println!(
-                "outcome: {component} discarded the step at t = {time} s and stopped: {reason}"
-            )
-        }
-        Outcome::Failed { component, error } => println!("outcome: {component} failed: {error}"),
-        Outcome::Interrupted { time } => println!("outcome: interrupted after t = {time} s"),
-    }
+    println!("outcome: {}", report.outcome);
     if let Some(timing) = &report.timing {
         println!("{timing}");
     }
@@ -611,6 +629,13 @@ fn bench(
         println!(
             "flight loop (fly.ssd over a pty to the device simulator, 33 Hz, {flight_seconds} s): {}; {} steps with link_ok false (stale_after 0.05 s)",
             figures.timing, figures.stale_steps
+        );
+        let ratio = |with: f64, without: f64| with / without.max(1e-12);
+        println!(
+            "flight loop with the live monitor and one page reading its events: {}; jitter with/without: p50 {:.2}x, p99 {:.2}x",
+            figures.monitored,
+            ratio(figures.monitored.jitter_p50, figures.timing.jitter_p50),
+            ratio(figures.monitored.jitter_p99, figures.timing.jitter_p99)
         );
         match &figures.tracking {
             Some(m) => println!(
@@ -752,6 +777,8 @@ fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
                 record: None,
                 debug_logging: false,
                 real_time: false,
+                monitor: None,
+                monitor_token: None,
             };
             let run = simulate(args, None)?;
             print_simulated(&run);

@@ -247,3 +247,39 @@ fn sweep_writes_its_summary_statistics_and_picture() {
     assert!(svg.contains("RMS cross-track after settling [deg]") && svg.contains("controller.k_p"));
     assert!(dir.path().join("gain.png").exists());
 }
+
+#[test]
+fn the_monitor_needs_real_time_and_beyond_localhost_a_token() {
+    let without_real_time = harness(&["simulate", "--monitor", "127.0.0.1:0", "--stop", "1"]);
+    assert_eq!(without_real_time.status.code(), Some(1));
+    assert!(text(&without_real_time.stderr).contains("add --real-time"));
+    let open = harness(&[
+        "simulate",
+        "--real-time",
+        "--monitor",
+        "0.0.0.0:0",
+        "--stop",
+        "1",
+    ]);
+    assert_eq!(open.status.code(), Some(1));
+    let message = text(&open.stderr);
+    assert!(
+        message.contains("--monitor-token") && message.contains("127.0.0.1"),
+        "{message}"
+    );
+    let weak = harness(&[
+        "simulate",
+        "--real-time",
+        "--monitor",
+        "0.0.0.0:0",
+        "--monitor-token",
+        "abc",
+        "--stop",
+        "1",
+    ]);
+    assert_eq!(weak.status.code(), Some(1));
+    assert!(text(&weak.stderr).contains("at least 8"));
+    let bad_address = harness(&["fly", "--monitor", "somewhere", "--stop", "1"]);
+    assert_eq!(bad_address.status.code(), Some(1));
+    assert!(text(&bad_address.stderr).contains("--monitor somewhere"));
+}

@@ -152,6 +152,53 @@ impl PathCache {
     }
 }
 
+/// The kite's distance from the path and its progress along it, sample by sample: what
+/// [`evaluate`] computes over a record, and a live monitor as the samples come.
+#[derive(Debug, Clone, Default)]
+pub struct Tracker {
+    /// The arc length of the closest point, followed continuously.
+    tracked: Option<f64>,
+    /// Arc length travelled along the path \[rad\].
+    progress: f64,
+}
+
+impl Tracker {
+    /// Takes the next sample (θ, φ) and returns its geodesic distance from `path` \[rad\].
+    pub fn add(&mut self, path: &Path, theta: f64, phi: f64) -> f64 {
+        let l_d = path.length();
+        let p = sphere::position(theta, phi);
+        let (distance, s_global) = path.distance_to(&p);
+        // Laps: follow the closest point continuously, so that the crossing of the eight,
+        // where two branches are equally close, does not make the count jump.
+        let s = match self.tracked {
+            None => s_global,
+            Some(previous) => {
+                let (from, to) = (previous - 0.2 * l_d, previous + 0.3 * l_d);
+                // The nearest point, in the lap of `previous`: inside the window it is
+                // the window's nearest as well (the same grid, the same point but for
+                // the refinement at the window's very ends), found without a second
+                // search.
+                let image = s_global + l_d * ((previous - s_global) / l_d).round();
+                if (from..=to).contains(&image) {
+                    image
+                } else {
+                    path.closest_in(&p, from, to).0
+                }
+            }
+        };
+        if let Some(previous) = self.tracked {
+            self.progress += s - previous;
+        }
+        self.tracked = Some(s);
+        distance
+    }
+
+    /// Whole laps of `path` flown so far.
+    pub fn laps(&self, path: &Path) -> u32 {
+        (self.progress / path.length()).max(0.0).floor() as u32
+    }
+}
+
 /// Computes the metrics of a result table against `path`.
 pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result<Metrics> {
     let column = |name: String| {
@@ -175,35 +222,10 @@ pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result
 
     let (mut sum, mut sum_squares, mut max, mut samples) = (0.0, 0.0, 0.0f64, 0usize);
     let mut min_elevation = f64::INFINITY;
-    let mut progress = 0.0;
-    let mut tracked: Option<f64> = None;
-    let l_d = path.length();
+    let mut tracker = Tracker::default();
     for ((t, th), ph) in time.iter().zip(&theta).zip(&phi) {
-        let p = sphere::position(*th, *ph);
         min_elevation = min_elevation.min((th.sin() * ph.cos()).clamp(-1.0, 1.0).asin());
-        let (distance, s_global) = path.distance_to(&p);
-        // Laps: follow the closest point continuously, so that the crossing of the eight,
-        // where two branches are equally close, does not make the count jump.
-        let s = match tracked {
-            None => s_global,
-            Some(previous) => {
-                let (from, to) = (previous - 0.2 * l_d, previous + 0.3 * l_d);
-                // The nearest point, in the lap of `previous`: inside the window it is
-                // the window's nearest as well (the same grid, the same point but for
-                // the refinement at the window's very ends), found without a second
-                // search.
-                let image = s_global + l_d * ((previous - s_global) / l_d).round();
-                if (from..=to).contains(&image) {
-                    image
-                } else {
-                    path.closest_in(&p, from, to).0
-                }
-            }
-        };
-        if let Some(previous) = tracked {
-            progress += s - previous;
-        }
-        tracked = Some(s);
+        let distance = tracker.add(path, *th, *ph);
         if *t >= options.settle {
             let d = distance.to_degrees();
             sum += d;
@@ -224,7 +246,7 @@ pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result
         mean_deg: sum / samples as f64,
         max_deg: max,
         samples,
-        laps: (progress / l_d).max(0.0).floor() as u32,
+        laps: tracker.laps(path),
         min_elevation_deg: min_elevation.to_degrees(),
         crashed,
         saturated_fraction,

@@ -1,0 +1,445 @@
+//! The monitor's HTTP/1.1 server: a small, bounded subset on `std::net`, one thread per
+//! connection (at most [`MAX_CONNECTIONS`]), every read and write with a timeout, one
+//! request per connection.
+//!
+//! - `GET /`: the page; `GET /monitor.js`: its script (both embedded in the binary);
+//! - `GET /events`: server-sent events: `setup` (names, the path), `history` (the track
+//!   so far), then the state 20 times a second;
+//! - `GET /state.json`: the newest state;
+//! - `POST /control/neutral`, `POST /control/resume`: with the `X-Monitor-Token` header.
+
+use super::hub::{Action, Hub};
+use cosim_master::{Error, Result};
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Connections served at once; more are answered 503 and closed.
+pub const MAX_CONNECTIONS: usize = 32;
+/// The longest request head read.
+const MAX_HEAD_BYTES: usize = 8192;
+/// The longest request body read (control requests need none).
+const MAX_BODY_BYTES: usize = 1024;
+/// A client that sends its request or takes our bytes slower than this is dropped.
+const IO_TIMEOUT: Duration = Duration::from_secs(2);
+/// A comment line on an idle event stream, so that a vanished client is noticed.
+const KEEPALIVE: Duration = Duration::from_secs(5);
+
+const PAGE: &str = include_str!("page.html");
+const SCRIPT: &str = include_str!("monitor.js");
+
+/// The token header of control requests.
+pub const TOKEN_HEADER: &str = "x-monitor-token";
+
+/// Starts accepting on `listener`.
+pub fn serve(
+    listener: TcpListener,
+    hub: Arc<Hub>,
+    token: Option<String>,
+    stop: Arc<AtomicBool>,
+) -> Result<()> {
+    let active = Arc::new(AtomicUsize::new(0));
+    let token = Arc::new(token);
+    std::thread::Builder::new()
+        .name("monitor-accept".into())
+        .spawn(move || {
+            for stream in listener.incoming() {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let Ok(mut stream) = stream else { continue };
+                if active.fetch_add(1, Ordering::AcqRel) >= MAX_CONNECTIONS {
+                    active.fetch_sub(1, Ordering::AcqRel);
+                    let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
+                    let _ = respond(&mut stream, 503, "text/plain", b"busy\n");
+                    continue;
+                }
+                let (hub, token, count, stop) = (
+                    Arc::clone(&hub),
+                    Arc::clone(&token),
+                    Arc::clone(&active),
+                    Arc::clone(&stop),
+                );
+                let spawned = std::thread::Builder::new()
+                    .name("monitor-client".into())
+                    .spawn(move || {
+                        handle(stream, &hub, token.as_deref(), &stop);
+                        count.fetch_sub(1, Ordering::AcqRel);
+                    });
+                if spawned.is_err() {
+                    // The closure went with the failed spawn: its connection is closed.
+                    active.fetch_sub(1, Ordering::AcqRel);
+                }
+            }
+        })
+        .map(drop)
+        .map_err(|e| Error::Usage(format!("monitor: cannot start its thread: {e}")))
+}
+
+/// A parsed request head.
+#[derive(Debug, Clone, PartialEq)]
+struct Request {
+    method: String,
+    path: String,
+    headers: Vec<(String, String)>,
+    /// Bytes of the body already read with the head.
+    body_read: usize,
+    content_length: usize,
+}
+
+impl Request {
+    fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(n, _)| n.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// Why a request head was refused: the status and a message.
+type Refusal = (u16, &'static str);
+
+/// Parses the head in `buffer`: `Ok(None)` while it is incomplete.
+fn parse_head(buffer: &[u8]) -> std::result::Result<Option<Request>, Refusal> {
+    let mut headers = [httparse::EMPTY_HEADER; 32];
+    let mut request = httparse::Request::new(&mut headers);
+    match request.parse(buffer) {
+        Ok(httparse::Status::Partial) => Ok(None),
+        Ok(httparse::Status::Complete(head)) => {
+            if head > MAX_HEAD_BYTES {
+                return Err((431, "the request head is too long"));
+            }
+            let headers: Vec<(String, String)> = request
+                .headers
+                .iter()
+                .map(|h| {
+                    (
+                        h.name.to_string(),
+                        String::from_utf8_lossy(h.value).trim().to_string(),
+                    )
+                })
+                .collect();
+            let content_length = match headers
+                .iter()
+                .find(|(n, _)| n.eq_ignore_ascii_case("content-length"))
+            {
+                Some((_, v)) => v
+                    .parse::<usize>()
+                    .map_err(|_| (400, "bad Content-Length"))?,
+                None => 0,
+            };
+            if headers
+                .iter()
+                .any(|(n, _)| n.eq_ignore_ascii_case("transfer-encoding"))
+            {
+                return Err((411, "a body needs a Content-Length"));
+            }
+            if content_length > MAX_BODY_BYTES {
+                return Err((413, "the body is too long"));
+            }
+            Ok(Some(Request {
+                method: request.method.unwrap_or("").to_string(),
+                path: request.path.unwrap_or("").to_string(),
+                headers,
+                body_read: buffer.len() - head,
+                content_length,
+            }))
+        }
+        Err(httparse::Error::TooManyHeaders) => Err((431, "too many headers")),
+        Err(_) => Err((400, "not an HTTP request")),
+    }
+}
+
+fn read_request(stream: &mut TcpStream) -> std::result::Result<Request, Refusal> {
+    let mut buffer = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 1024];
+    loop {
+        let n = match stream.read(&mut chunk) {
+            Ok(0) | Err(_) => return Err((400, "incomplete request")),
+            Ok(n) => n,
+        };
+        buffer.extend_from_slice(&chunk[..n]);
+        if let Some(request) = parse_head(&buffer)? {
+            // Read what is left of a (bounded) body so that the answer is not reset.
+            let mut rest = request.content_length.saturating_sub(request.body_read);
+            while rest > 0 {
+                match stream.read(&mut chunk[..rest.min(1024)]) {
+                    Ok(0) | Err(_) => return Err((400, "incomplete body")),
+                    Ok(n) => rest -= n,
+                }
+            }
+            return Ok(request);
+        }
+        if buffer.len() > MAX_HEAD_BYTES {
+            return Err((431, "the request head is too long"));
+        }
+    }
+}
+
+fn reason(status: u16) -> &'static str {
+    match status {
+        200 => "OK",
+        202 => "Accepted",
+        400 => "Bad Request",
+        403 => "Forbidden",
+        404 => "Not Found",
+        405 => "Method Not Allowed",
+        409 => "Conflict",
+        411 => "Length Required",
+        413 => "Content Too Large",
+        431 => "Request Header Fields Too Large",
+        503 => "Service Unavailable",
+        _ => "Error",
+    }
+}
+
+/// Headers every answer carries: no caching, no sniffing, no framing, scripts from here.
+const COMMON_HEADERS: &str = "Cache-Control: no-store\r\n\
+    X-Content-Type-Options: nosniff\r\n\
+    Referrer-Policy: no-referrer\r\n\
+    Content-Security-Policy: default-src 'none'; script-src 'self'; style-src 'unsafe-inline'; \
+    connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'\r\n";
+
+fn respond(
+    stream: &mut TcpStream,
+    status: u16,
+    content_type: &str,
+    body: &[u8],
+) -> std::io::Result<()> {
+    let head = format!(
+        "HTTP/1.1 {status} {}\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\n\
+         {COMMON_HEADERS}Connection: close\r\n\r\n",
+        reason(status),
+        body.len()
+    );
+    stream.write_all(head.as_bytes())?;
+    stream.write_all(body)?;
+    stream.flush()
+}
+
+fn respond_json(stream: &mut TcpStream, status: u16, value: serde_json::Value) {
+    let _ = respond(
+        stream,
+        status,
+        "application/json",
+        value.to_string().as_bytes(),
+    );
+}
+
+fn handle(mut stream: TcpStream, hub: &Hub, token: Option<&str>, stop: &AtomicBool) {
+    let _ = stream.set_read_timeout(Some(IO_TIMEOUT));
+    let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
+    let _ = stream.set_nodelay(true);
+    let peer = match stream.peer_addr() {
+        Ok(peer) => peer,
+        Err(_) => return,
+    };
+    let request = match read_request(&mut stream) {
+        Ok(request) => request,
+        Err((status, message)) => {
+            let _ = respond(&mut stream, status, "text/plain", message.as_bytes());
+            linger_close(stream);
+            return;
+        }
+    };
+    let path = request.path.split('?').next().unwrap_or("");
+    match (request.method.as_str(), path) {
+        ("GET", "/") | ("GET", "/index.html") => {
+            let _ = respond(
+                &mut stream,
+                200,
+                "text/html; charset=utf-8",
+                PAGE.as_bytes(),
+            );
+        }
+        ("GET", "/monitor.js") => {
+            let _ = respond(
+                &mut stream,
+                200,
+                "text/javascript; charset=utf-8",
+                SCRIPT.as_bytes(),
+            );
+        }
+        ("GET", "/state.json") => {
+            let _ = respond(
+                &mut stream,
+                200,
+                "application/json",
+                hub.latest().as_bytes(),
+            );
+        }
+        ("GET", "/events") => events(stream, hub, stop),
+        ("POST", "/control/neutral") | ("POST", "/control/resume") => {
+            let action = if path.ends_with("neutral") {
+                Action::Neutral
+            } else {
+                Action::Resume
+            };
+            if let Err(why) = authorize(&request, token) {
+                eprintln!("monitor: {} from {peer} refused: {why}", action.name());
+                respond_json(&mut stream, 403, serde_json::json!({ "error": why }));
+                return;
+            }
+            match hub.command(action, peer) {
+                Ok(generation) => respond_json(
+                    &mut stream,
+                    202,
+                    serde_json::json!({ "accepted": action.name(), "generation": generation }),
+                ),
+                Err(why) => respond_json(&mut stream, 409, serde_json::json!({ "error": why })),
+            }
+        }
+        (_, "/" | "/index.html" | "/monitor.js" | "/state.json" | "/events") => {
+            let _ = respond(&mut stream, 405, "text/plain", b"GET only\n");
+        }
+        (_, "/control/neutral" | "/control/resume") => {
+            let _ = respond(&mut stream, 405, "text/plain", b"POST only\n");
+        }
+        _ => {
+            let _ = respond(&mut stream, 404, "text/plain", b"not found\n");
+        }
+    }
+}
+
+/// Closes after an answer to a request not read whole: our side first, then what the
+/// client still sends is read and dropped (briefly, bounded), so that the answer is not
+/// lost to a reset.
+fn linger_close(mut stream: TcpStream) {
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
+    let mut sink = [0u8; 4096];
+    let mut left: usize = 64 * 1024;
+    while left > 0 {
+        match stream.read(&mut sink) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => left = left.saturating_sub(n),
+        }
+    }
+}
+
+/// Equal strings, in a time that does not depend on where they differ.
+fn same_secret(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |d, (x, y)| d | (x ^ y)) == 0
+}
+
+/// Whether a control request may move the motor.
+fn authorize(request: &Request, token: Option<&str>) -> std::result::Result<(), String> {
+    let given = request.header(TOKEN_HEADER).ok_or_else(|| {
+        format!("a control request must carry the {TOKEN_HEADER} header (the page sends it)")
+    })?;
+    match token {
+        Some(token) => {
+            if same_secret(given, token) {
+                Ok(())
+            } else {
+                Err("wrong or missing monitor token".into())
+            }
+        }
+        None => {
+            // Loopback only: a page on another site that resolves its name to 127.0.0.1
+            // reaches us with its own name as the Host.
+            let host = request.header("host").unwrap_or("");
+            let name = match host.rsplit_once(':') {
+                Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
+                _ => host,
+            };
+            if matches!(name, "localhost" | "127.0.0.1" | "[::1]") {
+                Ok(())
+            } else {
+                Err(format!(
+                    "the Host \"{host}\" is not this machine's loopback"
+                ))
+            }
+        }
+    }
+}
+
+fn events(mut stream: TcpStream, hub: &Hub, stop: &AtomicBool) {
+    let head = format!(
+        "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n{COMMON_HEADERS}\
+         Connection: keep-alive\r\n\r\n"
+    );
+    let (setup, history, states) = hub.subscribe();
+    let opening = format!(
+        "{head}retry: 1000\n\nevent: setup\ndata: {setup}\n\nevent: history\ndata: {history}\n\n"
+    );
+    if stream.write_all(opening.as_bytes()).is_err() {
+        return;
+    }
+    while !stop.load(Ordering::Relaxed) {
+        let written = match states.recv_timeout(KEEPALIVE) {
+            Ok(state) => {
+                let mut message = String::with_capacity(state.len() + 8);
+                message.push_str("data: ");
+                message.push_str(&state);
+                message.push_str("\n\n");
+                stream.write_all(message.as_bytes())
+            }
+            Err(RecvTimeoutError::Timeout) => stream.write_all(b": keep-alive\n\n"),
+            // The hub dropped us (too slow) or stopped.
+            Err(RecvTimeoutError::Disconnected) => return,
+        };
+        if written.is_err() {
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(text: &str) -> Request {
+        parse_head(text.as_bytes()).unwrap().unwrap()
+    }
+
+    #[test]
+    fn heads_parse_and_bad_ones_are_refused() {
+        let r =
+            request("POST /control/neutral HTTP/1.1\r\nHost: x\r\nContent-Length: 3\r\n\r\nabc");
+        assert_eq!(
+            (r.method.as_str(), r.path.as_str()),
+            ("POST", "/control/neutral")
+        );
+        assert_eq!((r.content_length, r.body_read), (3, 3));
+        assert_eq!(parse_head(b"GET / HTTP/1.1\r\nHost: x\r\n").unwrap(), None);
+        assert_eq!(parse_head(b"\x16\x03\x01 tls").unwrap_err().0, 400);
+        let long = format!(
+            "POST / HTTP/1.1\r\nContent-Length: {}\r\n\r\n",
+            MAX_BODY_BYTES + 1
+        );
+        assert_eq!(parse_head(long.as_bytes()).unwrap_err().0, 413);
+        let chunked = "POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n";
+        assert_eq!(parse_head(chunked.as_bytes()).unwrap_err().0, 411);
+        let many: String = (0..40).map(|k| format!("H{k}: v\r\n")).collect();
+        let many = format!("GET / HTTP/1.1\r\n{many}\r\n");
+        assert_eq!(parse_head(many.as_bytes()).unwrap_err().0, 431);
+    }
+
+    #[test]
+    fn control_needs_the_header_the_token_and_on_loopback_a_loopback_host() {
+        let with = |host: &str, token: Option<&str>| {
+            let token = token.map_or(String::new(), |t| format!("X-Monitor-Token: {t}\r\n"));
+            request(&format!(
+                "POST /control/neutral HTTP/1.1\r\nHost: {host}\r\n{token}\r\n"
+            ))
+        };
+        // Loopback without a token: the header, and a loopback Host.
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("localhost:8080", Some("x")), None).is_ok());
+        assert!(authorize(&with("[::1]:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("127.0.0.1:8080", None), None).is_err());
+        assert!(authorize(&with("evil.example:8080", Some("")), None).is_err());
+        // With a token: exactly it, whatever the Host.
+        let token = Some("s3cret-token");
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-token")), token).is_ok());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-tokem")), token).is_err());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret")), token).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), token).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", None), token).is_err());
+    }
+}

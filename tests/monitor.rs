@@ -1,0 +1,383 @@
+//! The live monitor (`--monitor`) in a real headless Chromium over WebDriver
+//! (tests/python/monitor_check.py: Debian's chromium and chromedriver), during flights on
+//! the wall clock: the hardware adapter against the device simulator, and the simulated
+//! kite. Nothing here asserts wall-clock timing: what the page shows, what the device
+//! logged on its own clock, and the rows of the flight.
+
+use cosim_master::master::ParamOverride;
+use cosim_master::record::Table;
+use cosim_master::{Outcome, RunOptions, Simulation, SystemDef};
+use harness::monitor::{Action, Fate, Monitor, MonitorOptions};
+use kite_device_sim::{DeviceSim, SimOptions};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::time::Duration;
+
+const STEP: f64 = 0.03;
+
+/// A request on a fresh connection: the status and the body.
+fn http(addr: SocketAddr, request: &str) -> (u16, String) {
+    let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    stream.write_all(request.as_bytes()).unwrap();
+    let mut answer = String::new();
+    let _ = stream.read_to_string(&mut answer);
+    let status = answer
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let body = answer
+        .split_once("\r\n\r\n")
+        .map_or(String::new(), |(_, b)| b.to_string());
+    (status, body)
+}
+
+fn control(addr: SocketAddr, action: &str, token: Option<&str>) -> (u16, String) {
+    let header = token.map_or(String::new(), |t| format!("X-Monitor-Token: {t}\r\n"));
+    http(
+        addr,
+        &format!(
+            "POST /control/{action} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\n{header}Content-Length: 0\r\n\r\n",
+            addr.port()
+        ),
+    )
+}
+
+/// Reads the event stream until a state satisfies `done` (at most 200 states: 10 s).
+fn state_until(addr: SocketAddr, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    write!(stream, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let reader = BufReader::new(stream);
+    let mut seen = 0;
+    let mut last = serde_json::Value::Null;
+    for line in reader.lines() {
+        let line = line.expect("the event stream goes on");
+        // Unnamed events are states; setup and history come first, named.
+        if let Some(data) = line.strip_prefix("data: ") {
+            let value: serde_json::Value = serde_json::from_str(data).expect("JSON");
+            if value.get("t").is_some() {
+                if done(&value) {
+                    return value;
+                }
+                last = value;
+                seen += 1;
+                assert!(seen < 200, "no such state in 10 s; the last: {last}");
+            }
+        }
+    }
+    panic!("the event stream ended; the last state: {last}");
+}
+
+fn loopback(addr: SocketAddr) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], addr.port()))
+}
+
+fn column(table: &Table, name: &str) -> Vec<f64> {
+    table
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+}
+
+#[test]
+fn a_flight_watched_in_a_browser_goes_to_neutral_within_two_steps_and_resumes() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let device_log = dir.path().join("device.csv");
+    let mut sim_options = SimOptions::new(dir.path().join("station"));
+    sim_options.verbose = false;
+    sim_options.log = Some(device_log.clone());
+    let sim = DeviceSim::start(sim_options).expect("device simulator");
+    let simulation =
+        Simulation::load(SystemDef::load(harness::fly_system()).unwrap()).expect("FMUs load");
+    let mut options = RunOptions::new(dir.path().join("fly.csv"));
+    let stop = 12.0;
+    options.stop = Some(stop);
+    options.real_time = true;
+    options.params =
+        vec![ParamOverride::parse(&format!("hardware.port={}", sim.link().display())).unwrap()];
+    let monitor = Monitor::watch(
+        &simulation,
+        "hardware",
+        &mut options,
+        &MonitorOptions {
+            addr: "127.0.0.1:0".into(),
+            token: None,
+        },
+    )
+    .expect("monitor");
+    let (url, addr) = (monitor.url(), monitor.local_addr());
+    let page = std::thread::spawn(move || {
+        let seen =
+            kitefmu_tests::run_python("monitor_check.py", &["flight".as_ref(), url.as_ref()]);
+        // The page is closed: the only client left is this one.
+        let after = state_until(addr, |s| s["clients"] == 1);
+        (seen, after)
+    });
+    let report = simulation.run(&options).expect("flight");
+    let (seen, after) = page.join().expect("the page test");
+    let seen: serde_json::Value = serde_json::from_str(seen.trim()).expect("the page's JSON");
+
+    // Closing the page changed nothing: the flight went on to its end.
+    assert_eq!(report.outcome, Outcome::Completed);
+    assert_eq!(report.steps, (stop / STEP).round() as usize);
+    assert!(after["t"].as_f64().unwrap() < stop, "{after}");
+
+    // The page: a growing track, a changing status, the device's answers.
+    let grew = seen["track_grew"].as_array().unwrap();
+    assert!(grew[1].as_u64() > grew[0].as_u64(), "{seen}");
+    assert_ne!(seen["time_text"][0], seen["time_text"][1], "{seen}");
+    assert_eq!(seen["adapter"], true);
+    assert_eq!(seen["link_before"], "OK", "{seen}");
+    assert_eq!(seen["armed_before"], "yes", "{seen}");
+    assert_eq!(seen["armed_in_neutral"], "no", "{seen}");
+    assert_eq!(seen["u_applied_in_neutral"], "0.000", "{seen}");
+    assert_eq!(seen["armed_after"], "yes", "{seen}");
+
+    let commands = monitor.commands();
+    let in_force = |action: Action| {
+        commands
+            .iter()
+            .find_map(|c| match c.fate {
+                Fate::InForce(t) if c.action == action => Some(t),
+                _ => None,
+            })
+            .unwrap_or_else(|| panic!("no {action:?} in force: {commands:?}"))
+    };
+    let (neutral_at, resume_at) = (in_force(Action::Neutral), in_force(Action::Resume));
+    assert!(neutral_at < resume_at, "{commands:?}");
+
+    // The host's rows: the device reports the motor disarmed and neutral within two steps
+    // of the neutral's first step, and armed again after the resume.
+    let table = Table::read(dir.path().join("fly.csv")).unwrap();
+    let (time, armed, applied, device_time) = (
+        column(&table, "time"),
+        column(&table, "hardware.armed"),
+        column(&table, "hardware.u_applied"),
+        column(&table, "hardware.device_time"),
+    );
+    let row = |t: f64| {
+        time.iter()
+            .position(|x| (x - t).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("no row at {t}"))
+    };
+    let (k_neutral, k_resume) = (row(neutral_at), row(resume_at));
+    let disarmed = (k_neutral..k_resume)
+        .find(|&k| armed[k] == 0.0)
+        .expect("the device reports the disarm");
+    assert!(
+        disarmed <= k_neutral + 2,
+        "disarmed at row {disarmed}, neutral from row {k_neutral}"
+    );
+    assert!(
+        (disarmed..=k_resume).all(|k| armed[k] == 0.0 && applied[k] == 0.0),
+        "neutral held until the resume"
+    );
+    assert!(
+        (k_resume..time.len()).any(|k| armed[k] == 1.0),
+        "the device re-armed after the resume"
+    );
+
+    // The device's own log, on its clock: the disarm within two steps of the newest state
+    // the host had when the neutral went out.
+    sim.stop().expect("device simulator stops");
+    let device = Table::read(&device_log).unwrap();
+    let (device_clock, device_armed) = (column(&device, "time"), column(&device, "device.armed"));
+    let sent_after = device_time[k_neutral];
+    let off = device_clock
+        .iter()
+        .zip(&device_armed)
+        .find(|(t, a)| **t > sent_after && **a == 0.0)
+        .map(|(t, _)| *t)
+        .expect("the device log shows the disarm");
+    assert!(
+        off - sent_after <= 2.0 * STEP + 1e-9,
+        "the device disarmed at {off} s on its clock, {:.3} s after the state of {sent_after} s",
+        off - sent_after
+    );
+}
+
+#[test]
+fn control_beyond_localhost_needs_the_token_and_the_page_says_when_it_is_refused() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation =
+        Simulation::load(SystemDef::load(harness::default_system()).unwrap()).expect("FMUs load");
+    let mut options = RunOptions::new(dir.path().join("closed_loop.csv"));
+    options.stop = Some(8.0);
+    options.real_time = true;
+    let open = MonitorOptions {
+        addr: "0.0.0.0:0".into(),
+        token: None,
+    };
+    let refused = Monitor::watch(&simulation, "plant", &mut options.clone(), &open)
+        .err()
+        .expect("no token beyond localhost");
+    assert!(refused.to_string().contains("--monitor-token"), "{refused}");
+    let short = MonitorOptions {
+        token: Some("short".into()),
+        ..open.clone()
+    };
+    assert!(Monitor::watch(&simulation, "plant", &mut options.clone(), &short).is_err());
+
+    let token = "s3cret-token-1";
+    let guarded = MonitorOptions {
+        token: Some(token.into()),
+        ..open
+    };
+    let monitor = Monitor::watch(&simulation, "plant", &mut options, &guarded).expect("monitor");
+    let addr = loopback(monitor.local_addr());
+    let page = std::thread::spawn(move || {
+        let without = control(addr, "neutral", None);
+        let wrong = control(addr, "neutral", Some("s3cret-token-2"));
+        // The page opened without the token in its address.
+        let url = format!("http://{addr}/");
+        let seen =
+            kitefmu_tests::run_python("monitor_check.py", &["refused".as_ref(), url.as_ref()]);
+        let right = control(addr, "neutral", Some(token));
+        let neutral = state_until(addr, |s| s["control"]["neutral"] == true);
+        // Back to the controller after a few steps: a kite flying straight for long
+        // enough reaches the ground.
+        let from = neutral["control"]["last"]["in_force_from"]
+            .as_f64()
+            .unwrap();
+        state_until(addr, |s| s["t"].as_f64().unwrap() >= from + 0.15);
+        let resume = control(addr, "resume", Some(token));
+        (without, wrong, seen, right, neutral, resume)
+    });
+    let report = simulation.run(&options).expect("run");
+    let (without, wrong, seen, right, neutral, resume) = page.join().expect("the page test");
+    assert_eq!(without.0, 403, "{without:?}");
+    assert_eq!(wrong.0, 403, "{wrong:?}");
+    assert_eq!(right.0, 202, "{right:?}");
+    assert_eq!(resume.0, 202, "{resume:?}");
+    let seen: serde_json::Value = serde_json::from_str(seen.trim()).expect("the page's JSON");
+    assert!(
+        seen["message"]
+            .as_str()
+            .unwrap()
+            .contains("wrong or missing monitor token"),
+        "{seen}"
+    );
+    assert_eq!(seen["token_field_shown"], true, "{seen}");
+    assert_eq!(neutral["control"]["token_required"], true);
+    assert_eq!(report.outcome, Outcome::Completed);
+    // Only the requests with the token reached the master.
+    let commands = monitor.commands();
+    assert_eq!(commands.len(), 2, "{commands:?}");
+    let (Fate::InForce(from), Fate::InForce(to)) = (&commands[0].fate, &commands[1].fate) else {
+        panic!("{commands:?}")
+    };
+    // In between, the plant's input was neutral, one delay later, whatever the
+    // controller commanded; before, it was the controller's.
+    let table = Table::read(dir.path().join("closed_loop.csv")).unwrap();
+    let (time, u_delayed, u) = (
+        column(&table, "time"),
+        column(&table, "plant.u_delayed"),
+        column(&table, "controller.u"),
+    );
+    let tau = 0.18;
+    let held: Vec<(f64, f64, f64)> = (0..time.len())
+        .filter(|&k| time[k] >= from + tau + STEP && time[k] <= to + tau - STEP)
+        .map(|k| (time[k], u_delayed[k], u[k]))
+        .collect();
+    assert!(held.len() >= 2, "{held:?}");
+    assert!(
+        held.iter().all(|(_, delayed, _)| *delayed == 0.0),
+        "{held:?}"
+    );
+    assert!(
+        held.iter().any(|(_, _, commanded)| *commanded != 0.0),
+        "{held:?}"
+    );
+}
+
+#[test]
+fn hostile_and_idle_clients_never_stop_the_run() {
+    kitefmu_tests::fmu_dir();
+    let dir = kitefmu_tests::scratch();
+    let simulation =
+        Simulation::load(SystemDef::load(harness::default_system()).unwrap()).expect("FMUs load");
+    let mut options = RunOptions::new(dir.path().join("closed_loop.csv"));
+    let stop = 4.5;
+    options.stop = Some(stop);
+    options.real_time = true;
+    let monitor = Monitor::watch(
+        &simulation,
+        "plant",
+        &mut options,
+        &MonitorOptions {
+            addr: "127.0.0.1:0".into(),
+            token: None,
+        },
+    )
+    .expect("monitor");
+    let addr = monitor.local_addr();
+    let clients = std::thread::spawn(move || {
+        // A reader of events that never reads.
+        let mut deaf = TcpStream::connect(addr).unwrap();
+        write!(deaf, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+        // Connections that send nothing fill every place; the next is turned away.
+        let idle: Vec<TcpStream> = (0..40).map(|_| TcpStream::connect(addr).unwrap()).collect();
+        let mut last = idle.last().unwrap().try_clone().unwrap();
+        last.set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        let mut busy = String::new();
+        let _ = last.read_to_string(&mut busy);
+        // An idle connection is answered and closed after the read timeout.
+        let mut first = idle[0].try_clone().unwrap();
+        first
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        let mut timed_out = String::new();
+        let _ = first.read_to_string(&mut timed_out);
+        drop(idle);
+        let garbage = http(addr, "\x16\x03\x01\x02\x00 not http\r\n\r\n");
+        let long = http(
+            addr,
+            &format!("GET / HTTP/1.1\r\nX-Long: {}\r\n\r\n", "a".repeat(9000)),
+        );
+        let page = http(addr, "GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+        let script = http(addr, "GET /monitor.js HTTP/1.1\r\nHost: x\r\n\r\n");
+        let wrong_method = http(addr, "DELETE /events HTTP/1.1\r\nHost: x\r\n\r\n");
+        let unknown = http(addr, "GET /etc/passwd HTTP/1.1\r\nHost: x\r\n\r\n");
+        let rebound = http(
+            addr,
+            "POST /control/neutral HTTP/1.1\r\nHost: evil.example\r\nX-Monitor-Token: \r\n\r\n",
+        );
+        drop(deaf);
+        (
+            busy,
+            timed_out,
+            garbage,
+            long,
+            page,
+            script,
+            wrong_method,
+            unknown,
+            rebound,
+        )
+    });
+    let report = simulation.run(&options).expect("run");
+    let (busy, timed_out, garbage, long, page, script, wrong_method, unknown, rebound) =
+        clients.join().expect("the clients");
+    assert_eq!(report.outcome, Outcome::Completed);
+    assert_eq!(report.steps, (stop / STEP).round() as usize);
+    assert!(busy.starts_with("HTTP/1.1 503"), "{busy}");
+    assert!(timed_out.starts_with("HTTP/1.1 400"), "{timed_out}");
+    assert_eq!(garbage.0, 400, "{garbage:?}");
+    assert_eq!(long.0, 431, "{long:?}");
+    assert_eq!(page.0, 200);
+    assert!(page.1.contains("NEUTRAL") && page.1.contains("/monitor.js"));
+    assert_eq!(script.0, 200);
+    assert!(script.1.contains("EventSource"));
+    assert_eq!(wrong_method.0, 405);
+    assert_eq!(unknown.0, 404);
+    assert_eq!(rebound.0, 403, "{rebound:?}");
+    assert!(monitor.commands().is_empty());
+}
