@@ -129,8 +129,12 @@ fn a_flight_watched_in_a_browser_goes_to_neutral_within_two_steps_and_resumes() 
     assert!(after["t"].as_f64().unwrap() < stop, "{after}");
 
     // The page: a growing track, a changing status, the device's answers.
-    let grew = seen["track_grew"].as_array().unwrap();
-    assert!(grew[1].as_u64() > grew[0].as_u64(), "{seen}");
+    // The page opens in the first seconds, while the 10 s track still grows.
+    let (before, after_) = (&seen["track_grew"][0], &seen["track_grew"][1]);
+    assert!(before[1].as_f64().unwrap() < 8.0, "{seen}");
+    assert!(after_[0].as_u64() > before[0].as_u64(), "{seen}");
+    assert!(after_[1].as_f64().unwrap() >= before[1].as_f64().unwrap() + 0.6, "{seen}");
+    assert!(seen["track_span"].as_f64().unwrap() <= 10.0 + 1e-9, "{seen}");
     assert_ne!(seen["time_text"][0], seen["time_text"][1], "{seen}");
     assert_eq!(seen["adapter"], true);
     assert_eq!(seen["link_before"], "OK", "{seen}");

@@ -50,19 +50,29 @@ def js(driver, expression):
     return driver.execute_script(f"return {expression};")
 
 
-def flight(url, screenshot):
+def flight(url, screenshot, start_after):
     driver = browser()
     seen = {}
     try:
         driver.get(url)
         wait(driver, "the first updates", lambda d: js(d, "window.monitor.updates") >= 3)
+        if start_after:
+            global BOUND_S
+            BOUND_S += start_after
+            wait(driver, f"t >= {start_after} s", lambda d: js(d, "window.monitor.state.t") >= start_after)
         wait(driver, "a track", lambda d: js(d, "window.monitor.track.length") > 5)
         first_track = js(driver, "window.monitor.track.length")
+        first_end = js(driver, "window.monitor.track[window.monitor.track.length - 1][0]")
         first_time = text(driver, "t")
-        wait(driver, "the track to grow by 20 points",
-             lambda d: js(d, "window.monitor.track.length") >= first_track + 20)
+        wait(driver, "the track to reach 0.6 s further",
+             lambda d: js(d, "window.monitor.track[window.monitor.track.length - 1][0]") >= first_end + 0.6)
         wait(driver, "the time text to change", lambda d: text(d, "t") != first_time)
-        seen["track_grew"] = [first_track, js(driver, "window.monitor.track.length")]
+        # [points, newest point's time] before and after; the track holds the last 10 s.
+        seen["track_grew"] = [[first_track, first_end],
+                              [js(driver, "window.monitor.track.length"),
+                               js(driver, "window.monitor.track[window.monitor.track.length - 1][0]")]]
+        seen["track_span"] = js(driver, "window.monitor.track[window.monitor.track.length - 1][0]"
+                                        " - window.monitor.track[0][0]")
         seen["time_text"] = [first_time, text(driver, "t")]
         seen["adapter"] = js(driver, "window.monitor.setup.adapter")
         seen["link_before"] = text(driver, "link")
@@ -120,9 +130,11 @@ def main():
     parser.add_argument("mode", choices=["flight", "refused"])
     parser.add_argument("url")
     parser.add_argument("--screenshot")
+    parser.add_argument("--start-after", type=float, default=0.0,
+                        help="simulated seconds to wait before the checks (for a screenshot)")
     args = parser.parse_args()
     if args.mode == "flight":
-        flight(args.url, args.screenshot)
+        flight(args.url, args.screenshot, args.start_after)
     else:
         refused(args.url)
 
