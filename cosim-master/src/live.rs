@@ -18,7 +18,8 @@ pub enum LiveEvent {
     Columns(Vec<String>),
     /// A communication point: the values of the columns there.
     Row(LiveRow),
-    /// The run ended: how, in words.
+    /// The run ended: how, in words (also kept by [`LiveReceiver::ended`], which a full
+    /// channel cannot drop).
     Ended(String),
 }
 
@@ -40,6 +41,7 @@ pub struct LiveRow {
 pub struct LiveFeed {
     sender: SyncSender<LiveEvent>,
     dropped: Arc<AtomicU64>,
+    ended: Arc<Mutex<Option<String>>>,
 }
 
 /// The observer's end of a live feed.
@@ -48,9 +50,15 @@ pub struct LiveReceiver {
     /// The events, in the order the master offered them (less the dropped ones).
     pub events: Receiver<LiveEvent>,
     dropped: Arc<AtomicU64>,
+    ended: Arc<Mutex<Option<String>>>,
 }
 
 impl LiveReceiver {
+    /// How the run ended, once it has (whether or not its event got through).
+    pub fn ended(&self) -> Option<String> {
+        self.ended.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
     /// Events the master dropped because the channel was full (the observer too slow).
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
@@ -61,16 +69,29 @@ impl LiveReceiver {
 pub fn live_feed(capacity: usize) -> (LiveFeed, LiveReceiver) {
     let (sender, events) = sync_channel(capacity.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
+    let ended = Arc::new(Mutex::new(None));
     (
         LiveFeed {
             sender,
             dropped: Arc::clone(&dropped),
+            ended: Arc::clone(&ended),
         },
-        LiveReceiver { events, dropped },
+        LiveReceiver {
+            events,
+            dropped,
+            ended,
+        },
     )
 }
 
 impl LiveFeed {
+    /// Says the run ended and how: kept whatever the channel's room (the run is over, so
+    /// this one may take a lock), and offered as [`LiveEvent::Ended`].
+    pub fn end(&self, outcome: String) {
+        *self.ended.lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome.clone());
+        self.offer(LiveEvent::Ended(outcome));
+    }
+
     /// Hands `event` over if there is room, else drops it; a vanished observer is no error.
     pub fn offer(&self, event: LiveEvent) {
         match self.sender.try_send(event) {
@@ -200,6 +221,8 @@ mod tests {
             got,
             vec![LiveEvent::Ended("0".into()), LiveEvent::Ended("1".into())]
         );
+        feed.end("done".into());
+        assert_eq!(receiver.ended().as_deref(), Some("done"));
         drop(receiver);
         feed.offer(LiveEvent::Ended("after".into()));
     }

@@ -641,7 +641,8 @@ impl Simulation {
         }
         offer_row(start, &row, None);
         let mut pins_seen = 0;
-        let mut unreported: Option<(u64, Applied)> = None;
+        // Fates the master could not report yet (the setter held the lock), oldest first.
+        let mut unreported: Vec<(u64, Applied)> = Vec::new();
 
         let mut progress = Progress::new(options.progress, grid.len() - 1);
         let mut outcome = Outcome::Completed;
@@ -663,10 +664,11 @@ impl Simulation {
                 pacing.wait_for_step(t, h);
             }
             if let Some(forcing) = &options.forcing {
-                if let Some((generation, applied)) = unreported.take() {
-                    if !forcing.try_report(generation, applied.clone()) {
-                        unreported = Some((generation, applied));
+                while let Some((generation, applied)) = unreported.first() {
+                    if !forcing.try_report(*generation, applied.clone()) {
+                        break;
                     }
+                    unreported.remove(0);
                 }
                 if forcing.generation() != pins_seen {
                     if let Some((generation, pins)) = forcing.try_take() {
@@ -680,8 +682,10 @@ impl Simulation {
                             }
                             Err(e) => Applied::Refused(e.to_string()),
                         };
-                        if !forcing.try_report(generation, applied.clone()) {
-                            unreported = Some((generation, applied));
+                        if !unreported.is_empty()
+                            || !forcing.try_report(generation, applied.clone())
+                        {
+                            unreported.push((generation, applied));
                         }
                     }
                 }
@@ -752,15 +756,15 @@ impl Simulation {
             progress.tick(steps, wall_start);
         }
         if let Some(forcing) = &options.forcing {
-            if let Some((generation, applied)) = unreported.take() {
-                // The run is over: no step to wait for, so the report may wait.
+            // The run is over: no step to wait for, so the reports may wait.
+            for (generation, applied) in unreported.drain(..) {
                 while !forcing.try_report(generation, applied.clone()) {
                     std::thread::yield_now();
                 }
             }
         }
         if let Some(feed) = live {
-            feed.offer(LiveEvent::Ended(outcome.to_string()));
+            feed.end(outcome.to_string());
         }
         if let Some(recorder) = recorder.as_mut() {
             recorder.flush()?;

@@ -87,6 +87,7 @@ def flight(url, screenshot, start_after):
         seen["neutral_holder"] = text(driver, "control-holder")
         seen["armed_in_neutral"] = text(driver, "armed")
         seen["u_applied_in_neutral"] = text(driver, "u_applied")
+        seen["u_in_neutral"] = text(driver, "u")
 
         driver.find_element(By.ID, "resume").click()
         wait(driver, "resume in force on the page",

@@ -11,7 +11,7 @@
 use super::hub::{Action, Hub};
 use cosim_master::{Error, Result};
 use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
@@ -19,11 +19,15 @@ use std::time::Duration;
 
 /// Connections served at once; more are answered 503 and closed.
 pub const MAX_CONNECTIONS: usize = 32;
+/// Event streams (open pages) served at once, so that pages never take the places of
+/// control requests; more are answered 503.
+pub const MAX_EVENT_STREAMS: usize = 16;
 /// The longest request head read.
 const MAX_HEAD_BYTES: usize = 8192;
 /// The longest request body read (control requests need none).
 const MAX_BODY_BYTES: usize = 1024;
-/// A client that sends its request or takes our bytes slower than this is dropped.
+/// The time a client has to send its whole request, and each write's timeout: a slower
+/// client is answered 408 or dropped.
 const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// A comment line on an idle event stream, so that a vanished client is noticed.
 const KEEPALIVE: Duration = Duration::from_secs(5);
@@ -35,13 +39,18 @@ const SCRIPT: &str = include_str!("monitor.js");
 pub const TOKEN_HEADER: &str = "x-monitor-token";
 
 /// Starts accepting on `listener`.
+/// Starts accepting on `listener` (bound to `bound`); returns the count of event streams
+/// being served.
 pub fn serve(
     listener: TcpListener,
     hub: Arc<Hub>,
     token: Option<String>,
+    bound: SocketAddr,
     stop: Arc<AtomicBool>,
-) -> Result<()> {
+) -> Result<Arc<AtomicUsize>> {
     let active = Arc::new(AtomicUsize::new(0));
+    let streams = Arc::new(AtomicUsize::new(0));
+    let event_streams = Arc::clone(&streams);
     let token = Arc::new(token);
     std::thread::Builder::new()
         .name("monitor-accept".into())
@@ -50,23 +59,30 @@ pub fn serve(
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
-                let Ok(mut stream) = stream else { continue };
+                let Ok(stream) = stream else { continue };
                 if active.fetch_add(1, Ordering::AcqRel) >= MAX_CONNECTIONS {
                     active.fetch_sub(1, Ordering::AcqRel);
-                    let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
-                    let _ = respond(&mut stream, 503, "text/plain", b"busy\n");
+                    turn_away(stream);
                     continue;
                 }
-                let (hub, token, count, stop) = (
+                let (hub, token, count, streams, stop) = (
                     Arc::clone(&hub),
                     Arc::clone(&token),
                     Arc::clone(&active),
+                    Arc::clone(&streams),
                     Arc::clone(&stop),
                 );
                 let spawned = std::thread::Builder::new()
                     .name("monitor-client".into())
                     .spawn(move || {
-                        handle(stream, &hub, token.as_deref(), &stop);
+                        let server = Server {
+                            hub: &hub,
+                            token: token.as_deref(),
+                            bound,
+                            streams: &streams,
+                            stop: &stop,
+                        };
+                        server.handle(stream);
                         count.fetch_sub(1, Ordering::AcqRel);
                     });
                 if spawned.is_err() {
@@ -75,8 +91,38 @@ pub fn serve(
                 }
             }
         })
-        .map(drop)
+        .map(|_| event_streams)
         .map_err(|e| Error::Usage(format!("monitor: cannot start its thread: {e}")))
+}
+
+/// Answers 503 on the accepting thread without ever waiting: what the client sent is read
+/// first (so that closing does not reset the answer away), as much as has arrived.
+fn turn_away(mut stream: TcpStream) {
+    if stream.set_nonblocking(true).is_err() {
+        return;
+    }
+    let mut sink = [0u8; 4096];
+    let drain = |stream: &mut TcpStream, sink: &mut [u8]| {
+        for _ in 0..16 {
+            match stream.read(sink) {
+                Ok(n) if n > 0 => {}
+                _ => break,
+            }
+        }
+    };
+    drain(&mut stream, &mut sink);
+    let _ = respond(&mut stream, 503, "text/plain", b"busy\n");
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+    drain(&mut stream, &mut sink);
+}
+
+/// What a connection's thread serves with.
+struct Server<'a> {
+    hub: &'a Hub,
+    token: Option<&'a str>,
+    bound: SocketAddr,
+    streams: &'a AtomicUsize,
+    stop: &'a AtomicBool,
 }
 
 /// A parsed request head.
@@ -153,23 +199,39 @@ fn parse_head(buffer: &[u8]) -> std::result::Result<Option<Request>, Refusal> {
     }
 }
 
+/// Reads one request within [`IO_TIMEOUT`] from its first byte's wait on: a client that
+/// trickles its bytes gets no more time than one that sends nothing.
 fn read_request(stream: &mut TcpStream) -> std::result::Result<Request, Refusal> {
+    let deadline = std::time::Instant::now() + IO_TIMEOUT;
+    let read = |stream: &mut TcpStream, into: &mut [u8]| {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() || stream.set_read_timeout(Some(left)).is_err() {
+            return Err((408, "the request took too long"));
+        }
+        match stream.read(into) {
+            Ok(0) => Err((400, "incomplete request")),
+            Ok(n) => Ok(n),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Err((408, "the request took too long"))
+            }
+            Err(_) => Err((400, "incomplete request")),
+        }
+    };
     let mut buffer = Vec::with_capacity(1024);
     let mut chunk = [0u8; 1024];
     loop {
-        let n = match stream.read(&mut chunk) {
-            Ok(0) | Err(_) => return Err((400, "incomplete request")),
-            Ok(n) => n,
-        };
+        let n = read(stream, &mut chunk)?;
         buffer.extend_from_slice(&chunk[..n]);
         if let Some(request) = parse_head(&buffer)? {
             // Read what is left of a (bounded) body so that the answer is not reset.
             let mut rest = request.content_length.saturating_sub(request.body_read);
             while rest > 0 {
-                match stream.read(&mut chunk[..rest.min(1024)]) {
-                    Ok(0) | Err(_) => return Err((400, "incomplete body")),
-                    Ok(n) => rest -= n,
-                }
+                rest -= read(stream, &mut chunk[..rest.min(1024)])?;
             }
             return Ok(request);
         }
@@ -187,6 +249,7 @@ fn reason(status: u16) -> &'static str {
         403 => "Forbidden",
         404 => "Not Found",
         405 => "Method Not Allowed",
+        408 => "Request Timeout",
         409 => "Conflict",
         411 => "Length Required",
         413 => "Content Too Large",
@@ -229,77 +292,80 @@ fn respond_json(stream: &mut TcpStream, status: u16, value: serde_json::Value) {
     );
 }
 
-fn handle(mut stream: TcpStream, hub: &Hub, token: Option<&str>, stop: &AtomicBool) {
-    let _ = stream.set_read_timeout(Some(IO_TIMEOUT));
-    let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
-    let _ = stream.set_nodelay(true);
-    let peer = match stream.peer_addr() {
-        Ok(peer) => peer,
-        Err(_) => return,
-    };
-    let request = match read_request(&mut stream) {
-        Ok(request) => request,
-        Err((status, message)) => {
-            let _ = respond(&mut stream, status, "text/plain", message.as_bytes());
-            linger_close(stream);
-            return;
-        }
-    };
-    let path = request.path.split('?').next().unwrap_or("");
-    match (request.method.as_str(), path) {
-        ("GET", "/") | ("GET", "/index.html") => {
-            let _ = respond(
-                &mut stream,
-                200,
-                "text/html; charset=utf-8",
-                PAGE.as_bytes(),
-            );
-        }
-        ("GET", "/monitor.js") => {
-            let _ = respond(
-                &mut stream,
-                200,
-                "text/javascript; charset=utf-8",
-                SCRIPT.as_bytes(),
-            );
-        }
-        ("GET", "/state.json") => {
-            let _ = respond(
-                &mut stream,
-                200,
-                "application/json",
-                hub.latest().as_bytes(),
-            );
-        }
-        ("GET", "/events") => events(stream, hub, stop),
-        ("POST", "/control/neutral") | ("POST", "/control/resume") => {
-            let action = if path.ends_with("neutral") {
-                Action::Neutral
-            } else {
-                Action::Resume
-            };
-            if let Err(why) = authorize(&request, token) {
-                eprintln!("monitor: {} from {peer} refused: {why}", action.name());
-                respond_json(&mut stream, 403, serde_json::json!({ "error": why }));
+impl Server<'_> {
+    fn handle(&self, mut stream: TcpStream) {
+        let hub = self.hub;
+        let _ = stream.set_read_timeout(Some(IO_TIMEOUT));
+        let _ = stream.set_write_timeout(Some(IO_TIMEOUT));
+        let _ = stream.set_nodelay(true);
+        let peer = match stream.peer_addr() {
+            Ok(peer) => peer,
+            Err(_) => return,
+        };
+        let request = match read_request(&mut stream) {
+            Ok(request) => request,
+            Err((status, message)) => {
+                let _ = respond(&mut stream, status, "text/plain", message.as_bytes());
+                linger_close(stream);
                 return;
             }
-            match hub.command(action, peer) {
-                Ok(generation) => respond_json(
+        };
+        let path = request.path.split('?').next().unwrap_or("");
+        match (request.method.as_str(), path) {
+            ("GET", "/") | ("GET", "/index.html") => {
+                let _ = respond(
                     &mut stream,
-                    202,
-                    serde_json::json!({ "accepted": action.name(), "generation": generation }),
-                ),
-                Err(why) => respond_json(&mut stream, 409, serde_json::json!({ "error": why })),
+                    200,
+                    "text/html; charset=utf-8",
+                    PAGE.as_bytes(),
+                );
             }
-        }
-        (_, "/" | "/index.html" | "/monitor.js" | "/state.json" | "/events") => {
-            let _ = respond(&mut stream, 405, "text/plain", b"GET only\n");
-        }
-        (_, "/control/neutral" | "/control/resume") => {
-            let _ = respond(&mut stream, 405, "text/plain", b"POST only\n");
-        }
-        _ => {
-            let _ = respond(&mut stream, 404, "text/plain", b"not found\n");
+            ("GET", "/monitor.js") => {
+                let _ = respond(
+                    &mut stream,
+                    200,
+                    "text/javascript; charset=utf-8",
+                    SCRIPT.as_bytes(),
+                );
+            }
+            ("GET", "/state.json") => {
+                let _ = respond(
+                    &mut stream,
+                    200,
+                    "application/json",
+                    hub.latest().as_bytes(),
+                );
+            }
+            ("GET", "/events") => self.events(stream),
+            ("POST", "/control/neutral") | ("POST", "/control/resume") => {
+                let action = if path.ends_with("neutral") {
+                    Action::Neutral
+                } else {
+                    Action::Resume
+                };
+                if let Err(why) = authorize(&request, self.token, self.bound) {
+                    eprintln!("monitor: {} from {peer} refused: {why}", action.name());
+                    respond_json(&mut stream, 403, serde_json::json!({ "error": why }));
+                    return;
+                }
+                match hub.command(action, peer) {
+                    Ok(generation) => respond_json(
+                        &mut stream,
+                        202,
+                        serde_json::json!({ "accepted": action.name(), "generation": generation }),
+                    ),
+                    Err(why) => respond_json(&mut stream, 409, serde_json::json!({ "error": why })),
+                }
+            }
+            (_, "/" | "/index.html" | "/monitor.js" | "/state.json" | "/events") => {
+                let _ = respond(&mut stream, 405, "text/plain", b"GET only\n");
+            }
+            (_, "/control/neutral" | "/control/resume") => {
+                let _ = respond(&mut stream, 405, "text/plain", b"POST only\n");
+            }
+            _ => {
+                let _ = respond(&mut stream, 404, "text/plain", b"not found\n");
+            }
         }
     }
 }
@@ -327,7 +393,11 @@ fn same_secret(a: &str, b: &str) -> bool {
 }
 
 /// Whether a control request may move the motor.
-fn authorize(request: &Request, token: Option<&str>) -> std::result::Result<(), String> {
+fn authorize(
+    request: &Request,
+    token: Option<&str>,
+    bound: SocketAddr,
+) -> std::result::Result<(), String> {
     let given = request.header(TOKEN_HEADER).ok_or_else(|| {
         format!("a control request must carry the {TOKEN_HEADER} header (the page sends it)")
     })?;
@@ -347,7 +417,16 @@ fn authorize(request: &Request, token: Option<&str>) -> std::result::Result<(), 
                 Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
                 _ => host,
             };
-            if matches!(name, "localhost" | "127.0.0.1" | "[::1]") {
+            // A name must be `localhost`; an address, a loopback one (any of 127/8, ::1) or
+            // the one bound. A rebinding site's Host is its own name.
+            let literal = name
+                .trim_start_matches('[')
+                .trim_end_matches(']')
+                .parse::<std::net::IpAddr>()
+                .ok();
+            if name.eq_ignore_ascii_case("localhost")
+                || literal.is_some_and(|ip| ip.is_loopback() || ip == bound.ip())
+            {
                 Ok(())
             } else {
                 Err(format!(
@@ -358,33 +437,49 @@ fn authorize(request: &Request, token: Option<&str>) -> std::result::Result<(), 
     }
 }
 
-fn events(mut stream: TcpStream, hub: &Hub, stop: &AtomicBool) {
-    let head = format!(
-        "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n{COMMON_HEADERS}\
+impl Server<'_> {
+    fn events(&self, mut stream: TcpStream) {
+        if self.streams.fetch_add(1, Ordering::AcqRel) >= MAX_EVENT_STREAMS {
+            self.streams.fetch_sub(1, Ordering::AcqRel);
+            let _ = respond(&mut stream, 503, "text/plain", b"too many pages watching\n");
+            return;
+        }
+        // Counted down however the stream ends.
+        struct Counted<'a>(&'a AtomicUsize);
+        impl Drop for Counted<'_> {
+            fn drop(&mut self) {
+                self.0.fetch_sub(1, Ordering::AcqRel);
+            }
+        }
+        let _counted = Counted(self.streams);
+        let (hub, stop) = (self.hub, self.stop);
+        let head = format!(
+            "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n{COMMON_HEADERS}\
          Connection: keep-alive\r\n\r\n"
-    );
-    let (setup, history, states) = hub.subscribe();
-    let opening = format!(
+        );
+        let (setup, history, states) = hub.subscribe();
+        let opening = format!(
         "{head}retry: 1000\n\nevent: setup\ndata: {setup}\n\nevent: history\ndata: {history}\n\n"
     );
-    if stream.write_all(opening.as_bytes()).is_err() {
-        return;
-    }
-    while !stop.load(Ordering::Relaxed) {
-        let written = match states.recv_timeout(KEEPALIVE) {
-            Ok(state) => {
-                let mut message = String::with_capacity(state.len() + 8);
-                message.push_str("data: ");
-                message.push_str(&state);
-                message.push_str("\n\n");
-                stream.write_all(message.as_bytes())
-            }
-            Err(RecvTimeoutError::Timeout) => stream.write_all(b": keep-alive\n\n"),
-            // The hub dropped us (too slow) or stopped.
-            Err(RecvTimeoutError::Disconnected) => return,
-        };
-        if written.is_err() {
+        if stream.write_all(opening.as_bytes()).is_err() {
             return;
+        }
+        while !stop.load(Ordering::Relaxed) {
+            let written = match states.recv_timeout(KEEPALIVE) {
+                Ok(state) => {
+                    let mut message = String::with_capacity(state.len() + 8);
+                    message.push_str("data: ");
+                    message.push_str(&state);
+                    message.push_str("\n\n");
+                    stream.write_all(message.as_bytes())
+                }
+                Err(RecvTimeoutError::Timeout) => stream.write_all(b": keep-alive\n\n"),
+                // The hub dropped us (too slow) or stopped.
+                Err(RecvTimeoutError::Disconnected) => return,
+            };
+            if written.is_err() {
+                return;
+            }
         }
     }
 }
@@ -428,18 +523,23 @@ mod tests {
                 "POST /control/neutral HTTP/1.1\r\nHost: {host}\r\n{token}\r\n"
             ))
         };
+        let bound = SocketAddr::from(([127, 0, 1, 1], 8080));
         // Loopback without a token: the header, and a loopback Host.
-        assert!(authorize(&with("127.0.0.1:8080", Some("")), None).is_ok());
-        assert!(authorize(&with("localhost:8080", Some("x")), None).is_ok());
-        assert!(authorize(&with("[::1]:8080", Some("")), None).is_ok());
-        assert!(authorize(&with("127.0.0.1:8080", None), None).is_err());
-        assert!(authorize(&with("evil.example:8080", Some("")), None).is_err());
+        assert!(authorize(&with("127.0.0.2:8080", Some("")), None, bound).is_ok());
+        assert!(authorize(&with("127.0.1.1:8080", Some("")), None, bound).is_ok());
+        assert!(authorize(&with("LOCALHOST", Some("")), None, bound).is_ok());
+        assert!(authorize(&with("10.0.0.2:8080", Some("")), None, bound).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), None, bound).is_ok());
+        assert!(authorize(&with("localhost:8080", Some("x")), None, bound).is_ok());
+        assert!(authorize(&with("[::1]:8080", Some("")), None, bound).is_ok());
+        assert!(authorize(&with("127.0.0.1:8080", None), None, bound).is_err());
+        assert!(authorize(&with("evil.example:8080", Some("")), None, bound).is_err());
         // With a token: exactly it, whatever the Host.
         let token = Some("s3cret-token");
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-token")), token).is_ok());
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-tokem")), token).is_err());
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret")), token).is_err());
-        assert!(authorize(&with("127.0.0.1:8080", Some("")), token).is_err());
-        assert!(authorize(&with("127.0.0.1:8080", None), token).is_err());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-token")), token, bound).is_ok());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-tokem")), token, bound).is_err());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret")), token, bound).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), token, bound).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", None), token, bound).is_err());
     }
 }

@@ -121,7 +121,6 @@ struct Tracking {
     columns: Columns,
     values: Vec<f64>,
     time: f64,
-    start: Option<f64>,
     steps: u64,
     tracker: Tracker,
     cross_track_deg: f64,
@@ -149,12 +148,15 @@ impl Hub {
     }
 
     /// Starts the hub thread on the run's feed.
-    pub fn spawn(self: &Arc<Self>, receiver: LiveReceiver, stop: Arc<AtomicBool>) -> Result<()> {
+    pub fn spawn(
+        self: &Arc<Self>,
+        receiver: LiveReceiver,
+        stop: Arc<AtomicBool>,
+    ) -> Result<std::thread::JoinHandle<()>> {
         let hub = Arc::clone(self);
         std::thread::Builder::new()
             .name("monitor-hub".into())
             .spawn(move || hub.run(receiver, &stop))
-            .map(drop)
             .map_err(|e| Error::Usage(format!("monitor: cannot start its thread: {e}")))
     }
 
@@ -163,7 +165,6 @@ impl Hub {
             columns: Columns::default(),
             values: Vec::new(),
             time: f64::NAN,
-            start: None,
             steps: 0,
             tracker: Tracker::default(),
             cross_track_deg: f64::NAN,
@@ -188,12 +189,29 @@ impl Hub {
             }
             let now = Instant::now();
             if now >= next {
+                self.catch_the_end(&mut tracking, &receiver);
                 self.publish(&mut tracking, receiver.dropped());
                 next = (next + PUBLISH_EVERY).max(now);
             }
         }
+        // Stopped (the run is over and the monitor dropped): the rows still queued, then
+        // one last state, which the clients' threads write before they end.
+        self.catch_the_end(&mut tracking, &receiver);
+        self.publish(&mut tracking, receiver.dropped());
         // Dropping the clients' senders ends their threads.
         self.shared().clients.clear();
+    }
+
+    /// Once the run has ended: takes every row still queued, then the end itself, even if
+    /// its event found the channel full.
+    fn catch_the_end(&self, tracking: &mut Tracking, receiver: &LiveReceiver) {
+        let Some(outcome) = receiver.ended() else {
+            return;
+        };
+        while let Ok(event) = receiver.events.try_recv() {
+            self.take(tracking, event);
+        }
+        self.shared().ended.get_or_insert(outcome);
     }
 
     fn take(&self, tracking: &mut Tracking, event: LiveEvent) {
@@ -202,7 +220,6 @@ impl Hub {
             LiveEvent::Row(row) => {
                 tracking.time = row.time;
                 tracking.values = row.values;
-                let start = *tracking.start.get_or_insert(row.time);
                 if row.lateness.is_some() {
                     tracking.steps += 1;
                 }
@@ -227,7 +244,8 @@ impl Hub {
                     if let Some(path) = &self.flight.path {
                         let distance = tracking.tracker.add(path, theta, phi).to_degrees();
                         tracking.cross_track_deg = distance;
-                        if row.time - start >= SETTLE_SECONDS {
+                        // As `harness evaluate` counts: from t = 10 s.
+                        if row.time >= SETTLE_SECONDS {
                             tracking.sum_squares += distance * distance;
                             tracking.counted += 1;
                         }
@@ -275,6 +293,10 @@ impl Hub {
             let fate = match forcing.applied(command.generation) {
                 Some(Applied::From { time }) => Fate::InForce(time),
                 Some(Applied::Refused(why)) => Fate::Refused(why),
+                // The master reports every set it took before it ends.
+                None if shared.ended.is_some() => {
+                    Fate::Refused("the run ended before its next step".into())
+                }
                 None if newest_taken.is_some() => Fate::Superseded,
                 None => continue,
             };

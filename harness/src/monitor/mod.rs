@@ -106,6 +106,9 @@ impl Flight {
 /// A running monitor. Dropping it stops its threads.
 pub struct Monitor {
     hub: Arc<hub::Hub>,
+    hub_thread: Option<std::thread::JoinHandle<()>>,
+    /// Event streams being served.
+    event_streams: Arc<std::sync::atomic::AtomicUsize>,
     addr: SocketAddr,
     token: Option<String>,
     feed: LiveFeed,
@@ -161,10 +164,18 @@ impl Monitor {
         let forcing = Forcing::new();
         let stop = Arc::new(AtomicBool::new(false));
         let hub = hub::Hub::new(flight, token.is_some(), Arc::clone(&forcing));
-        hub.spawn(receiver, Arc::clone(&stop))?;
-        http::serve(listener, Arc::clone(&hub), token.clone(), Arc::clone(&stop))?;
+        let hub_thread = hub.spawn(receiver, Arc::clone(&stop))?;
+        let event_streams = http::serve(
+            listener,
+            Arc::clone(&hub),
+            token.clone(),
+            addr,
+            Arc::clone(&stop),
+        )?;
         Ok(Monitor {
             hub,
+            hub_thread: Some(hub_thread),
+            event_streams,
             addr,
             token,
             feed,
@@ -223,17 +234,33 @@ impl Monitor {
 }
 
 impl Drop for Monitor {
+    /// Stops the monitor: the hub publishes the run's last state and end, the pages get
+    /// them (within [`FAREWELL`]), then every thread ends.
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
+        if let Some(hub) = self.hub_thread.take() {
+            let _ = hub.join();
+        }
+        let until = std::time::Instant::now() + FAREWELL;
+        while self.event_streams.load(Ordering::Acquire) > 0 && std::time::Instant::now() < until {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         // Wake the accepting thread so that it sees the flag.
-        let wake = if self.addr.ip().is_unspecified() {
-            SocketAddr::from(([127, 0, 0, 1], self.addr.port()))
-        } else {
-            self.addr
+        let wake = match self.addr {
+            SocketAddr::V4(a) if a.ip().is_unspecified() => {
+                SocketAddr::from(([127, 0, 0, 1], a.port()))
+            }
+            SocketAddr::V6(a) if a.ip().is_unspecified() => {
+                SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, a.port()))
+            }
+            a => a,
         };
         let _ = std::net::TcpStream::connect_timeout(&wake, std::time::Duration::from_millis(100));
     }
 }
+
+/// How long a stopping monitor lets its pages take the last state.
+pub const FAREWELL: std::time::Duration = std::time::Duration::from_millis(500);
 
 #[cfg(test)]
 mod tests {

@@ -10,7 +10,11 @@ const $ = (id) => document.getElementById(id);
 const tokenField = $('token');
 (() => {
   const match = location.hash.match(/token=([^&]+)/);
-  if (match) sessionStorage.setItem('kitefmu-token', decodeURIComponent(match[1]));
+  if (match) {
+    sessionStorage.setItem('kitefmu-token', decodeURIComponent(match[1]));
+    // Out of the address bar and the history.
+    history.replaceState(null, '', location.pathname + location.search);
+  }
   tokenField.value = sessionStorage.getItem('kitefmu-token') || '';
   tokenField.addEventListener('change', () => sessionStorage.setItem('kitefmu-token', tokenField.value));
 })();
@@ -37,7 +41,8 @@ function showState(s) {
   } else {
     for (const id of ['link', 'armed', 'failsafe', 'state_age', 'bad_frames', 'u_applied']) mark(id, 'simulated', false);
   }
-  mark('u', fixed(s.u, 3), false);
+  // In neutral the kite gets 0, whatever the controller computes.
+  mark('u', s.control.neutral ? `0.000 (controller ${fixed(s.u, 3)})` : fixed(s.u, 3), s.control.neutral);
   mark('delay', s.delay === null ? '–' : `${(s.delay * 1000).toFixed(0)} ms` +
     (s.delay_confidence === null ? '' : ` (p ${s.delay_confidence.toFixed(2)})`), false);
   mark('laps', s.laps === null ? '–' : String(s.laps), false);
@@ -143,8 +148,9 @@ function connect() {
   });
   events.addEventListener('error', () => {
     monitor.connected = false;
-    $('connection').textContent = 'CONNECTION LOST, retrying';
-    $('connection').classList.add('lost');
+    const over = monitor.state && monitor.state.ended;
+    $('connection').textContent = over ? 'run over: the harness stopped serving' : 'CONNECTION LOST, retrying';
+    $('connection').classList.toggle('lost', !over);
   });
   events.addEventListener('setup', (e) => {
     monitor.setup = JSON.parse(e.data);
