@@ -32,8 +32,11 @@ pub struct LiveRow {
     pub values: Vec<f64>,
     /// With wall-clock pacing: how late the step that ended here started \[s\].
     pub lateness: Option<f64>,
-    /// With wall-clock pacing: the step overran (it was still busy after the next was due).
-    pub overrun: bool,
+    /// Steps done so far (a dropped row loses no count).
+    pub steps: usize,
+    /// With wall-clock pacing: steps so far that overran (still busy after the next was
+    /// due).
+    pub overruns: usize,
 }
 
 /// The master's end of a live feed: offers never block.

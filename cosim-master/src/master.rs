@@ -621,16 +621,17 @@ impl Simulation {
         fill(&slots, &mut row);
         record(&mut recorder, start, &row)?;
         let live = options.live.as_ref();
-        let offer_row = |time: f64, row: &[f64], pacing: Option<&Pacing>| {
+        let offer_row = |time: f64, row: &[f64], steps: usize, pacing: Option<&Pacing>| {
             if let Some(feed) = live {
-                let (lateness, overrun) = pacing
+                let (lateness, overruns) = pacing
                     .and_then(Pacing::last)
-                    .map_or((None, false), |(late, over)| (Some(late), over));
+                    .map_or((None, 0), |(late, overruns)| (Some(late), overruns));
                 feed.offer(LiveEvent::Row(LiveRow {
                     time,
                     values: row.to_vec(),
                     lateness,
-                    overrun,
+                    steps,
+                    overruns,
                 }));
             }
         };
@@ -639,7 +640,7 @@ impl Simulation {
                 columns.iter().map(|c| c.0.clone()).collect(),
             ));
         }
-        offer_row(start, &row, None);
+        offer_row(start, &row, 0, None);
         let mut pins_seen = 0;
         // Fates the master could not report yet (the setter held the lock), oldest first.
         let mut unreported: Vec<(u64, Applied)> = Vec::new();
@@ -722,7 +723,7 @@ impl Simulation {
                         let _ = slots[i].refresh();
                         fill(&slots, &mut row);
                         record(&mut recorder, last_successful_time, &row)?;
-                        offer_row(last_successful_time, &row, None);
+                        offer_row(last_successful_time, &row, steps, pacing.as_ref());
                         end_time = last_successful_time;
                         outcome = Outcome::Discarded {
                             component: slots[i].name.clone(),
@@ -750,9 +751,9 @@ impl Simulation {
             }
             fill(&slots, &mut row);
             record(&mut recorder, t_next, &row)?;
-            offer_row(t_next, &row, pacing.as_ref());
             end_time = t_next;
             steps += 1;
+            offer_row(t_next, &row, steps, pacing.as_ref());
             progress.tick(steps, wall_start);
         }
         if let Some(forcing) = &options.forcing {

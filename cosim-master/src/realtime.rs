@@ -26,8 +26,6 @@ pub struct Pacing {
     busy: Vec<f64>,
     overruns: usize,
     re_anchors: usize,
-    /// The last finished step overran.
-    last_overrun: bool,
 }
 
 /// Loop-timing statistics of a paced run.
@@ -88,7 +86,6 @@ impl Pacing {
             busy: Vec::new(),
             overruns: 0,
             re_anchors: 0,
-            last_overrun: false,
         }
     }
 
@@ -123,15 +120,14 @@ impl Pacing {
         if let Some(start) = self.started.take() {
             self.busy.push((now - start).as_secs_f64());
         }
-        self.last_overrun = now > self.due(t_next) + OVERRUN_TOLERANCE;
-        if self.last_overrun {
+        if now > self.due(t_next) + OVERRUN_TOLERANCE {
             self.overruns += 1;
         }
     }
 
-    /// The last step's start lateness \[s\] and whether it overran; `None` before a step.
-    pub fn last(&self) -> Option<(f64, bool)> {
-        self.lateness.last().map(|late| (*late, self.last_overrun))
+    /// The last step's start lateness \[s\] and the overruns so far; `None` before a step.
+    pub fn last(&self) -> Option<(f64, usize)> {
+        self.lateness.last().map(|late| (*late, self.overruns))
     }
 
     /// The statistics so far.

@@ -235,8 +235,14 @@ struct SimulateArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = harness::monitor::DEFAULT_ADDR)]
     monitor: Option<String>,
     /// The token every control request of the page must carry; required when --monitor
-    /// binds beyond loopback. Open the page as http://HOST:PORT/#token=TOKEN.
-    #[arg(long, value_name = "TOKEN", requires = "monitor")]
+    /// binds beyond loopback (from the environment, it stays out of the process list).
+    /// Open the page as http://HOST:PORT/#token=TOKEN.
+    #[arg(
+        long,
+        value_name = "TOKEN",
+        env = "KITEFMU_MONITOR_TOKEN",
+        hide_env_values = true
+    )]
     monitor_token: Option<String>,
 }
 
@@ -466,6 +472,14 @@ fn simulate(
             .any(|c| c.name == *name)
     });
     // Kept until the run's end: dropping it stops the page.
+    if args.monitor.is_none()
+        && args.monitor_token.is_some()
+        && std::env::var_os("KITEFMU_MONITOR_TOKEN").is_none()
+    {
+        return Err(cosim_master::Error::Usage(
+            "--monitor-token goes with --monitor".into(),
+        ));
+    }
     let _monitor = match &args.monitor {
         Some(addr) => {
             let kite = kite.ok_or_else(|| {
@@ -482,7 +496,15 @@ fn simulate(
                     token: args.monitor_token.clone(),
                 },
             )?;
-            eprintln!("monitor: page at {}", monitor.url());
+            if monitor.token_required() {
+                eprintln!(
+                    "monitor: page at {} (to control, open {}#token=<your token>)",
+                    monitor.url(),
+                    monitor.url()
+                );
+            } else {
+                eprintln!("monitor: page at {}", monitor.url());
+            }
             Some(monitor)
         }
         None => None,

@@ -279,6 +279,31 @@ fn the_monitor_needs_real_time_and_beyond_localhost_a_token() {
     ]);
     assert_eq!(weak.status.code(), Some(1));
     assert!(text(&weak.stderr).contains("at least 8"));
+    let alone = harness(&["simulate", "--monitor-token", "abcdefgh1", "--stop", "1"]);
+    assert_eq!(alone.status.code(), Some(1));
+    assert!(text(&alone.stderr).contains("goes with --monitor"));
+    // From the environment the token stays out of the process list, and out of the log.
+    let token = "from-the-environment-1";
+    let from_env = Command::new(env!("CARGO_BIN_EXE_harness"))
+        .args([
+            "simulate",
+            "--real-time",
+            "--monitor",
+            "0.0.0.0:0",
+            "--stop",
+            "0.3",
+        ])
+        .arg("-o")
+        .arg(tempfile::tempdir().unwrap().path().join("env.csv"))
+        .env("KITEFMU_MONITOR_TOKEN", token)
+        .output()
+        .unwrap();
+    let log = text(&from_env.stderr);
+    assert_eq!(from_env.status.code(), Some(0), "{log}");
+    assert!(
+        log.contains("#token=<your token>") && !log.contains(token),
+        "{log}"
+    );
     let bad_address = harness(&["fly", "--monitor", "somewhere", "--stop", "1"]);
     assert_eq!(bad_address.status.code(), Some(1));
     assert!(text(&bad_address.stderr).contains("--monitor somewhere"));

@@ -220,9 +220,8 @@ impl Hub {
             LiveEvent::Row(row) => {
                 tracking.time = row.time;
                 tracking.values = row.values;
-                if row.lateness.is_some() {
-                    tracking.steps += 1;
-                }
+                tracking.steps = row.steps as u64;
+                tracking.overruns = row.overruns as u64;
                 if let Some(late) = row.lateness {
                     tracking.lateness.push_back((row.time, late));
                 }
@@ -234,7 +233,6 @@ impl Hub {
                 {
                     tracking.lateness.pop_front();
                 }
-                tracking.overruns += u64::from(row.overrun);
                 let kite = &self.flight.kite;
                 let theta = value(tracking, &format!("{kite}.theta"));
                 let phi = value(tracking, &format!("{kite}.phi"));

@@ -59,7 +59,8 @@ pub struct Flight {
     pub path: Option<Arc<Path>>,
     /// The pins of neutral: `u` = 0 and, with an `arm` input, `arm` = false.
     pub neutral: Vec<Pin>,
-    /// The pins of resume: `u` released and `arm` back to its value at the start.
+    /// The pins of resume: `u` released and `arm` released if connected, else back to its
+    /// value at the start.
     pub resume: Vec<Pin>,
 }
 
@@ -83,10 +84,19 @@ impl Flight {
         let mut resume = Vec::new();
         if is_input("arm") {
             neutral.push(Pin::new(kite, "arm", "false"));
-            let armed = simulation
-                .parameter(kite, "arm", params)
-                .unwrap_or_else(|| "true".into());
-            resume.push(Pin::new(kite, "arm", &armed));
+            let connected = simulation
+                .system()
+                .connections
+                .iter()
+                .any(|c| c.end_element == kite && c.end_connector == "arm");
+            // A connected arm comes back with its connection; one nothing else sets is
+            // held at its start value (which releasing would not restore).
+            if !connected {
+                let armed = simulation
+                    .parameter(kite, "arm", params)
+                    .unwrap_or_else(|| "true".into());
+                resume.push(Pin::new(kite, "arm", &armed));
+            }
         }
         let path = match kite_analysis::metrics::path_of(simulation, params) {
             Some(path) => Some(Arc::new(path?)),
@@ -100,6 +110,34 @@ impl Flight {
             neutral,
             resume,
         })
+    }
+}
+
+impl Flight {
+    /// The columns the page shows when the run records them.
+    pub fn shown_columns(&self) -> Vec<String> {
+        let kite = ["theta", "phi"].map(|v| format!("{}.{v}", self.kite));
+        let controller = self.controller.iter().flat_map(|c| {
+            ["u", "theta_hat", "phi_hat", "s_vtp", "delay"].map(|v| format!("{c}.{v}"))
+        });
+        let adapter = self
+            .neutral
+            .iter()
+            .any(|p| p.variable == "arm")
+            .then(|| {
+                [
+                    "u_applied",
+                    "link_ok",
+                    "state_age",
+                    "failsafe",
+                    "armed",
+                    "bad_frames",
+                ]
+                .map(|v| format!("{}.{v}", self.kite))
+            })
+            .into_iter()
+            .flatten();
+        kite.into_iter().chain(controller).chain(adapter).collect()
     }
 }
 
@@ -204,6 +242,19 @@ impl Monitor {
             ));
         }
         let flight = Flight::of(simulation, kite, &options.params)?;
+        if let Some(recorded) = &options.record {
+            let missing: Vec<String> = flight
+                .shown_columns()
+                .into_iter()
+                .filter(|c| !recorded.contains(c))
+                .collect();
+            if !missing.is_empty() {
+                eprintln!(
+                    "monitor: --record leaves out {}: the page shows \"–\" for them",
+                    missing.join(", ")
+                );
+            }
+        }
         let monitor = Monitor::start(monitor, flight)?;
         monitor.attach(options);
         Ok(monitor)
@@ -219,17 +270,20 @@ impl Monitor {
         self.addr
     }
 
-    /// The page's address (with the token in the fragment, which no request carries).
+    /// The page's address (on this machine, for a bind to every interface). Without the
+    /// token: open it as `URL#token=TOKEN` to control (the fragment is never sent).
     pub fn url(&self) -> String {
         let host = if self.addr.ip().is_unspecified() {
             SocketAddr::from(([127, 0, 0, 1], self.addr.port()))
         } else {
             self.addr
         };
-        match &self.token {
-            Some(token) => format!("http://{host}/#token={token}"),
-            None => format!("http://{host}/"),
-        }
+        format!("http://{host}/")
+    }
+
+    /// Whether control requests need the token.
+    pub fn token_required(&self) -> bool {
+        self.token.is_some()
     }
 }
 
