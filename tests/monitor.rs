@@ -46,7 +46,7 @@ fn control(addr: SocketAddr, action: &str, token: Option<&str>) -> (u16, String)
     )
 }
 
-/// Reads the event stream until a state satisfies `done` (at most 200 states: 10 s).
+/// Reads the event stream until a state satisfies `done` (at most 400 states: 20 s).
 fn state_until(addr: SocketAddr, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
     let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
     stream
@@ -67,7 +67,7 @@ fn state_until(addr: SocketAddr, done: impl Fn(&serde_json::Value) -> bool) -> s
                 }
                 last = value;
                 seen += 1;
-                assert!(seen < 200, "no such state in 10 s; the last: {last}");
+                assert!(seen < 400, "no such state in 20 s; the last: {last}");
             }
         }
     }
@@ -316,6 +316,48 @@ fn control_beyond_localhost_needs_the_token_and_the_page_says_when_it_is_refused
     );
 }
 
+/// Sends `head` a byte at a time, a pause between bytes (the slow client's input, not a
+/// wait for a result), until the monitor answers; the answer and the bytes it took.
+fn trickle(addr: SocketAddr, head: &[u8], pause: Duration) -> (String, usize) {
+    let mut stream = TcpStream::connect(addr).unwrap();
+    let mut sent = 0;
+    for byte in head {
+        if stream.write_all(&[*byte]).is_err() {
+            break;
+        }
+        sent += 1;
+        std::thread::sleep(pause);
+        stream.set_nonblocking(true).unwrap();
+        let mut probe = [0u8; 1];
+        let answered = !matches!(
+            stream.peek(&mut probe),
+            Err(ref e) if e.kind() == std::io::ErrorKind::WouldBlock
+        );
+        stream.set_nonblocking(false).unwrap();
+        if answered {
+            break;
+        }
+    }
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let mut answer = String::new();
+    let _ = stream.read_to_string(&mut answer);
+    (answer, sent)
+}
+
+/// Opens an event stream and returns its status line (the stream stays open).
+fn open_stream(addr: SocketAddr) -> (TcpStream, String) {
+    let mut stream = TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    write!(stream, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut status = String::new();
+    let _ = BufReader::new(stream.try_clone().unwrap()).read_line(&mut status);
+    (stream, status)
+}
+
 #[test]
 fn hostile_and_idle_clients_never_stop_the_run() {
     kitefmu_tests::fmu_dir();
@@ -323,7 +365,7 @@ fn hostile_and_idle_clients_never_stop_the_run() {
     let simulation =
         Simulation::load(SystemDef::load(harness::default_system()).unwrap()).expect("FMUs load");
     let mut options = RunOptions::new(dir.path().join("closed_loop.csv"));
-    let stop = 4.5;
+    let stop = 9.0;
     options.stop = Some(stop);
     options.real_time = true;
     let monitor = Monitor::watch(
@@ -337,66 +379,102 @@ fn hostile_and_idle_clients_never_stop_the_run() {
     )
     .expect("monitor");
     let addr = monitor.local_addr();
-    let clients = std::thread::spawn(move || {
-        // A reader of events that never reads.
-        let mut deaf = TcpStream::connect(addr).unwrap();
-        write!(deaf, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
-        // Connections that send nothing fill every place; the next is turned away.
-        let idle: Vec<TcpStream> = (0..40).map(|_| TcpStream::connect(addr).unwrap()).collect();
-        let mut last = idle.last().unwrap().try_clone().unwrap();
-        last.set_read_timeout(Some(Duration::from_secs(10)))
-            .unwrap();
-        let mut busy = String::new();
-        let _ = last.read_to_string(&mut busy);
-        // An idle connection is answered and closed after the read timeout.
-        let mut first = idle[0].try_clone().unwrap();
-        first
-            .set_read_timeout(Some(Duration::from_secs(10)))
-            .unwrap();
-        let mut timed_out = String::new();
-        let _ = first.read_to_string(&mut timed_out);
-        drop(idle);
-        let garbage = http(addr, "\x16\x03\x01\x02\x00 not http\r\n\r\n");
-        let long = http(
-            addr,
-            &format!("GET / HTTP/1.1\r\nX-Long: {}\r\n\r\n", "a".repeat(9000)),
-        );
-        let page = http(addr, "GET / HTTP/1.1\r\nHost: x\r\n\r\n");
-        let script = http(addr, "GET /monitor.js HTTP/1.1\r\nHost: x\r\n\r\n");
-        let wrong_method = http(addr, "DELETE /events HTTP/1.1\r\nHost: x\r\n\r\n");
-        let unknown = http(addr, "GET /etc/passwd HTTP/1.1\r\nHost: x\r\n\r\n");
-        let rebound = http(
-            addr,
-            "POST /control/neutral HTTP/1.1\r\nHost: evil.example\r\nX-Monitor-Token: \r\n\r\n",
-        );
-        drop(deaf);
-        (
-            busy,
-            timed_out,
-            garbage,
-            long,
-            page,
-            script,
-            wrong_method,
-            unknown,
-            rebound,
-        )
-    });
+    // A page that stays to the end sees it.
+    let watcher = std::thread::spawn(move || state_until(addr, |s| !s["ended"].is_null()));
+    let clients =
+        std::thread::spawn(move || {
+            let mut seen = std::collections::BTreeMap::<&str, String>::new();
+            // A reader of events that never reads.
+            let mut deaf = TcpStream::connect(addr).unwrap();
+            write!(deaf, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+            // Connections that send nothing fill every place; the next is turned away.
+            let idle: Vec<TcpStream> = (0..40).map(|_| TcpStream::connect(addr).unwrap()).collect();
+            let mut last = idle.last().unwrap().try_clone().unwrap();
+            last.set_read_timeout(Some(Duration::from_secs(10)))
+                .unwrap();
+            let mut busy = String::new();
+            let _ = last.read_to_string(&mut busy);
+            seen.insert("busy", busy);
+            // An idle connection is answered and closed after the request's time.
+            let mut first = idle[0].try_clone().unwrap();
+            first
+                .set_read_timeout(Some(Duration::from_secs(10)))
+                .unwrap();
+            let mut timed_out = String::new();
+            let _ = first.read_to_string(&mut timed_out);
+            seen.insert("timed_out", timed_out);
+            drop(idle);
+            // A client that trickles its head gets no more time than one that sends nothing:
+            // at 0.25 s a byte, 60 bytes would take 15 s.
+            let (trickled, sent) = trickle(addr, &[b'G'; 60], Duration::from_millis(250));
+            seen.insert("trickled", format!("{sent} {trickled}"));
+            // Pages take at most 16 places (the deaf one and the watcher are two); control
+            // still gets through.
+            let streams: Vec<(TcpStream, String)> = (0..14).map(|_| open_stream(addr)).collect();
+            seen.insert(
+                "streams",
+                streams
+                    .iter()
+                    .filter(|(_, s)| s.starts_with("HTTP/1.1 200"))
+                    .count()
+                    .to_string(),
+            );
+            seen.insert("seventeenth", open_stream(addr).1);
+            let resume = control(addr, "resume", Some(""));
+            seen.insert("control_with_16_pages", resume.0.to_string());
+            drop(streams);
+            let requests = [
+            ("garbage", "\x16\x03\x01\x02\x00 not http\r\n\r\n".to_string()),
+            ("long", format!("GET / HTTP/1.1\r\nX-Long: {}\r\n\r\n", "a".repeat(9000))),
+            ("page", "GET / HTTP/1.1\r\nHost: x\r\n\r\n".into()),
+            ("script", "GET /monitor.js HTTP/1.1\r\nHost: x\r\n\r\n".into()),
+            ("wrong_method", "DELETE /events HTTP/1.1\r\nHost: x\r\n\r\n".into()),
+            ("unknown", "GET /etc/passwd HTTP/1.1\r\nHost: x\r\n\r\n".into()),
+            (
+                "rebound",
+                "POST /control/neutral HTTP/1.1\r\nHost: evil.example\r\nX-Monitor-Token: \r\n\r\n"
+                    .into(),
+            ),
+        ];
+            for (name, request) in requests {
+                let (status, body) = http(addr, &request);
+                seen.insert(name, format!("{status} {body}"));
+            }
+            drop(deaf);
+            seen
+        });
     let report = simulation.run(&options).expect("run");
-    let (busy, timed_out, garbage, long, page, script, wrong_method, unknown, rebound) =
-        clients.join().expect("the clients");
+    let seen = clients.join().expect("the clients");
+    let last = watcher.join().expect("the watching page");
     assert_eq!(report.outcome, Outcome::Completed);
     assert_eq!(report.steps, (stop / STEP).round() as usize);
-    assert!(busy.starts_with("HTTP/1.1 503"), "{busy}");
-    assert!(timed_out.starts_with("HTTP/1.1 408"), "{timed_out}");
-    assert_eq!(garbage.0, 400, "{garbage:?}");
-    assert_eq!(long.0, 431, "{long:?}");
-    assert_eq!(page.0, 200);
-    assert!(page.1.contains("NEUTRAL") && page.1.contains("/monitor.js"));
-    assert_eq!(script.0, 200);
-    assert!(script.1.contains("EventSource"));
-    assert_eq!(wrong_method.0, 405);
-    assert_eq!(unknown.0, 404);
-    assert_eq!(rebound.0, 403, "{rebound:?}");
-    assert!(monitor.commands().is_empty());
+    let starts = |name: &str, prefix: &str| {
+        assert!(seen[name].starts_with(prefix), "{name}: {}", seen[name]);
+    };
+    starts("busy", "HTTP/1.1 503");
+    starts("timed_out", "HTTP/1.1 408");
+    let (sent, trickled) = seen["trickled"].split_once(' ').unwrap();
+    assert!(trickled.starts_with("HTTP/1.1 408"), "{trickled}");
+    assert!(
+        sent.parse::<usize>().unwrap() < 60,
+        "answered only after {sent} bytes"
+    );
+    assert_eq!(seen["streams"], "14");
+    starts("seventeenth", "HTTP/1.1 503");
+    assert_eq!(seen["control_with_16_pages"], "202");
+    starts("garbage", "400");
+    starts("long", "431");
+    starts("page", "200");
+    assert!(seen["page"].contains("NEUTRAL") && seen["page"].contains("/monitor.js"));
+    starts("script", "200");
+    assert!(seen["script"].contains("EventSource"));
+    starts("wrong_method", "405");
+    starts("unknown", "404");
+    starts("rebound", "403");
+    // Only the resume (which releases nothing on the plant) reached the master.
+    let commands = monitor.commands();
+    assert_eq!(commands.len(), 1, "{commands:?}");
+    assert!(matches!(commands[0].fate, Fate::InForce(_)), "{commands:?}");
+    assert_eq!(last["ended"], "completed", "{last}");
+    assert_eq!(last["t"].as_f64(), Some(stop), "{last}");
 }

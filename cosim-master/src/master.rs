@@ -551,6 +551,15 @@ impl Simulation {
 
     /// Runs the system once, writing the CSV as it goes.
     pub fn run(&self, options: &RunOptions) -> Result<RunReport> {
+        let report = self.run_and_end(options);
+        if let (Err(error), Some(feed)) = (&report, &options.live) {
+            // The normal end told the feed itself; an error on the way did not.
+            feed.end(format!("failed: {error}"));
+        }
+        report
+    }
+
+    fn run_and_end(&self, options: &RunOptions) -> Result<RunReport> {
         let wall_start = Instant::now();
         let start = options.start.or(self.system.start_time).unwrap_or(0.0);
         let stop = options

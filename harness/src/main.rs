@@ -1,7 +1,7 @@
 //! The `harness` command line: argument handling and wiring only; the work is in the
 //! library.
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use cosim_master::master::{InputOverride, ParamOverride};
 use cosim_master::record::Table;
 use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
@@ -244,6 +244,9 @@ struct SimulateArgs {
         hide_env_values = true
     )]
     monitor_token: Option<String>,
+    /// `--monitor-token` was typed (not taken from the environment).
+    #[arg(skip)]
+    monitor_token_typed: bool,
 }
 
 /// A run's report and, for a system with the controller, its path-following metrics.
@@ -412,6 +415,11 @@ fn simulate(
     args: SimulateArgs,
     default_output: Option<PathBuf>,
 ) -> cosim_master::Result<Simulated> {
+    if args.monitor.is_none() && args.monitor_token_typed {
+        return Err(cosim_master::Error::Usage(
+            "--monitor-token goes with --monitor".into(),
+        ));
+    }
     let path = args.system.unwrap_or_else(harness::default_system);
     let system = SystemDef::load(&path)?;
     let output = args
@@ -472,14 +480,6 @@ fn simulate(
             .any(|c| c.name == *name)
     });
     // Kept until the run's end: dropping it stops the page.
-    if args.monitor.is_none()
-        && args.monitor_token.is_some()
-        && std::env::var_os("KITEFMU_MONITOR_TOKEN").is_none()
-    {
-        return Err(cosim_master::Error::Usage(
-            "--monitor-token goes with --monitor".into(),
-        ));
-    }
     let _monitor = match &args.monitor {
         Some(addr) => {
             let kite = kite.ok_or_else(|| {
@@ -801,6 +801,7 @@ fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
                 real_time: false,
                 monitor: None,
                 monitor_token: None,
+                monitor_token_typed: false,
             };
             let run = simulate(args, None)?;
             print_simulated(&run);
@@ -1058,7 +1059,15 @@ fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let matches = Cli::command().get_matches();
+    let mut cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    if let (Some(Command::Simulate(args) | Command::Fly(args)), Some((_, sub))) =
+        (&mut cli.command, matches.subcommand())
+    {
+        args.monitor_token_typed =
+            sub.value_source("monitor_token") == Some(clap::parser::ValueSource::CommandLine);
+    }
+    match run(cli) {
         Ok(code) => code,
         Err(error) => {
             eprintln!("error: {error}");

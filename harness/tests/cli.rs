@@ -12,6 +12,8 @@ fn harness(args: &[&str]) -> Output {
     });
     Command::new(env!("CARGO_BIN_EXE_harness"))
         .args(args)
+        // A token the developer exported would change what the monitor's tests see.
+        .env_remove("KITEFMU_MONITOR_TOKEN")
         .output()
         .expect("harness runs")
 }
@@ -304,6 +306,14 @@ fn the_monitor_needs_real_time_and_beyond_localhost_a_token() {
         log.contains("#token=<your token>") && !log.contains(token),
         "{log}"
     );
+    // A token in the environment does not make a typed --monitor-token alone valid.
+    let typed_alone = Command::new(env!("CARGO_BIN_EXE_harness"))
+        .args(["simulate", "--monitor-token", "abcdefgh1", "--stop", "1"])
+        .env("KITEFMU_MONITOR_TOKEN", token)
+        .output()
+        .unwrap();
+    assert_eq!(typed_alone.status.code(), Some(1));
+    assert!(text(&typed_alone.stderr).contains("goes with --monitor"));
     let bad_address = harness(&["fly", "--monitor", "somewhere", "--stop", "1"]);
     assert_eq!(bad_address.status.code(), Some(1));
     assert!(text(&bad_address.stderr).contains("--monitor somewhere"));

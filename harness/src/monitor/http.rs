@@ -11,7 +11,7 @@
 use super::hub::{Action, Hub};
 use cosim_master::{Error, Result};
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{IpAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
@@ -19,6 +19,8 @@ use std::time::Duration;
 
 /// Connections served at once; more are answered 503 and closed.
 pub const MAX_CONNECTIONS: usize = 32;
+/// Connections served at once from one other machine.
+pub const MAX_PER_PEER: usize = 8;
 /// Event streams (open pages) served at once, so that pages never take the places of
 /// control requests; more are answered 503.
 pub const MAX_EVENT_STREAMS: usize = 16;
@@ -38,17 +40,50 @@ const SCRIPT: &str = include_str!("monitor.js");
 /// The token header of control requests.
 pub const TOKEN_HEADER: &str = "x-monitor-token";
 
-/// Starts accepting on `listener`.
-/// Starts accepting on `listener` (bound to `bound`); returns the count of event streams
-/// being served.
+/// The places of connections being served: at most [`MAX_CONNECTIONS`] in all and
+/// [`MAX_PER_PEER`] for each other machine, so that one machine on the field's network
+/// cannot take every place (this machine's own clients are trusted with all of them).
+#[derive(Debug, Default)]
+pub struct Places {
+    taken: std::sync::Mutex<(usize, std::collections::BTreeMap<IpAddr, usize>)>,
+}
+
+impl Places {
+    /// Takes a place for a connection from `peer`; `false`: none left for it.
+    pub fn take(&self, peer: IpAddr) -> bool {
+        let mut taken = self.taken.lock().unwrap_or_else(|e| e.into_inner());
+        let (total, per_peer) = &mut *taken;
+        let of_peer = per_peer.get(&peer).copied().unwrap_or(0);
+        if *total >= MAX_CONNECTIONS || (!peer.is_loopback() && of_peer >= MAX_PER_PEER) {
+            return false;
+        }
+        *total += 1;
+        per_peer.insert(peer, of_peer + 1);
+        true
+    }
+
+    /// Gives back a place `peer` took.
+    pub fn give_back(&self, peer: IpAddr) {
+        let mut taken = self.taken.lock().unwrap_or_else(|e| e.into_inner());
+        let (total, per_peer) = &mut *taken;
+        *total = total.saturating_sub(1);
+        if let Some(count) = per_peer.get_mut(&peer) {
+            *count -= 1;
+            if *count == 0 {
+                per_peer.remove(&peer);
+            }
+        }
+    }
+}
+
+/// Starts accepting on `listener`; returns the count of event streams being served.
 pub fn serve(
     listener: TcpListener,
     hub: Arc<Hub>,
     token: Option<String>,
-    bound: SocketAddr,
     stop: Arc<AtomicBool>,
 ) -> Result<Arc<AtomicUsize>> {
-    let active = Arc::new(AtomicUsize::new(0));
+    let places = Arc::new(Places::default());
     let streams = Arc::new(AtomicUsize::new(0));
     let event_streams = Arc::clone(&streams);
     let token = Arc::new(token);
@@ -60,15 +95,17 @@ pub fn serve(
                     break;
                 }
                 let Ok(stream) = stream else { continue };
-                if active.fetch_add(1, Ordering::AcqRel) >= MAX_CONNECTIONS {
-                    active.fetch_sub(1, Ordering::AcqRel);
+                let Ok(peer) = stream.peer_addr().map(|a| a.ip()) else {
+                    continue;
+                };
+                if !places.take(peer) {
                     turn_away(stream);
                     continue;
                 }
-                let (hub, token, count, streams, stop) = (
+                let (hub, token, places_then, streams, stop) = (
                     Arc::clone(&hub),
                     Arc::clone(&token),
-                    Arc::clone(&active),
+                    Arc::clone(&places),
                     Arc::clone(&streams),
                     Arc::clone(&stop),
                 );
@@ -78,16 +115,15 @@ pub fn serve(
                         let server = Server {
                             hub: &hub,
                             token: token.as_deref(),
-                            bound,
                             streams: &streams,
                             stop: &stop,
                         };
                         server.handle(stream);
-                        count.fetch_sub(1, Ordering::AcqRel);
+                        places_then.give_back(peer);
                     });
                 if spawned.is_err() {
                     // The closure went with the failed spawn: its connection is closed.
-                    active.fetch_sub(1, Ordering::AcqRel);
+                    places.give_back(peer);
                 }
             }
         })
@@ -120,7 +156,6 @@ fn turn_away(mut stream: TcpStream) {
 struct Server<'a> {
     hub: &'a Hub,
     token: Option<&'a str>,
-    bound: SocketAddr,
     streams: &'a AtomicUsize,
     stop: &'a AtomicBool,
 }
@@ -343,7 +378,7 @@ impl Server<'_> {
                 } else {
                     Action::Resume
                 };
-                if let Err(why) = authorize(&request, self.token, self.bound) {
+                if let Err(why) = authorize(&request, self.token) {
                     eprintln!("monitor: {} from {peer} refused: {why}", action.name());
                     respond_json(&mut stream, 403, serde_json::json!({ "error": why }));
                     return;
@@ -370,15 +405,22 @@ impl Server<'_> {
     }
 }
 
+/// How long a refused request's connection is drained before it closes.
+const LINGER: Duration = Duration::from_millis(300);
+
 /// Closes after an answer to a request not read whole: our side first, then what the
-/// client still sends is read and dropped (briefly, bounded), so that the answer is not
-/// lost to a reset.
+/// client still sends is read and dropped for at most [`LINGER`] and 64 KiB, so that the
+/// answer is not lost to a reset.
 fn linger_close(mut stream: TcpStream) {
     let _ = stream.shutdown(std::net::Shutdown::Write);
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
+    let until = std::time::Instant::now() + LINGER;
     let mut sink = [0u8; 4096];
     let mut left: usize = 64 * 1024;
     while left > 0 {
+        let time_left = until.saturating_duration_since(std::time::Instant::now());
+        if time_left.is_zero() || stream.set_read_timeout(Some(time_left)).is_err() {
+            break;
+        }
         match stream.read(&mut sink) {
             Ok(0) | Err(_) => break,
             Ok(n) => left = left.saturating_sub(n),
@@ -393,11 +435,7 @@ fn same_secret(a: &str, b: &str) -> bool {
 }
 
 /// Whether a control request may move the motor.
-fn authorize(
-    request: &Request,
-    token: Option<&str>,
-    bound: SocketAddr,
-) -> std::result::Result<(), String> {
+fn authorize(request: &Request, token: Option<&str>) -> std::result::Result<(), String> {
     let given = request.header(TOKEN_HEADER).ok_or_else(|| {
         format!("a control request must carry the {TOKEN_HEADER} header (the page sends it)")
     })?;
@@ -417,15 +455,16 @@ fn authorize(
                 Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
                 _ => host,
             };
-            // A name must be `localhost`; an address, a loopback one (any of 127/8, ::1) or
-            // the one bound. A rebinding site's Host is its own name.
-            let literal = name
-                .trim_start_matches('[')
-                .trim_end_matches(']')
-                .parse::<std::net::IpAddr>()
-                .ok();
-            if name.eq_ignore_ascii_case("localhost")
-                || literal.is_some_and(|ip| ip.is_loopback() || ip == bound.ip())
+            // A name must be `localhost`; an address, a loopback one (any of 127/8, or
+            // [::1]). A rebinding site's Host is its own name.
+            let literal = match name.strip_prefix('[') {
+                Some(v6) => v6
+                    .strip_suffix(']')
+                    .and_then(|v6| v6.parse::<std::net::Ipv6Addr>().ok())
+                    .map(IpAddr::V6),
+                None => name.parse::<std::net::Ipv4Addr>().ok().map(IpAddr::V4),
+            };
+            if name.eq_ignore_ascii_case("localhost") || literal.is_some_and(|ip| ip.is_loopback())
             {
                 Ok(())
             } else {
@@ -464,7 +503,9 @@ impl Server<'_> {
         if stream.write_all(opening.as_bytes()).is_err() {
             return;
         }
-        while !stop.load(Ordering::Relaxed) {
+        // Until the hub lets go of us: it does after its last state (the run's end), so a
+        // stopping monitor's last state is written; or when it dropped us (too slow).
+        loop {
             let written = match states.recv_timeout(KEEPALIVE) {
                 Ok(state) => {
                     let mut message = String::with_capacity(state.len() + 8);
@@ -473,6 +514,8 @@ impl Server<'_> {
                     message.push_str("\n\n");
                     stream.write_all(message.as_bytes())
                 }
+                // A hub that stopped without letting go (it cannot: it lets go last).
+                Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Relaxed) => return,
                 Err(RecvTimeoutError::Timeout) => stream.write_all(b": keep-alive\n\n"),
                 // The hub dropped us (too slow) or stopped.
                 Err(RecvTimeoutError::Disconnected) => return,
@@ -487,6 +530,24 @@ impl Server<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn places_are_capped_in_all_and_per_other_machine() {
+        let places = Places::default();
+        let other: IpAddr = "192.168.1.20".parse().unwrap();
+        let another: IpAddr = "192.168.1.21".parse().unwrap();
+        let this: IpAddr = "127.0.0.1".parse().unwrap();
+        assert!((0..MAX_PER_PEER).all(|_| places.take(other)));
+        assert!(!places.take(other), "one machine has MAX_PER_PEER places");
+        assert!(places.take(another));
+        places.give_back(other);
+        assert!(places.take(other), "a place given back is free again");
+        let used = MAX_PER_PEER + 1;
+        assert!((used..MAX_CONNECTIONS).all(|_| places.take(this)));
+        assert!(!places.take(this), "MAX_CONNECTIONS in all");
+        places.give_back(this);
+        assert!(places.take(this));
+    }
 
     fn request(text: &str) -> Request {
         parse_head(text.as_bytes()).unwrap().unwrap()
@@ -523,23 +584,25 @@ mod tests {
                 "POST /control/neutral HTTP/1.1\r\nHost: {host}\r\n{token}\r\n"
             ))
         };
-        let bound = SocketAddr::from(([127, 0, 1, 1], 8080));
         // Loopback without a token: the header, and a loopback Host.
-        assert!(authorize(&with("127.0.0.2:8080", Some("")), None, bound).is_ok());
-        assert!(authorize(&with("127.0.1.1:8080", Some("")), None, bound).is_ok());
-        assert!(authorize(&with("LOCALHOST", Some("")), None, bound).is_ok());
-        assert!(authorize(&with("10.0.0.2:8080", Some("")), None, bound).is_err());
-        assert!(authorize(&with("127.0.0.1:8080", Some("")), None, bound).is_ok());
-        assert!(authorize(&with("localhost:8080", Some("x")), None, bound).is_ok());
-        assert!(authorize(&with("[::1]:8080", Some("")), None, bound).is_ok());
-        assert!(authorize(&with("127.0.0.1:8080", None), None, bound).is_err());
-        assert!(authorize(&with("evil.example:8080", Some("")), None, bound).is_err());
+        assert!(authorize(&with("127.0.0.2:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("127.0.1.1:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("LOCALHOST", Some("")), None).is_ok());
+        assert!(authorize(&with("10.0.0.2:8080", Some("")), None).is_err());
+        assert!(authorize(&with("[127.0.0.1]:8080", Some("")), None).is_err());
+        assert!(authorize(&with("127.0.0.1]:8080", Some("")), None).is_err());
+        assert!(authorize(&with("[::1", Some("")), None).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("localhost:8080", Some("x")), None).is_ok());
+        assert!(authorize(&with("[::1]:8080", Some("")), None).is_ok());
+        assert!(authorize(&with("127.0.0.1:8080", None), None).is_err());
+        assert!(authorize(&with("evil.example:8080", Some("")), None).is_err());
         // With a token: exactly it, whatever the Host.
         let token = Some("s3cret-token");
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-token")), token, bound).is_ok());
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-tokem")), token, bound).is_err());
-        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret")), token, bound).is_err());
-        assert!(authorize(&with("127.0.0.1:8080", Some("")), token, bound).is_err());
-        assert!(authorize(&with("127.0.0.1:8080", None), token, bound).is_err());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-token")), token).is_ok());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret-tokem")), token).is_err());
+        assert!(authorize(&with("10.0.0.2:8080", Some("s3cret")), token).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", Some("")), token).is_err());
+        assert!(authorize(&with("127.0.0.1:8080", None), token).is_err());
     }
 }

@@ -197,6 +197,10 @@ impl Hub {
         // Stopped (the run is over and the monitor dropped): the rows still queued, then
         // one last state, which the clients' threads write before they end.
         self.catch_the_end(&mut tracking, &receiver);
+        // A monitor stopped without the run's end (a run that failed to start, say).
+        self.shared()
+            .ended
+            .get_or_insert_with(|| "the harness stopped serving".into());
         self.publish(&mut tracking, receiver.dropped());
         // Dropping the clients' senders ends their threads.
         self.shared().clients.clear();
@@ -291,11 +295,11 @@ impl Hub {
             let fate = match forcing.applied(command.generation) {
                 Some(Applied::From { time }) => Fate::InForce(time),
                 Some(Applied::Refused(why)) => Fate::Refused(why),
+                None if newest_taken.is_some() => Fate::Superseded,
                 // The master reports every set it took before it ends.
                 None if shared.ended.is_some() => {
                     Fate::Refused("the run ended before its next step".into())
                 }
-                None if newest_taken.is_some() => Fate::Superseded,
                 None => continue,
             };
             match &fate {

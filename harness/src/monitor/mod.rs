@@ -114,8 +114,8 @@ impl Flight {
 }
 
 impl Flight {
-    /// The columns the page shows when the run records them.
-    pub fn shown_columns(&self) -> Vec<String> {
+    /// The columns the page shows when the run records them (those its FMUs have).
+    pub fn shown_columns(&self, simulation: &Simulation) -> Vec<String> {
         let kite = ["theta", "phi"].map(|v| format!("{}.{v}", self.kite));
         let controller = self.controller.iter().flat_map(|c| {
             ["u", "theta_hat", "phi_hat", "s_vtp", "delay"].map(|v| format!("{c}.{v}"))
@@ -137,7 +137,18 @@ impl Flight {
             })
             .into_iter()
             .flatten();
-        kite.into_iter().chain(controller).chain(adapter).collect()
+        kite.into_iter()
+            .chain(controller)
+            .chain(adapter)
+            .filter(|column| {
+                column.split_once('.').is_some_and(|(component, variable)| {
+                    simulation
+                        .fmu_of(component)
+                        .and_then(|fmu| fmu.model_description.variable(variable))
+                        .is_some_and(|v| v.causality == "output")
+                })
+            })
+            .collect()
     }
 }
 
@@ -203,13 +214,8 @@ impl Monitor {
         let stop = Arc::new(AtomicBool::new(false));
         let hub = hub::Hub::new(flight, token.is_some(), Arc::clone(&forcing));
         let hub_thread = hub.spawn(receiver, Arc::clone(&stop))?;
-        let event_streams = http::serve(
-            listener,
-            Arc::clone(&hub),
-            token.clone(),
-            addr,
-            Arc::clone(&stop),
-        )?;
+        let event_streams =
+            http::serve(listener, Arc::clone(&hub), token.clone(), Arc::clone(&stop))?;
         Ok(Monitor {
             hub,
             hub_thread: Some(hub_thread),
@@ -242,9 +248,10 @@ impl Monitor {
             ));
         }
         let flight = Flight::of(simulation, kite, &options.params)?;
+        let shown = flight.shown_columns(simulation);
+        let monitor = Monitor::start(monitor, flight)?;
         if let Some(recorded) = &options.record {
-            let missing: Vec<String> = flight
-                .shown_columns()
+            let missing: Vec<String> = shown
                 .into_iter()
                 .filter(|c| !recorded.contains(c))
                 .collect();
@@ -255,7 +262,6 @@ impl Monitor {
                 );
             }
         }
-        let monitor = Monitor::start(monitor, flight)?;
         monitor.attach(options);
         Ok(monitor)
     }
@@ -273,12 +279,20 @@ impl Monitor {
     /// The page's address (on this machine, for a bind to every interface). Without the
     /// token: open it as `URL#token=TOKEN` to control (the fragment is never sent).
     pub fn url(&self) -> String {
-        let host = if self.addr.ip().is_unspecified() {
-            SocketAddr::from(([127, 0, 0, 1], self.addr.port()))
-        } else {
-            self.addr
-        };
-        format!("http://{host}/")
+        format!("http://{}/", self.local_reach())
+    }
+
+    /// The address that reaches it from this machine.
+    fn local_reach(&self) -> SocketAddr {
+        match self.addr {
+            SocketAddr::V4(a) if a.ip().is_unspecified() => {
+                SocketAddr::from(([127, 0, 0, 1], a.port()))
+            }
+            SocketAddr::V6(a) if a.ip().is_unspecified() => {
+                SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, a.port()))
+            }
+            a => a,
+        }
     }
 
     /// Whether control requests need the token.
@@ -300,16 +314,10 @@ impl Drop for Monitor {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         // Wake the accepting thread so that it sees the flag.
-        let wake = match self.addr {
-            SocketAddr::V4(a) if a.ip().is_unspecified() => {
-                SocketAddr::from(([127, 0, 0, 1], a.port()))
-            }
-            SocketAddr::V6(a) if a.ip().is_unspecified() => {
-                SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, a.port()))
-            }
-            a => a,
-        };
-        let _ = std::net::TcpStream::connect_timeout(&wake, std::time::Duration::from_millis(100));
+        let _ = std::net::TcpStream::connect_timeout(
+            &self.local_reach(),
+            std::time::Duration::from_millis(100),
+        );
     }
 }
 
