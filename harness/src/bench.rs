@@ -266,8 +266,9 @@ pub struct FlightFigures {
     pub reaction: Spread,
     /// The wall time from a fault (stall, deaf, disconnect) to the adapter's fmi2Error \[s\].
     pub losses: Vec<(&'static str, Spread)>,
-    /// The same flight again with the live monitor and one page reading its events.
-    pub monitored: LoopTiming,
+    /// Alternating flights of the same length without and with the live monitor and one
+    /// page reading its events (the first without is [`FlightFigures::timing`]).
+    pub monitor_pairs: Vec<(LoopTiming, LoopTiming)>,
 }
 
 /// The flight loop at 33 Hz over a pty: `harness/systems/fly.ssd` against the device
@@ -276,8 +277,9 @@ pub struct FlightFigures {
 /// `repeats` times (the host goes silent after 0.3 s of u = 0.4; the time until the device
 /// reports fail-safe with u_applied = 0 and the motor within 0.02 of neutral, on the
 /// device's clock), and `repeats` times each, the wall time from a device that stalls,
-/// stops reading commands (link_timeout 0.5 s) or hangs up to the adapter's fmi2Error.
-pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
+/// stops reading commands (link_timeout 0.5 s) or hangs up to the adapter's fmi2Error;
+/// and `pairs` alternating flights without and with the live monitor and a page.
+pub fn flight(seconds: f64, repeats: usize, pairs: usize) -> Result<FlightFigures> {
     use kite_device_sim::{DeviceSim, SimOptions};
     let dir = tempfile::tempdir().map_err(|e| cosim_master::Error::io(std::env::temp_dir(), e))?;
     let sim_error = |e: kite_device_sim::DeviceSimError| cosim_master::Error::Usage(e.to_string());
@@ -309,7 +311,24 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
             .ok_or_else(|| cosim_master::Error::Usage("a paced run without timing".into()))
     };
     let timing = timing_of(&options)?;
-    let monitored = {
+    let table = cosim_master::record::Table::read(&flight_log)?;
+    let stale_steps = table
+        .column("hardware.link_ok")
+        .map_or(0, |ok| ok.iter().filter(|&&x| x != 1.0).count());
+    let tracking = match kite_analysis::metrics::path_of(&simulation, &options.params) {
+        Some(path) => {
+            // 10 s of settling, less for a short flight.
+            let evaluate = kite_analysis::metrics::EvaluateOptions {
+                plant: "hardware".into(),
+                settle: (options.stop.unwrap_or(seconds) / 3.0).min(10.0),
+                ..Default::default()
+            };
+            kite_analysis::metrics::evaluate(&table, &path?, &evaluate).ok()
+        }
+        None => None,
+    };
+
+    let monitored_flight = || -> Result<LoopTiming> {
         let mut options = options.clone();
         options.output = Some(dir.path().join("monitored.csv"));
         let monitor = crate::monitor::Monitor::watch(
@@ -330,24 +349,18 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
                 "the monitored flight's page read no events".into(),
             ));
         }
-        timing
+        Ok(timing)
     };
-    let table = cosim_master::record::Table::read(&flight_log)?;
-    let stale_steps = table
-        .column("hardware.link_ok")
-        .map_or(0, |ok| ok.iter().filter(|&&x| x != 1.0).count());
-    let tracking = match kite_analysis::metrics::path_of(&simulation, &options.params) {
-        Some(path) => {
-            // 10 s of settling, less for a short flight.
-            let evaluate = kite_analysis::metrics::EvaluateOptions {
-                plant: "hardware".into(),
-                settle: (options.stop.unwrap_or(seconds) / 3.0).min(10.0),
-                ..Default::default()
-            };
-            kite_analysis::metrics::evaluate(&table, &path?, &evaluate).ok()
-        }
-        None => None,
-    };
+    // Alternately, so that the machine's drift falls on both alike.
+    let mut monitor_pairs = Vec::with_capacity(pairs.max(1));
+    for k in 0..pairs.max(1) {
+        let without = if k == 0 {
+            timing.clone()
+        } else {
+            timing_of(&options)?
+        };
+        monitor_pairs.push((without, monitored_flight()?));
+    }
 
     let fmu = Fmu::load(crate::package::default_workspace().join("target/fmu/kite_hardware.fmu"))?;
     let var = |name: &str| {
@@ -429,7 +442,7 @@ pub fn flight(seconds: f64, repeats: usize) -> Result<FlightFigures> {
         ticks: (time.len(), skipped),
         reaction: Spread::of(reactions),
         losses,
-        monitored,
+        monitor_pairs,
     })
 }
 

@@ -3,6 +3,7 @@
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use cosim_master::master::{InputOverride, ParamOverride};
+use cosim_master::realtime::LoopTiming;
 use cosim_master::record::Table;
 use cosim_master::{Algorithm, Outcome, RunOptions, RunReport, Simulation, SystemDef};
 use harness::package::{package_workspace, PackageOptions};
@@ -130,6 +131,10 @@ enum Command {
         /// Wall-clock seconds of the flight-loop benchmark over a pty (0: skip it).
         #[arg(long, default_value_t = 30.0)]
         flight_seconds: f64,
+        /// Pairs of flights without and with the live monitor (alternating, each of
+        /// --flight-seconds).
+        #[arg(long, default_value_t = 2)]
+        flight_pairs: usize,
     },
 }
 
@@ -641,23 +646,41 @@ fn bench(
     no_package: bool,
     python: Option<PathBuf>,
     flight_seconds: f64,
+    flight_pairs: usize,
 ) -> cosim_master::Result<()> {
     if !no_package {
         package(false, false, false, &[])?;
     }
     if flight_seconds > 0.0 {
         // First, while the machine is otherwise idle: this measures wall-clock timing.
-        let figures = harness::bench::flight(flight_seconds, repeats)?;
+        let figures = harness::bench::flight(flight_seconds, repeats, flight_pairs)?;
         println!(
             "flight loop (fly.ssd over a pty to the device simulator, 33 Hz, {flight_seconds} s): {}; {} steps with link_ok false (stale_after 0.05 s)",
             figures.timing, figures.stale_steps
         );
-        let ratio = |with: f64, without: f64| with / without.max(1e-12);
+        let pairs = &figures.monitor_pairs;
+        for (k, (without, with)) in pairs.iter().enumerate() {
+            println!(
+                "flight pair {}: without the monitor jitter p50 {:.3} ms, p99 {:.3} ms, {} overruns; with the monitor and one page reading its events p50 {:.3} ms, p99 {:.3} ms, {} overruns",
+                k + 1,
+                without.jitter_p50 * 1e3,
+                without.jitter_p99 * 1e3,
+                without.overruns,
+                with.jitter_p50 * 1e3,
+                with.jitter_p99 * 1e3,
+                with.overruns
+            );
+        }
+        let mean = |of: &dyn Fn(&(LoopTiming, LoopTiming)) -> f64| {
+            pairs.iter().map(of).sum::<f64>() / pairs.len().max(1) as f64
+        };
+        let (p50_without, p50_with) = (mean(&|p| p.0.jitter_p50), mean(&|p| p.1.jitter_p50));
+        let (p99_without, p99_with) = (mean(&|p| p.0.jitter_p99), mean(&|p| p.1.jitter_p99));
         println!(
-            "flight loop with the live monitor and one page reading its events: {}; jitter with/without: p50 {:.2}x, p99 {:.2}x",
-            figures.monitored,
-            ratio(figures.monitored.jitter_p50, figures.timing.jitter_p50),
-            ratio(figures.monitored.jitter_p99, figures.timing.jitter_p99)
+            "flight loop with the live monitor against without ({} alternating pairs, means): jitter p50 {:.2}x, p99 {:.2}x",
+            pairs.len(),
+            p50_with / p50_without.max(1e-12),
+            p99_with / p99_without.max(1e-12)
         );
         match &figures.tracking {
             Some(m) => println!(
@@ -1051,8 +1074,16 @@ fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
             no_package,
             python,
             flight_seconds,
+            flight_pairs,
         }) => {
-            bench(steps, repeats, no_package, python, flight_seconds)?;
+            bench(
+                steps,
+                repeats,
+                no_package,
+                python,
+                flight_seconds,
+                flight_pairs,
+            )?;
             Ok(ExitCode::SUCCESS)
         }
     }
