@@ -396,10 +396,7 @@ macro_rules! getter {
             guard::<M>(c, $c_name, allowed::GET, |inst| {
                 let vrs = unsafe { array(vr, n, "vr") }?;
                 let out = unsafe { array_mut(out, n, "value") }?;
-                let values = inst.get(vrs, Kind::$kind)?;
-                for (slot, value) in out.iter_mut().zip(values) {
-                    *slot = $convert(value);
-                }
+                inst.get(vrs, Kind::$kind, |k, value| out[k] = $convert(value))?;
                 Ok(Status::Ok)
             })
         }
@@ -460,12 +457,7 @@ macro_rules! setter {
             guard::<M>(c, $c_name, allowed::SET, |inst| {
                 let vrs = unsafe { array(vr, n, "vr") }?;
                 let raw = unsafe { array(value, n, "value") }?;
-                let values = vrs
-                    .iter()
-                    .zip(raw)
-                    .map(|(vr, x)| $convert(*vr, *x))
-                    .collect::<Result<Vec<Value>, String>>()?;
-                inst.set(vrs, values)?;
+                inst.set(vrs, |k| $convert(vrs[k], raw[k]))?;
                 Ok(Status::Ok)
             })
         }

@@ -419,32 +419,43 @@ impl<M: Model> Instance<M> {
         crate::variables::declaration(M::INFO.variables, vr, kind)
     }
 
-    /// Reads values; in initialization mode the outputs are first computed.
+    /// Reads values, handing `each` the place of each and its value (no allocation: a
+    /// getter is called every step); in initialization mode the outputs are first
+    /// computed.
     pub(crate) fn get(
         &mut self,
         vrs: &[fmi2ValueReference],
         kind: Kind,
-    ) -> Result<Vec<&Value>, String> {
+        mut each: impl FnMut(usize, &Value),
+    ) -> Result<(), String> {
         for &vr in vrs {
             self.decl(vr, kind)?;
         }
         if self.core.state == MachineState::InitializationMode {
             self.ensure_model()?;
         }
-        Ok(vrs.iter().filter_map(|&vr| self.values.get(vr)).collect())
+        for (k, &vr) in vrs.iter().enumerate() {
+            if let Some(value) = self.values.get(vr) {
+                each(k, value);
+            }
+        }
+        Ok(())
     }
 
-    /// Checks every value first and sets them only if all are acceptable.
+    /// Checks every value first and sets them only if all are acceptable; `value_of(k)`
+    /// is the value for `vrs[k]`, converted twice rather than collected (no allocation: a
+    /// setter is called every step).
     pub(crate) fn set(
         &mut self,
         vrs: &[fmi2ValueReference],
-        values: Vec<Value>,
+        value_of: impl Fn(usize) -> Result<Value, String>,
     ) -> Result<(), String> {
         let before_end = matches!(
             self.core.state,
             MachineState::Instantiated | MachineState::InitializationMode
         );
-        for (&vr, value) in vrs.iter().zip(&values) {
+        for (k, &vr) in vrs.iter().enumerate() {
+            let value = &value_of(k)?;
             let kind = match value {
                 Value::Real(_) => Kind::Real,
                 Value::Integer(_) => Kind::Integer,
@@ -459,8 +470,8 @@ impl<M: Model> Instance<M> {
             && vrs.iter().any(|&vr| {
                 M::INFO.variables[vr as usize].causality == crate::variables::Causality::Parameter
             });
-        for (&vr, value) in vrs.iter().zip(values) {
-            self.values.put(vr, value);
+        for (k, &vr) in vrs.iter().enumerate() {
+            self.values.put(vr, value_of(k)?);
         }
         if before_end {
             self.core.model_stale = true;

@@ -103,8 +103,11 @@ impl Angles {
 /// [`rates_with_turn`] from the state's [`Angles`].
 pub fn rates_at(p: &KiteParams, a: &Angles, g_u: f64) -> KiteRates {
     let w_bar = p.w * p.e * a.cos_theta; // Eq. 2
-    let theta_dot = w_bar / p.l * (a.cos_psi - a.sin_theta / (a.cos_theta * p.e));
-    let phi_dot = -w_bar / (p.l * a.sin_theta) * a.sin_psi;
+                                         // Eq. 1a with w_bar tan θ / E = w sin θ, and one division for 1a and 1b (a third of
+                                         // the divisions: they are the dearest operations of the plant's sub-steps).
+    let over_l_sin_theta = 1.0 / (p.l * a.sin_theta);
+    let theta_dot = (w_bar * a.cos_psi - p.w * a.sin_theta) * a.sin_theta * over_l_sin_theta;
+    let phi_dot = -w_bar * a.sin_psi * over_l_sin_theta;
     let psi_dot = w_bar * g_u + phi_dot * a.cos_theta;
     KiteRates {
         theta_dot,
@@ -157,6 +160,12 @@ pub fn rates_jacobian(
 pub fn velocity_angle(p: &KiteParams, s: &KiteState) -> f64 {
     let (sin_psi, cos_psi) = trig::sin_cos(s.psi);
     trig::atan2(sin_psi, cos_psi - trig::tan(s.theta) / p.e)
+}
+
+/// [`velocity_angle`] from the state's [`Angles`], for a caller that has them (no
+/// further `sin_cos` or `tan`; the same to a rounding).
+pub fn velocity_angle_at(p: &KiteParams, a: &Angles) -> f64 {
+    trig::atan2(a.sin_psi, a.cos_psi - a.sin_theta / (a.cos_theta * p.e))
 }
 
 /// The kite's speed over the sphere, `|v| = L sqrt(θ̇² + (φ̇ sin θ)²)` [m/s].
@@ -272,7 +281,9 @@ pub(crate) fn rk4_stage(s: &KiteState, k: &KiteRates, f: f64) -> KiteState {
 
 /// RK4's weighted mean of the four stages' rates.
 pub(crate) fn rk4_mean(a: f64, b: f64, c: f64, d: f64) -> f64 {
-    (a + 2.0 * b + 2.0 * c + d) / 6.0
+    // A product by the constant 1/6, not a division: the same to a rounding, a fifth of
+    // the time.
+    (a + 2.0 * b + 2.0 * c + d) * (1.0 / 6.0)
 }
 
 /// The state after an RK4 step of `dt` from `s` with the stages' rates `k`.

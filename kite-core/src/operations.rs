@@ -90,8 +90,8 @@ impl Mul<f64> for Operations {
     }
 }
 
-/// Eq. 1 at one state (`model::rates_with_turn`): the angles' `sin_cos`, 14 operations.
-const RATES: Operations = Operations::new(14.0, 2.0, 0.0);
+/// Eq. 1 at one state (`model::rates_with_turn`): the angles' `sin_cos`, 15 operations.
+const RATES: Operations = Operations::new(15.0, 2.0, 0.0);
 /// `model::rk4_step_with_turn`: four rates, three stage states (6 each), the weighted
 /// means and the update (8 per coordinate), `dt / 2`.
 const RK4_STEP: Operations = Operations::new(
@@ -266,22 +266,22 @@ mod tests {
         );
         assert_eq!((controller.lms.len(), controller.n_d), (20, 9));
         let counted = controller_sample(&controller);
-        // Outputs 48 + paths 1465 + LMS 123 + 120 + 42 + observer 10 + 880 + 256 + 597,
-        // prediction 9 × (10 + 100 + 40), search 10 + 100 + 281 + 21 + (320 + 15 × 262 +
-        // 21 × 15 × 45 + 21 × 142) / 3.
-        let by_hand = 48.0
+        // Outputs 49 + paths 1465 + LMS 123 + 120 + 44 + observer 10 + 884 + 256 + 597,
+        // prediction 9 × (10 + 104 + 40), search 10 + 104 + 282 + 21 + (320 + 15 × 262 +
+        // 21 × 15 × 45 + 21 × 142) / 3 (Eq. 1 at one state: 15 operations).
+        let by_hand = 49.0
             + 1465.0
             + 123.0
             + 120.0
-            + 42.0
+            + 44.0
             + 10.0
-            + 880.0
+            + 884.0
             + 256.0
             + 597.0
-            + 9.0 * 150.0
+            + 9.0 * 154.0
             + 10.0
-            + 100.0
-            + 281.0
+            + 104.0
+            + 282.0
             + 21.0
             + (320.0 + 15.0 * 262.0 + 21.0 * 15.0 * 45.0 + 21.0 * 142.0) / 3.0;
         assert!(

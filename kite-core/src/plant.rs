@@ -16,7 +16,7 @@
 //! saturation. With every imperfection off the plant computes exactly Eq. 1.
 
 use crate::delay::InputDelay;
-use crate::model::{self, DomainExit, KiteParams, KiteRates, KiteState};
+use crate::model::{self, Angles, DomainExit, KiteParams, KiteRates, KiteState};
 use crate::sensor::{SensorParams, Sensors};
 use crate::sphere::{self, Vec3};
 use crate::trig;
@@ -295,13 +295,14 @@ impl Plant {
         }
     }
 
-    /// The rates of θ, φ, ψ and δ with wind `p.w`, delayed input `u`, steering state `delta`.
-    fn rates(&self, p: &KiteParams, s: &KiteState, delta: f64, u: f64) -> (KiteRates, f64) {
+    /// The rates of θ, φ, ψ and δ with wind `p.w`, delayed input `u`, steering state `delta`,
+    /// at a state with the angles `a`.
+    fn rates(&self, p: &KiteParams, a: &Angles, delta: f64, u: f64) -> (KiteRates, f64) {
         let st = &self.steering;
         let acting = if st.lag > 0.0 { delta } else { u };
-        let w_bar = model::airspeed(p, s.theta);
+        let w_bar = p.w * p.e * a.cos_theta; // Eq. 2
         let gain = st.gain(p.g, w_bar, self.params.w * p.e);
-        let rates = model::rates_with_turn(p, s, gain * st.shape(acting));
+        let rates = model::rates_at(p, a, gain * st.shape(acting));
         let delta_dot = if st.lag > 0.0 {
             (u - delta) / st.lag
         } else {
@@ -322,11 +323,11 @@ impl Plant {
         if self.steering.is_ideal() {
             return (model::rk4_step(p, s, u, dt), u);
         }
-        let stage = model::rk4_stage;
-        let (k1, d1) = self.rates(p, s, delta, u);
-        let (k2, d2) = self.rates(p, &stage(s, &k1, dt / 2.0), delta + dt / 2.0 * d1, u);
-        let (k3, d3) = self.rates(p, &stage(s, &k2, dt / 2.0), delta + dt / 2.0 * d2, u);
-        let (k4, d4) = self.rates(p, &stage(s, &k3, dt), delta + dt * d3, u);
+        let at = |k: &KiteRates, f: f64| Angles::of(&model::rk4_stage(s, k, f));
+        let (k1, d1) = self.rates(p, &Angles::of(s), delta, u);
+        let (k2, d2) = self.rates(p, &at(&k1, dt / 2.0), delta + dt / 2.0 * d1, u);
+        let (k3, d3) = self.rates(p, &at(&k2, dt / 2.0), delta + dt / 2.0 * d2, u);
+        let (k4, d4) = self.rates(p, &at(&k3, dt), delta + dt * d3, u);
         let state = model::rk4_update(s, [&k1, &k2, &k3, &k4], dt);
         let delta = if self.steering.lag > 0.0 {
             delta + dt * model::rk4_mean(d1, d2, d3, d4)
@@ -425,8 +426,9 @@ impl Plant {
     pub fn advance(&mut self, t: f64, h: f64, u: f64) -> Advance {
         self.delay.hold(t, u);
         let end = t + h;
-        let mut knots = self.delay.switches_in(t, end);
-        knots.push(end);
+        // The input's switches inside the step, then its end (without a switch, as in most
+        // steps, nothing is allocated).
+        let knots = self.delay.switches_in(t, end).into_iter().chain([end]);
         let turn_rate = self.wind.params.direction_rate;
         let mut start = t;
         for knot in knots {
@@ -505,8 +507,10 @@ impl Plant {
             ..self.params
         };
         let s = &self.state;
+        // One sin_cos each of θ and ψ for the rates, γ and the speed.
+        let angles = Angles::of(s);
         let u_delayed = self.delay.delayed_after(self.time);
-        let (rates, _) = self.rates(&p, s, self.delta, u_delayed);
+        let (rates, _) = self.rates(&p, &angles, self.delta, u_delayed);
         let acting = if self.steering.lag > 0.0 {
             self.delta
         } else {
@@ -514,11 +518,11 @@ impl Plant {
         };
         let ground = turned(s, self.direction);
         let gamma = if self.direction == 0.0 {
-            model::velocity_angle(&p, s)
+            model::velocity_angle_at(&p, &angles)
         } else {
             let velocity = turned(
                 &KiteState {
-                    psi: model::velocity_angle(&p, s),
+                    psi: model::velocity_angle_at(&p, &angles),
                     ..*s
                 },
                 self.direction,
@@ -532,7 +536,7 @@ impl Plant {
             psi_dot: rates.psi_dot,
             gamma: model::wrap_angle(gamma),
             xyz: model::position(&ground, p.l),
-            speed: p.l * rates.theta_dot.hypot(rates.phi_dot * trig::sin(s.theta)),
+            speed: p.l * rates.theta_dot.hypot(rates.phi_dot * angles.sin_theta),
             u_delayed,
             u_effective: self.steering.shape(acting),
             wind_speed: p.w,
