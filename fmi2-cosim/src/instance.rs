@@ -435,16 +435,20 @@ impl<M: Model> Instance<M> {
             self.ensure_model()?;
         }
         for (k, &vr) in vrs.iter().enumerate() {
-            if let Some(value) = self.values.get(vr) {
-                each(k, value);
-            }
+            // Every declared variable has a value: a missing one is this layer's bug.
+            let value = self
+                .values
+                .get(vr)
+                .ok_or_else(|| format!("value reference {vr} has no value"))?;
+            each(k, value);
         }
         Ok(())
     }
 
     /// Checks every value first and sets them only if all are acceptable; `value_of(k)`
-    /// is the value for `vrs[k]`, converted twice rather than collected (no allocation: a
-    /// setter is called every step).
+    /// is the value for `vrs[k]`, called once to check and once to set (it must give the
+    /// same value both times), so that the numeric setters, called every step, allocate
+    /// nothing (a string is copied twice).
     pub(crate) fn set(
         &mut self,
         vrs: &[fmi2ValueReference],
@@ -471,7 +475,10 @@ impl<M: Model> Instance<M> {
                 M::INFO.variables[vr as usize].causality == crate::variables::Causality::Parameter
             });
         for (k, &vr) in vrs.iter().enumerate() {
-            self.values.put(vr, value_of(k)?);
+            // The same conversion as checked above: it cannot fail now.
+            if let Ok(value) = value_of(k) {
+                self.values.put(vr, value);
+            }
         }
         if before_end {
             self.core.model_stale = true;

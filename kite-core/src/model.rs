@@ -102,9 +102,9 @@ impl Angles {
 
 /// [`rates_with_turn`] from the state's [`Angles`].
 pub fn rates_at(p: &KiteParams, a: &Angles, g_u: f64) -> KiteRates {
-    let w_bar = p.w * p.e * a.cos_theta; // Eq. 2
-                                         // Eq. 1a with w_bar tan θ / E = w sin θ, and one division for 1a and 1b (a third of
-                                         // the divisions: they are the dearest operations of the plant's sub-steps).
+    // Eq. 2; Eq. 1a with w_bar tan θ / E = w sin θ, and one division for 1a and 1b (a
+    // third of the divisions: they are the dearest operations of the plant's sub-steps).
+    let w_bar = p.w * p.e * a.cos_theta;
     let over_l_sin_theta = 1.0 / (p.l * a.sin_theta);
     let theta_dot = (w_bar * a.cos_psi - p.w * a.sin_theta) * a.sin_theta * over_l_sin_theta;
     let phi_dot = -w_bar * a.sin_psi * over_l_sin_theta;
