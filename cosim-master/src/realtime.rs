@@ -62,8 +62,8 @@ impl std::fmt::Display for LoopTiming {
     }
 }
 
-/// The `q`-quantile of sorted data (nearest rank).
-fn quantile(sorted: &[f64], q: f64) -> f64 {
+/// The `q`-quantile of sorted data (nearest rank); 0 for no data.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
     }

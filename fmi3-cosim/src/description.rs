@@ -223,7 +223,7 @@ fn with_token<M: Model>(token: &str) -> String {
             model_identifier: info.model_identifier.to_string(),
             needs_execution_tool: Some(false),
             can_be_instantiated_only_once_per_process: Some(false),
-            // fmi-export has no FMU state yet (its functions are `todo!()`): off.
+            // fmi-export has no FMU state yet (its functions are placeholders that panic): off.
             can_get_and_set_fmu_state: Some(false),
             can_serialize_fmu_state: Some(false),
             provides_directional_derivatives: Some(false),

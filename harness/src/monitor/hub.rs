@@ -29,6 +29,30 @@ const JITTER_SAMPLES: usize = 2000;
 /// Points of the desired path sent to the page.
 const PATH_POINTS: usize = 512;
 
+/// The kite component's outputs the page shows (the plant has the first two, the
+/// hardware adapter all of them), read by [`Hub::state_json`].
+pub const KITE_SHOWN: [&str; 10] = [
+    "theta",
+    "phi",
+    "u_applied",
+    "link_ok",
+    "state_age",
+    "failsafe",
+    "armed",
+    "bad_frames",
+    "device_bad_frames",
+    "encoder_fault",
+];
+/// The controller's outputs the page shows.
+pub const CONTROLLER_SHOWN: [&str; 6] = [
+    "u",
+    "theta_hat",
+    "phi_hat",
+    "s_vtp",
+    "delay",
+    "delay_confidence",
+];
+
 /// A control command of the page.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Action {
@@ -370,12 +394,12 @@ impl Hub {
         };
         let mut late: Vec<f64> = tracking.lateness.iter().map(|(_, l)| *l).collect();
         late.sort_by(f64::total_cmp);
+        // As the run's own loop timing counts them (nearest rank).
         let quantile_ms = |q: f64| {
             if late.is_empty() {
                 Value::Null
             } else {
-                let rank = (q * late.len() as f64).ceil() as usize;
-                round3(late[rank.clamp(1, late.len()) - 1] * 1e3)
+                round3(cosim_master::realtime::quantile(&late, q) * 1e3)
             }
         };
         let rms =

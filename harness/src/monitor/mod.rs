@@ -116,30 +116,13 @@ impl Flight {
 impl Flight {
     /// The columns the page shows when the run records them (those its FMUs have).
     pub fn shown_columns(&self, simulation: &Simulation) -> Vec<String> {
-        let kite = ["theta", "phi"].map(|v| format!("{}.{v}", self.kite));
+        let kite = hub::KITE_SHOWN.iter().map(|v| format!("{}.{v}", self.kite));
         let controller = self.controller.iter().flat_map(|c| {
-            ["u", "theta_hat", "phi_hat", "s_vtp", "delay"].map(|v| format!("{c}.{v}"))
+            hub::CONTROLLER_SHOWN
+                .iter()
+                .map(move |v| format!("{c}.{v}"))
         });
-        let adapter = self
-            .neutral
-            .iter()
-            .any(|p| p.variable == "arm")
-            .then(|| {
-                [
-                    "u_applied",
-                    "link_ok",
-                    "state_age",
-                    "failsafe",
-                    "armed",
-                    "bad_frames",
-                ]
-                .map(|v| format!("{}.{v}", self.kite))
-            })
-            .into_iter()
-            .flatten();
-        kite.into_iter()
-            .chain(controller)
-            .chain(adapter)
+        kite.chain(controller)
             .filter(|column| {
                 column.split_once('.').is_some_and(|(component, variable)| {
                     simulation
