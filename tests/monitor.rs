@@ -46,14 +46,34 @@ fn control(addr: SocketAddr, action: &str, token: Option<&str>) -> (u16, String)
     )
 }
 
-/// Reads the event stream until a state satisfies `done` (at most 400 states: 20 s).
-fn state_until(addr: SocketAddr, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+/// Opens an event stream and reads past its status line, which must be 200: the
+/// stream then holds its place at the monitor.
+fn events(addr: SocketAddr) -> BufReader<TcpStream> {
     let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
     stream
         .set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
     write!(stream, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
-    let reader = BufReader::new(stream);
+    let mut reader = BufReader::new(stream);
+    let mut status = String::new();
+    reader.read_line(&mut status).expect("the status line");
+    assert!(
+        status.starts_with("HTTP/1.1 200"),
+        "the event stream: {status}"
+    );
+    reader
+}
+
+/// Reads the event stream until a state satisfies `done` (at most 400 states: 20 s).
+fn state_until(addr: SocketAddr, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    state_in(events(addr), done)
+}
+
+/// Reads an open event stream until a state satisfies `done` (at most 400 states: 20 s).
+fn state_in(
+    reader: BufReader<TcpStream>,
+    done: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
     let mut seen = 0;
     let mut last = serde_json::Value::Null;
     for line in reader.lines() {
@@ -379,8 +399,9 @@ fn hostile_and_idle_clients_never_stop_the_run() {
     )
     .expect("monitor");
     let addr = monitor.local_addr();
-    // A page that stays to the end sees it.
-    let watcher = std::thread::spawn(move || state_until(addr, |s| !s["ended"].is_null()));
+    // A page that stays to the end sees it. It holds its place before the others come.
+    let watching = events(addr);
+    let watcher = std::thread::spawn(move || state_in(watching, |s| !s["ended"].is_null()));
     let clients =
         std::thread::spawn(move || {
             let mut seen = std::collections::BTreeMap::<&str, String>::new();
