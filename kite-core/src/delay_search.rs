@@ -36,8 +36,9 @@
 
 use crate::lms::InputHistory;
 use crate::model::{self, KiteParams, KiteState};
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, Matrix5x3, Vector3, Vector4, Vector5};
 use std::collections::VecDeque;
+use std::ops::AddAssign;
 
 /// One candidate's fit to a window.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -451,11 +452,9 @@ impl DelaySearch {
     fn fit_window(&self, history: &InputHistory) -> Option<Vec<Fit>> {
         let w = self.window;
         let start = self.samples.front()?;
-        // The input commanded at window sample i (0 = the window's start) delayed by n.
         // The inputs the window's candidates read, newest first: window sample i delayed by
         // n acts with u_{k-1-(w-1-i+n)}.
         let commands: Vec<f64> = history.since(0).take(w + self.n_max).collect();
-        let input = |i: usize, n: usize| commands[w - 1 - i + n];
         // Each step's (θ, φ, ψ) block of Φ and of B, and whether its end was measured: only
         // (θ, φ, ψ) respond to a turn (it does not move the wind scale: Φ's last row is the
         // identity's, B's last entry 0), so a response's fourth component stays 0 and Φ's
@@ -501,25 +500,7 @@ impl DelaySearch {
                 }
             }
         }
-        // The response `b` of the measured positions to a unit-gain turn `u_{k-n}`, as the
-        // sums the normal equations need: `Gᵀb`, `bᵀb`, `bᵀy`.
-        let response = |n: usize| -> (Vector4<f64>, f64, f64) {
-            let (mut gtb, mut btb, mut bty) = (Vector4::zeros(), 0.0, 0.0);
-            let mut z = Vector3::zeros();
-            let mut row = 0;
-            for (i, (phi, b, measured)) in steps.iter().enumerate() {
-                z = phi * z + b * input(i, n);
-                if *measured {
-                    for r in 0..2 {
-                        gtb += g_rows[row] * z[r];
-                        btb += z[r] * z[r];
-                        bty += z[r] * y[row];
-                        row += 1;
-                    }
-                }
-            }
-            (gtb, btb, bty)
-        };
+        let sums = self.responses(&steps, &g_rows, &y, &commands);
         let sigma2 = self.noise_variance;
         // Priors: the observer's covariance with floors on the heading and the wind scale
         // (it was estimated with the delay in use); the gain around g.
@@ -556,8 +537,8 @@ impl DelaySearch {
         let state_only = state_factor.solve(&state_rhs);
         let fits = self
             .candidates()
-            .map(|n| {
-                let (gtb, btb, bty) = response(n);
+            .zip(sums)
+            .map(|(_, (gtb, btb, bty))| {
                 let coupling = gtb / sigma2;
                 let along = state_factor.solve(&coupling);
                 let schur = btb / sigma2 + gain_precision - coupling.dot(&along);
@@ -583,6 +564,75 @@ impl DelaySearch {
             })
             .collect();
         Some(fits)
+    }
+
+    /// Every candidate's response `b(n)` of the measured positions to its turns
+    /// `u_{k-n}` with unit gain, as the sums its normal equations need: `Gᵀb`, `bᵀb`,
+    /// `bᵀy` (`steps`: each step's `(θ, φ, ψ)` blocks of `Φ` and `B` and whether its end
+    /// was measured; `g_rows`, `y`: the measured rows; `commands`: the inputs, newest
+    /// first).
+    ///
+    /// `Gᵀb` and `bᵀy` are linear in the inputs: `Σ_i a_i u_{i-n}` with weights `a_i`
+    /// that no candidate changes, found once by the adjoint recursion
+    /// `Λ_i = M_i + Λ_{i+1} Φ_{i+1}`, `a_i = Λ_i B_i` (`M_i` maps a response at step
+    /// `i`'s end to its measured rows' terms). Only `bᵀb` needs each response itself,
+    /// `z_{i+1} = Φ_i z_i + B_i u_{i-n}`: the candidates run side by side, step by step,
+    /// independent of one another (the loop the processor overlaps and vectorises).
+    fn responses(
+        &self,
+        steps: &[(Matrix3<f64>, Vector3<f64>, bool)],
+        g_rows: &[Vector4<f64>],
+        y: &[f64],
+        commands: &[f64],
+    ) -> Vec<(Vector4<f64>, f64, f64)> {
+        let w = steps.len();
+        // a_i: four weights of Gᵀb, one of bᵀy.
+        let mut weights = vec![Vector5::<f64>::zeros(); w];
+        let mut adjoint = Matrix5x3::<f64>::zeros();
+        let mut row = g_rows.len();
+        for i in (0..w).rev() {
+            let (_, b, measured) = &steps[i];
+            if let Some((phi, _, _)) = steps.get(i + 1) {
+                adjoint *= phi;
+            }
+            if *measured {
+                row -= 2;
+                for r in 0..2 {
+                    let mut column = adjoint.column_mut(r);
+                    column.fixed_rows_mut::<4>(0).add_assign(g_rows[row + r]);
+                    column[4] += y[row + r];
+                }
+            }
+            weights[i] = adjoint * b;
+        }
+        let count = self.scores.len();
+        let stride = self.stride;
+        let mut z = [[0.0; MAX_CANDIDATES]; 3];
+        let mut btb = [0.0; MAX_CANDIDATES];
+        let mut linear = [[0.0; MAX_CANDIDATES]; 5];
+        for (i, ((phi, b, measured), a)) in steps.iter().zip(&weights).enumerate() {
+            // Candidate c reads u_{k-1-(w-1-i+n)} with n = n_min + c · stride.
+            let inputs = &commands[w - 1 - i + self.n_min..];
+            for c in 0..count {
+                let u = inputs[c * stride];
+                let (z0, z1, z2) = (z[0][c], z[1][c], z[2][c]);
+                for r in 0..3 {
+                    z[r][c] = phi[(r, 0)] * z0 + phi[(r, 1)] * z1 + phi[(r, 2)] * z2 + b[r] * u;
+                }
+                if *measured {
+                    btb[c] += z[0][c] * z[0][c] + z[1][c] * z[1][c];
+                }
+                for r in 0..5 {
+                    linear[r][c] += a[r] * u;
+                }
+            }
+        }
+        (0..count)
+            .map(|c| {
+                let gtb = Vector4::new(linear[0][c], linear[1][c], linear[2][c], linear[3][c]);
+                (gtb, btb[c], linear[4][c])
+            })
+            .collect()
     }
 }
 
@@ -705,6 +755,130 @@ mod tests {
             );
             assert_eq!(search.in_use, n);
         }
+    }
+
+    /// Every candidate's fit by the definitions in `fit_window`'s documentation, with no
+    /// elimination: the trajectory's sensitivity and each candidate's response run sample
+    /// by sample in all four coordinates, the measured rows stacked into one matrix
+    /// `[G b]`, and the regularised normal equations in `(δ, α)` solved whole.
+    fn direct_fits(search: &DelaySearch, history: &InputHistory) -> Vec<(f64, f64)> {
+        let w = search.window;
+        let (samples, transitions) = (&search.samples, &search.transitions);
+        let sigma2 = search.noise_variance;
+        let mut q = Vector4::zeros();
+        let mut sensitivity = Matrix4::identity();
+        let mut rows: Vec<(Vector4<f64>, f64, usize, usize)> = Vec::new();
+        for i in 0..w {
+            let (to, t) = (&samples[i + 1], &transitions[i]);
+            let mut correction = to.state - t.prior;
+            correction[1] = model::wrap_angle(correction[1]);
+            correction[2] = model::wrap_angle(correction[2]);
+            q = t.phi * q + t.b * to.turn + correction;
+            sensitivity = t.phi * sensitivity;
+            if let Some((theta, phi)) = to.measured {
+                let y = [
+                    theta - to.state[0] + q[0],
+                    model::wrap_angle(phi - to.state[1]) + q[1],
+                ];
+                for (r, y) in y.into_iter().enumerate() {
+                    rows.push((sensitivity.row(r).transpose(), y, i, r));
+                }
+            }
+        }
+        let mut prior = samples[0].covariance;
+        prior[(2, 2)] = prior[(2, 2)].max(search.tuning.sigma_heading.powi(2));
+        prior[(3, 3)] = prior[(3, 3)].max(search.tuning.sigma_wind_scale.powi(2));
+        for i in 0..2 {
+            prior[(i, i)] = prior[(i, i)].max(sigma2);
+        }
+        let precision = prior.try_inverse().unwrap();
+        let g = search.model.g;
+        let sigma_gain = search.tuning.sigma_gain * g;
+        search
+            .candidates()
+            .map(|n| {
+                // The response to u_{k-n} with unit gain, all four coordinates.
+                let mut z = Vector4::zeros();
+                let mut response = Vec::new();
+                for (i, t) in transitions.iter().enumerate() {
+                    z = t.phi * z + t.b * history.ago(w - 1 - i + n);
+                    response.push(z);
+                }
+                let h = nalgebra::DMatrix::from_fn(rows.len(), PARAMETERS, |k, c| {
+                    let (sens, _, i, r) = rows[k];
+                    if c < 4 {
+                        sens[c]
+                    } else {
+                        response[i][r]
+                    }
+                });
+                let y = nalgebra::DVector::from_fn(rows.len(), |k, _| rows[k].1);
+                let mut normal = h.transpose() * &h / sigma2;
+                let mut rhs = h.transpose() * &y / sigma2;
+                for a in 0..4 {
+                    for b in 0..4 {
+                        normal[(a, b)] += precision[(a, b)];
+                    }
+                }
+                normal[(4, 4)] += 1.0 / (sigma_gain * sigma_gain);
+                rhs[4] += g / (sigma_gain * sigma_gain);
+                let mut x = normal.cholesky().unwrap().solve(&rhs);
+                // The gain kept within its range, the start state fitted with the gain
+                // the solution had (as the search scores it).
+                x[4] = x[4].clamp(g / GAIN_RANGE, g * GAIN_RANGE);
+                ((y - h * &x).norm_squared(), x[4])
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_candidates_fit_is_the_direct_least_squares_solution() {
+        let p = params();
+        let ts = 0.03;
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let tau = 0.18;
+        let config = ControllerConfig {
+            tau_hat: tau,
+            delay_search: false,
+            use_measured_heading: true,
+            ..ControllerConfig::default()
+        };
+        let mut controller = Controller::new(config, path.clone()).unwrap();
+        let mut plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
+        let mut search = DelaySearch::new(p, ts, 2, 14, 9, 1e-3, DelaySearchTuning::default());
+        let mut history = InputHistory::new(100, 0.0);
+        let mut rng = crate::random::Stream::new(17, 3);
+        let mut compared = 0;
+        for k in 0..200 {
+            let s = plant.state;
+            // Estimates off the truth by what an observer leaves, one position in four
+            // unmeasured, a wind scale that is not 1.
+            let mut noise = || 1e-3 * rng.normal();
+            search.record(WindowSample {
+                state: Vector4::new(s.theta + noise(), s.phi + noise(), s.psi + noise(), 1.1),
+                covariance: Matrix4::from_diagonal(&Vector4::new(2e-6, 3e-6, 1e-4, 4e-4)),
+                measured: (k % 4 != 1).then(|| (s.theta + noise(), s.phi + noise())),
+                turn: p.g * history.ago(6) * 0.9,
+            });
+            if k > 40 && k % 7 == 0 && search.samples.len() > search.window {
+                let fits = search.fit_window(&history).unwrap();
+                let direct = direct_fits(&search, &history);
+                for (fit, (sse, gain)) in fits.iter().zip(&direct) {
+                    let scale = sse.max(1e-12);
+                    assert!((fit.sse - sse).abs() < 1e-6 * scale, "{k}: {fit:?} {sse}");
+                    assert!(
+                        (fit.gain - gain).abs() < 1e-8 * gain.abs(),
+                        "{k}: {fit:?} {gain}"
+                    );
+                }
+                compared += 1;
+            }
+            let o = plant.outputs();
+            let u = controller.step(&o.measurement()).u;
+            assert_eq!(plant.advance(k as f64 * ts, ts, u), Advance::Flying);
+            history.push(u);
+        }
+        assert!(compared > 15);
     }
 
     #[test]

@@ -144,13 +144,15 @@ const TRANSITION_LINEARISATION: Operations = Operations::new(
     0.0,
 );
 /// Per window sample of an evaluation: the corrections' recursion (`Φ q + B τ + c`, two
-/// wraps), the measured rows, the sensitivity `Φ S`, the rows' `GᵀG`, `Gᵀy`, `yᵀy`.
-const SEARCH_PER_WINDOW_SAMPLE: Operations =
-    Operations::arithmetic(PRODUCT_4X4_VECTOR + 26.0 + 12.0 + PRODUCT_4X4 + 80.0 + 4.0)
-        .with_floors(3.0);
-/// Per candidate and window sample: the response `Φ b + B u` in (θ, φ, ψ), and its sums
-/// `Gᵀb`, `bᵀb`, `bᵀy` over the sample's two measured rows.
-const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 24.0;
+/// wraps), the measured rows, the sensitivity `Φ S`, the rows' `GᵀG`, `Gᵀy`, `yᵀy`; the
+/// adjoint's step `Λ Φ + M` (5×3 by 3×3, two columns added) and its weights `Λ B`.
+const SEARCH_PER_WINDOW_SAMPLE: Operations = Operations::arithmetic(
+    PRODUCT_4X4_VECTOR + 26.0 + 12.0 + PRODUCT_4X4 + 80.0 + 4.0 + 75.0 + 10.0 + 25.0,
+)
+.with_floors(3.0);
+/// Per candidate and window sample: the response `Φ b + B u` in (θ, φ, ψ), its `bᵀb`
+/// over the two measured rows, and the weighted inputs of `Gᵀb` and `bᵀy` (five).
+const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 4.0 + 10.0;
 /// Per candidate: its gain's Schur complement and residual, its score and gain updates,
 /// its share of the confidence (an `exp`).
 const SEARCH_PER_CANDIDATE: Operations = Operations::new(130.0 + 10.0 + 2.0, 0.0, 1.0);
@@ -267,8 +269,8 @@ mod tests {
         assert_eq!((controller.lms.len(), controller.n_d), (20, 9));
         let counted = controller_sample(&controller);
         // Outputs 49 + paths 1465 + LMS 123 + 120 + 44 + observer 10 + 884 + 256 + 597,
-        // prediction 9 × (10 + 104 + 40), search 10 + 104 + 282 + 21 + (320 + 15 × 262 +
-        // 21 × 15 × 45 + 21 × 142) / 3 (Eq. 1 at one state: 15 operations).
+        // prediction 9 × (10 + 104 + 40), search 10 + 104 + 282 + 21 + (320 + 15 × 372 +
+        // 21 × 15 × 35 + 21 × 142) / 3 (Eq. 1 at one state: 15 operations).
         let by_hand = 49.0
             + 1465.0
             + 123.0
@@ -283,7 +285,7 @@ mod tests {
             + 104.0
             + 282.0
             + 21.0
-            + (320.0 + 15.0 * 262.0 + 21.0 * 15.0 * 45.0 + 21.0 * 142.0) / 3.0;
+            + (320.0 + 15.0 * 372.0 + 21.0 * 15.0 * 35.0 + 21.0 * 142.0) / 3.0;
         assert!(
             (counted.arithmetic - by_hand).abs() < 1e-9,
             "{counted:?} vs {by_hand}"
