@@ -99,7 +99,7 @@ impl OutputGuard {
     ) -> Result<T, String> {
         for (vr, saved) in &mut self.before {
             if let Some(value) = values.get(*vr) {
-                saved.clone_from(value);
+                note(saved, value);
             }
         }
         let result = call(values);
@@ -121,5 +121,17 @@ impl OutputGuard {
                 Some(Value::Real(x)) if !x.is_finite() => Some((self.table[*vr as usize].name, *x)),
                 _ => None,
             })
+    }
+}
+
+/// Copies `value` into `saved`: in place for the numbers (no drop, no clone: this runs
+/// for every output on every call).
+#[inline]
+fn note(saved: &mut Value, value: &Value) {
+    match (saved, value) {
+        (Value::Real(s), Value::Real(v)) => *s = *v,
+        (Value::Integer(s), Value::Integer(v)) => *s = *v,
+        (Value::Boolean(s), Value::Boolean(v)) => *s = *v,
+        (saved, value) => saved.clone_from(value),
     }
 }
