@@ -427,7 +427,12 @@ fn hostile_and_idle_clients_never_stop_the_run() {
             drop(idle);
             // A client that trickles its head gets no more time than one that sends nothing:
             // at 0.25 s a byte, 60 bytes would take 15 s.
-            let (trickled, sent) = trickle(addr, &[b'G'; 60], Duration::from_millis(250));
+            // The idle connections' places come back as their handlers see them closed:
+            // a trickler turned away (503) before that tries again.
+            let (trickled, sent) = (0..10)
+                .map(|_| trickle(addr, &[b'G'; 60], Duration::from_millis(250)))
+                .find(|(answer, _)| !answer.starts_with("HTTP/1.1 503"))
+                .unwrap_or_else(|| ("turned away ten times".into(), 0));
             seen.insert("trickled", format!("{sent} {trickled}"));
             // Pages take at most 16 places (the deaf one and the watcher are two); control
             // still gets through.

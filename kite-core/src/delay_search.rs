@@ -577,7 +577,7 @@ impl DelaySearch {
     /// `Λ_i = M_i + Λ_{i+1} Φ_{i+1}`, `a_i = Λ_i B_i` (`M_i` maps a response at step
     /// `i`'s end to its measured rows' terms). Only `bᵀb` needs each response itself,
     /// `z_{i+1} = Φ_i z_i + B_i u_{i-n}`: the candidates run side by side, step by step,
-    /// independent of one another (the loop the processor overlaps and vectorises).
+    /// independent of one another, so that the processor overlaps their operations.
     fn responses(
         &self,
         steps: &[(Matrix3<f64>, Vector3<f64>, bool)],
@@ -606,6 +606,10 @@ impl DelaySearch {
             weights[i] = adjoint * b;
         }
         let count = self.scores.len();
+        debug_assert!(
+            count <= MAX_CANDIDATES,
+            "at most MAX_CANDIDATES, as `new` makes them"
+        );
         let stride = self.stride;
         let mut z = [[0.0; MAX_CANDIDATES]; 3];
         let mut btb = [0.0; MAX_CANDIDATES];
@@ -833,6 +837,13 @@ mod tests {
 
     #[test]
     fn each_candidates_fit_is_the_direct_least_squares_solution() {
+        // 13 candidates one sample apart, and 41 of 0 to 80 samples with a stride of 2.
+        for (n_min, n_max, stride) in [(2, 14, 1), (0, 80, 2)] {
+            fits_match_the_direct_solution(n_min, n_max, stride);
+        }
+    }
+
+    fn fits_match_the_direct_solution(n_min: usize, n_max: usize, stride: usize) {
         let p = params();
         let ts = 0.03;
         let path = Path::figure_eight(&FigureEight::default()).unwrap();
@@ -845,8 +856,10 @@ mod tests {
         };
         let mut controller = Controller::new(config, path.clone()).unwrap();
         let mut plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
-        let mut search = DelaySearch::new(p, ts, 2, 14, 9, 1e-3, DelaySearchTuning::default());
-        let mut history = InputHistory::new(100, 0.0);
+        let mut search =
+            DelaySearch::new(p, ts, n_min, n_max, 9, 1e-3, DelaySearchTuning::default());
+        assert_eq!(search.stride, stride);
+        let mut history = InputHistory::new(search.history_needed(), 0.0);
         let mut rng = crate::random::Stream::new(17, 3);
         let mut compared = 0;
         for k in 0..200 {
@@ -863,6 +876,7 @@ mod tests {
             if k > 40 && k % 7 == 0 && search.samples.len() > search.window {
                 let fits = search.fit_window(&history).unwrap();
                 let direct = direct_fits(&search, &history);
+                assert_eq!(fits.len(), direct.len());
                 for (fit, (sse, gain)) in fits.iter().zip(&direct) {
                     let scale = sse.max(1e-12);
                     assert!((fit.sse - sse).abs() < 1e-6 * scale, "{k}: {fit:?} {sse}");
