@@ -6,7 +6,7 @@ use cosim_master::error::{Error, Result};
 use cosim_master::master::{ParamOverride, Simulation};
 use cosim_master::record::Table;
 use kite_core::path::{Path, PathSpec};
-use kite_core::sphere;
+use kite_core::{sphere, trig};
 use std::fmt;
 use std::sync::{Arc, Mutex};
 
@@ -224,7 +224,9 @@ pub fn evaluate(table: &Table, path: &Path, options: &EvaluateOptions) -> Result
     let mut min_elevation = f64::INFINITY;
     let mut tracker = Tracker::default();
     for ((t, th), ph) in time.iter().zip(&theta).zip(&phi) {
-        min_elevation = min_elevation.min((th.sin() * ph.cos()).clamp(-1.0, 1.0).asin());
+        min_elevation = min_elevation.min(trig::asin(
+            (trig::sin(*th) * trig::cos(*ph)).clamp(-1.0, 1.0),
+        ));
         let distance = tracker.add(path, *th, *ph);
         if *t >= options.settle {
             let d = distance.to_degrees();

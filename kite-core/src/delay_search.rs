@@ -36,6 +36,7 @@
 
 use crate::lms::InputHistory;
 use crate::model::{self, KiteParams, KiteState};
+use crate::trig;
 use nalgebra::{Matrix3, Matrix4, Matrix5x3, Vector3, Vector4, Vector5};
 use std::collections::VecDeque;
 use std::ops::AddAssign;
@@ -350,8 +351,8 @@ impl DelaySearch {
             return 0.0;
         }
         let best = self.scores.iter().copied().fold(f64::INFINITY, f64::min);
-        let total: f64 = self.scores.iter().map(|s| (best - s).exp()).sum();
-        (best - self.scores[self.index(self.in_use)]).exp() / total
+        let total: f64 = self.scores.iter().map(|s| trig::exp(best - s)).sum();
+        trig::exp(best - self.scores[self.index(self.in_use)]) / total
     }
 
     /// The candidate with the best accumulated score (the delay in use on a tie, as
@@ -410,8 +411,8 @@ impl DelaySearch {
         self.noise_variance += weight * (variance - self.noise_variance);
         // Overlapping windows see each sample window/since times.
         let overlap = (self.window as f64 / since as f64).max(1.0);
-        let forget = (-(since as f64) * self.ts / self.tuning.memory).exp();
-        let gain_forget = (-(since as f64) * self.ts / self.tuning.gain_memory).exp();
+        let forget = trig::exp(-(since as f64) * self.ts / self.tuning.memory);
+        let gain_forget = trig::exp(-(since as f64) * self.ts / self.tuning.gain_memory);
         let evidence = |fit: &Fit| 0.5 * fit.sse / self.noise_variance / overlap;
         if !fits.iter().all(|fit| evidence(fit).is_finite()) {
             return None;

@@ -54,7 +54,7 @@ impl Stream {
     /// that the stream position is a plain count of draws).
     pub fn normal(&mut self) -> f64 {
         let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * crate::trig::cos(std::f64::consts::TAU * b)
+        (-2.0 * crate::trig::ln(a)).sqrt() * crate::trig::cos(std::f64::consts::TAU * b)
     }
 }
 

@@ -48,3 +48,15 @@ pub fn acos(x: f64) -> f64 {
 pub fn atan2(y: f64, x: f64) -> f64 {
     libm::atan2(y, x)
 }
+
+/// `exp x`.
+#[inline]
+pub fn exp(x: f64) -> f64 {
+    libm::exp(x)
+}
+
+/// `ln x`.
+#[inline]
+pub fn ln(x: f64) -> f64 {
+    libm::log(x)
+}

@@ -96,14 +96,14 @@ impl Wind {
         if params.gust_amplitude == 0.0 {
             return f64::INFINITY;
         }
-        -params.gust_interval * stream.uniform().ln()
+        -params.gust_interval * trig::ln(stream.uniform())
     }
 
     /// Advances the random processes from `t` to `t + dt`.
     pub fn advance(&mut self, t: f64, dt: f64) {
         let p = &self.params;
         if p.turbulence_intensity > 0.0 {
-            let a = (-dt / p.turbulence_time_constant).exp();
+            let a = trig::exp(-dt / p.turbulence_time_constant);
             let n = self.turbulence_stream.normal();
             self.turbulence =
                 a * self.turbulence + p.turbulence_intensity * (1.0 - a * a).sqrt() * n;
