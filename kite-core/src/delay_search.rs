@@ -528,21 +528,34 @@ impl DelaySearch {
         let state_block = gtg / sigma2 + state_precision;
         let state_rhs = gty / sigma2;
         let gain_precision = 1.0 / (sigma_gain * sigma_gain);
-        let Some(state_factor) = state_block.cholesky() else {
-            return Some(
+        let unusable = || {
+            Some(
                 self.candidates()
                     .map(|_| Fit::unusable(self.model.g, dof))
                     .collect(),
-            );
+            )
+        };
+        let Some(state_factor) = state_block.cholesky() else {
+            return unusable();
         };
         let state_only = state_factor.solve(&state_rhs);
+        // A = L Lᵀ: with L⁻¹ once, each candidate's solves are products, no division in
+        // their chain, and its Schur complement d - |L⁻¹c|² is the last pivot of the whole
+        // system's Cholesky factor.
+        let Some(l_inverse) = state_factor
+            .l()
+            .solve_lower_triangular(&Matrix4::identity())
+        else {
+            return unusable();
+        };
         let fits = self
             .candidates()
             .zip(sums)
             .map(|(_, (gtb, btb, bty))| {
                 let coupling = gtb / sigma2;
-                let along = state_factor.solve(&coupling);
-                let schur = btb / sigma2 + gain_precision - coupling.dot(&along);
+                let reduced = l_inverse * coupling;
+                let along = l_inverse.tr_mul(&reduced);
+                let schur = btb / sigma2 + gain_precision - reduced.norm_squared();
                 if schur.is_nan() || schur <= 0.0 {
                     return Fit::unusable(self.model.g, dof);
                 }

@@ -153,12 +153,13 @@ const SEARCH_PER_WINDOW_SAMPLE: Operations = Operations::arithmetic(
 /// Per candidate and window sample: the response `Φ b + B u` in (θ, φ, ψ), its `bᵀb`
 /// over the two measured rows, and the weighted inputs of `Gᵀb` and `bᵀy` (five).
 const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 4.0 + 10.0;
-/// Per candidate: its gain's Schur complement and residual, its score and gain updates,
+/// Per candidate: its gain's Schur complement and residual (the coupling times `L⁻¹`
+/// and `L⁻ᵀ`, 28 each, where two triangular solves were 32), its score and gain updates,
 /// its share of the confidence (an `exp`).
-const SEARCH_PER_CANDIDATE: Operations = Operations::new(130.0 + 10.0 + 2.0, 0.0, 1.0);
+const SEARCH_PER_CANDIDATE: Operations = Operations::new(154.0 + 10.0 + 2.0, 0.0, 1.0);
 /// Per evaluation: the priors' inverse, the state block's Cholesky factor and inverse,
-/// the residual variance, the forgetting factors (two `exp`).
-const SEARCH_PER_EVALUATION: Operations = Operations::new(320.0, 0.0, 2.0);
+/// `L⁻¹` (30), the residual variance, the forgetting factors (two `exp`).
+const SEARCH_PER_EVALUATION: Operations = Operations::new(350.0, 0.0, 2.0);
 /// Both velocity angles (Eq. 3: `sin`, `cos`, `tan`, `atan2` each), the steering law and
 /// its filter, the output's rates and the wrapped headings.
 const OUTPUTS_AND_STEERING: Operations = Operations::new(
@@ -269,8 +270,8 @@ mod tests {
         assert_eq!((controller.lms.len(), controller.n_d), (20, 9));
         let counted = controller_sample(&controller);
         // Outputs 49 + paths 1465 + LMS 123 + 120 + 44 + observer 10 + 884 + 256 + 597,
-        // prediction 9 × (10 + 104 + 40), search 10 + 104 + 282 + 21 + (320 + 15 × 372 +
-        // 21 × 15 × 35 + 21 × 142) / 3 (Eq. 1 at one state: 15 operations).
+        // prediction 9 × (10 + 104 + 40), search 10 + 104 + 282 + 21 + (350 + 15 × 372 +
+        // 21 × 15 × 35 + 21 × 166) / 3 (Eq. 1 at one state: 15 operations).
         let by_hand = 49.0
             + 1465.0
             + 123.0
@@ -285,7 +286,7 @@ mod tests {
             + 104.0
             + 282.0
             + 21.0
-            + (320.0 + 15.0 * 372.0 + 21.0 * 15.0 * 35.0 + 21.0 * 142.0) / 3.0;
+            + (350.0 + 15.0 * 372.0 + 21.0 * 15.0 * 35.0 + 21.0 * 166.0) / 3.0;
         assert!(
             (counted.arithmetic - by_hand).abs() < 1e-9,
             "{counted:?} vs {by_hand}"
