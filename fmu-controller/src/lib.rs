@@ -468,8 +468,10 @@ impl Model for KiteController {
 
 impl fmi2_cosim::SaveState for KiteController {
     // 9: the delay search keeps its confidence, and linearises its transitions with the
-    // model's exact Jacobian.
-    const STATE_VERSION: u32 = 9;
+    // model's exact Jacobian. 10: the same layout, but the confidence's `exp` is libm's:
+    // a restore recomputes the derived values bit for bit, which a state of 9 would fail
+    // with a less telling error.
+    const STATE_VERSION: u32 = 10;
 
     fn check_restored(&self, clock: &fmi2_cosim::Clock) -> Result<(), String> {
         // Its samples are the ones due at the instance's clock: a counter ahead of it would
@@ -1033,7 +1035,7 @@ mod tests {
                 KiteController::STATE_VERSION,
                 format!("{fingerprint:#018x}")
             ),
-            (9, "0xa0dcd3dbc8cb79f5".to_string())
+            (10, "0xa0dcd3dbc8cb79f5".to_string())
         );
     }
 }

@@ -157,8 +157,9 @@ const SEARCH_PER_CANDIDATE_SAMPLE: f64 = 21.0 + 4.0 + 10.0;
 /// and `L⁻ᵀ`, 28 each, where two triangular solves were 32), its score and gain updates,
 /// its share of the confidence (an `exp`).
 const SEARCH_PER_CANDIDATE: Operations = Operations::new(154.0 + 10.0 + 2.0, 0.0, 1.0);
-/// Per evaluation: the priors' inverse, the state block's Cholesky factor and inverse,
-/// `L⁻¹` (30), the residual variance, the forgetting factors (two `exp`).
+/// Per evaluation: the priors' inverse, the state block's Cholesky factor and its solve,
+/// `L⁻¹` (30, its structure counted), the residual variance, the forgetting factors (two
+/// `exp`).
 const SEARCH_PER_EVALUATION: Operations = Operations::new(350.0, 0.0, 2.0);
 /// Both velocity angles (Eq. 3: `sin`, `cos`, `tan`, `atan2` each), the steering law and
 /// its filter, the output's rates and the wrapped headings.

@@ -4,8 +4,10 @@
 //! a sweep's time; these cost about 0.6x glibc's here (`harness bench` prices them).
 //! Their values are within 1 unit in the last place of glibc's for `sin`, `cos` and
 //! `sin_cos` (about 3 % of arguments differ), within 2 for `atan2` (musl's is about 1.5
-//! ulp from the true value, glibc's 0.5). One library for all of them, so that values
-//! that must agree (a position and its angles) come from the same functions.
+//! ulp from the true value, glibc's 0.5); `exp` and `ln` within 1 ulp of the true value.
+//! One library for all of them, so that values that must agree (a position and its
+//! angles) come from the same functions, and an FMU computes the same numbers whatever
+//! C library the machine that loads it has.
 
 /// `(sin x, cos x)`.
 #[inline]
