@@ -436,6 +436,7 @@ impl Plant {
             let u_piece = self.delay.delayed_on(start, knot);
             let n = substeps_for(length, h, self.substeps, MAX_SUBSTEP);
             let dt = length / f64::from(n);
+            let turbulence = self.wind.turbulence_step(dt);
             for i in 0..n {
                 let sub_start = start + f64::from(i) * dt;
                 let p = KiteParams {
@@ -456,7 +457,7 @@ impl Plant {
                 }
                 self.state = next;
                 self.delta = delta;
-                self.wind.advance(sub_start, dt);
+                self.wind.advance_by(sub_start, dt, &turbulence);
                 if turn_rate != 0.0 {
                     // The wind frame turns under the kite: its coordinates turn back.
                     self.state = turned(&self.state, -turn_rate * dt);

@@ -72,6 +72,14 @@ pub struct Wind {
     pub gust_stream: Stream,
 }
 
+/// The turbulence's first-order process over one time step: `x ← decay x + gain n` with
+/// `decay = exp(-dt/T)`, `gain = σ √(1 - decay²)` and `n` a standard normal draw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TurbulenceStep {
+    decay: f64,
+    gain: f64,
+}
+
 impl Wind {
     /// The wind at `t0`, its random processes drawn from `seed`.
     pub fn new(params: WindParams, seed: u64, t0: f64) -> Self {
@@ -101,12 +109,27 @@ impl Wind {
 
     /// Advances the random processes from `t` to `t + dt`.
     pub fn advance(&mut self, t: f64, dt: f64) {
+        let step = self.turbulence_step(dt);
+        self.advance_by(t, dt, &step);
+    }
+
+    /// The turbulence's exact discretisation over `dt` (the same for every sub-step of a
+    /// plant step: computed once for them).
+    pub fn turbulence_step(&self, dt: f64) -> TurbulenceStep {
+        let p = &self.params;
+        let a = trig::exp(-dt / p.turbulence_time_constant);
+        TurbulenceStep {
+            decay: a,
+            gain: p.turbulence_intensity * (1.0 - a * a).sqrt(),
+        }
+    }
+
+    /// [`Wind::advance`] with `step` = [`Wind::turbulence_step`] of `dt`.
+    pub fn advance_by(&mut self, t: f64, dt: f64, step: &TurbulenceStep) {
         let p = &self.params;
         if p.turbulence_intensity > 0.0 {
-            let a = trig::exp(-dt / p.turbulence_time_constant);
             let n = self.turbulence_stream.normal();
-            self.turbulence =
-                a * self.turbulence + p.turbulence_intensity * (1.0 - a * a).sqrt() * n;
+            self.turbulence = step.decay * self.turbulence + step.gain * n;
         }
         while self.gust_start + p.gust_duration < t + dt {
             let next = Self::interval(p, &mut self.gust_stream);
