@@ -719,11 +719,10 @@ mod tests {
         }
     }
 
-    /// The kite flown on the built-in eight by the controller told the true delay `tau`;
-    /// the search is fed the true states. Returns it after `seconds`.
-    fn fly(tau: f64, seconds: f64, start_guess: usize) -> DelaySearch {
+    /// The controller told the true delay `tau` (no search, the measured heading) and the
+    /// kite with that delay, engaged on the built-in eight.
+    fn told(tau: f64) -> (Controller, Plant) {
         let p = params();
-        let ts = 0.03;
         let path = Path::figure_eight(&FigureEight::default()).unwrap();
         let config = ControllerConfig {
             tau_hat: tau,
@@ -731,8 +730,15 @@ mod tests {
             use_measured_heading: true,
             ..ControllerConfig::default()
         };
-        let mut controller = Controller::new(config, path.clone()).unwrap();
-        let mut plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
+        let plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
+        (Controller::new(config, path).unwrap(), plant)
+    }
+
+    /// The kite flown on the built-in eight by the controller told the true delay `tau`;
+    /// the search is fed the true states. Returns it after `seconds`.
+    fn fly(tau: f64, seconds: f64, start_guess: usize) -> DelaySearch {
+        let (p, ts) = (params(), 0.03);
+        let (mut controller, mut plant) = told(tau);
         let mut search = DelaySearch::new(
             p,
             ts,
@@ -858,18 +864,8 @@ mod tests {
     }
 
     fn fits_match_the_direct_solution(n_min: usize, n_max: usize, stride: usize) {
-        let p = params();
-        let ts = 0.03;
-        let path = Path::figure_eight(&FigureEight::default()).unwrap();
-        let tau = 0.18;
-        let config = ControllerConfig {
-            tau_hat: tau,
-            delay_search: false,
-            use_measured_heading: true,
-            ..ControllerConfig::default()
-        };
-        let mut controller = Controller::new(config, path.clone()).unwrap();
-        let mut plant = Plant::new(p, tau, 10, path.engaged_state(0.0, p.e), 0.0, 0.0);
+        let (p, ts) = (params(), 0.03);
+        let (mut controller, mut plant) = told(0.18);
         let mut search =
             DelaySearch::new(p, ts, n_min, n_max, 9, 1e-3, DelaySearchTuning::default());
         assert_eq!(search.stride, stride);
