@@ -79,7 +79,7 @@ impl DynamicParams {
         if self.shear_exponent == 0.0 {
             self.w
         } else {
-            self.w * (z.max(0.01) / self.reference_height).powf(self.shear_exponent)
+            self.w * trig::powf(z.max(0.01) / self.reference_height, self.shear_exponent)
         }
     }
 

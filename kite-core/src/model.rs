@@ -171,7 +171,7 @@ pub fn velocity_angle_at(p: &KiteParams, a: &Angles) -> f64 {
 /// The kite's speed over the sphere, `|v| = L sqrt(θ̇² + (φ̇ sin θ)²)` [m/s].
 pub fn speed(p: &KiteParams, s: &KiteState) -> f64 {
     let r = rates(p, s, 0.0);
-    p.l * r.theta_dot.hypot(r.phi_dot * trig::sin(s.theta))
+    p.l * trig::hypot(r.theta_dot, r.phi_dot * trig::sin(s.theta))
 }
 
 /// The position on the sphere of radius `l`, Eq. 18: `[x, y, z]` \[m\].

@@ -80,7 +80,7 @@ impl SteeringParams {
         };
         let x = skewed + self.offset;
         if self.saturation > 0.0 {
-            self.saturation * (x / self.saturation).tanh()
+            self.saturation * trig::tanh(x / self.saturation)
         } else {
             x
         }
@@ -94,7 +94,7 @@ impl SteeringParams {
             g
         } else {
             let ratio = (w_bar / w_bar_0).max(MIN_AIRSPEED_RATIO);
-            g * ratio.powf(self.airspeed_exponent)
+            g * trig::powf(ratio, self.airspeed_exponent)
         }
     }
 }
@@ -537,7 +537,7 @@ impl Plant {
             psi_dot: rates.psi_dot,
             gamma: model::wrap_angle(gamma),
             xyz: model::position(&ground, p.l),
-            speed: p.l * rates.theta_dot.hypot(rates.phi_dot * angles.sin_theta),
+            speed: p.l * trig::hypot(rates.theta_dot, rates.phi_dot * angles.sin_theta),
             u_delayed,
             u_effective: self.steering.shape(acting),
             wind_speed: p.w,

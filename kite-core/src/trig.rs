@@ -4,7 +4,8 @@
 //! a sweep's time; these cost about 0.6x glibc's here (`harness bench` prices them).
 //! Their values are within 1 unit in the last place of glibc's for `sin`, `cos` and
 //! `sin_cos` (about 3 % of arguments differ), within 2 for `atan2` (musl's is about 1.5
-//! ulp from the true value, glibc's 0.5); `exp` and `ln` within 1 ulp of the true value.
+//! ulp from the true value, glibc's 0.5); `exp`, `ln`, `tanh`, `powf` and `hypot` within
+//! a few ulp of the true value.
 //! One library for all of them, so that values that must agree (a position and its
 //! angles) come from the same functions, and an FMU computes the same numbers whatever
 //! C library the machine that loads it has.
@@ -61,4 +62,22 @@ pub fn exp(x: f64) -> f64 {
 #[inline]
 pub fn ln(x: f64) -> f64 {
     libm::log(x)
+}
+
+/// `tanh x`.
+#[inline]
+pub fn tanh(x: f64) -> f64 {
+    libm::tanh(x)
+}
+
+/// `x^y`.
+#[inline]
+pub fn powf(x: f64, y: f64) -> f64 {
+    libm::pow(x, y)
+}
+
+/// `√(x² + y²)` without overflow or underflow on the way.
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    libm::hypot(x, y)
 }
