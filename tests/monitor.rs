@@ -49,14 +49,7 @@ fn control(addr: SocketAddr, action: &str, token: Option<&str>) -> (u16, String)
 /// Opens an event stream and reads past its status line, which must be 200: the
 /// stream then holds its place at the monitor.
 fn events(addr: SocketAddr) -> BufReader<TcpStream> {
-    let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
-    stream
-        .set_read_timeout(Some(Duration::from_secs(10)))
-        .unwrap();
-    write!(stream, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
-    let mut reader = BufReader::new(stream);
-    let mut status = String::new();
-    reader.read_line(&mut status).expect("the status line");
+    let (reader, status) = open_stream(addr);
     assert!(
         status.starts_with("HTTP/1.1 200"),
         "the event stream: {status}"
@@ -94,6 +87,15 @@ fn state_in(
     panic!("the event stream ended; the last state: {last}");
 }
 
+/// The monitor of the run of `options`, on a free port of 127.0.0.1, without a token.
+fn watch_on_loopback(simulation: &Simulation, kite: &str, options: &mut RunOptions) -> Monitor {
+    let on_loopback = MonitorOptions {
+        addr: "127.0.0.1:0".into(),
+        token: None,
+    };
+    Monitor::watch(simulation, kite, options, &on_loopback).expect("monitor")
+}
+
 fn loopback(addr: SocketAddr) -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], addr.port()))
 }
@@ -122,16 +124,7 @@ fn a_flight_watched_in_a_browser_goes_to_neutral_within_two_steps_and_resumes() 
     options.real_time = true;
     options.params =
         vec![ParamOverride::parse(&format!("hardware.port={}", sim.link().display())).unwrap()];
-    let monitor = Monitor::watch(
-        &simulation,
-        "hardware",
-        &mut options,
-        &MonitorOptions {
-            addr: "127.0.0.1:0".into(),
-            token: None,
-        },
-    )
-    .expect("monitor");
+    let monitor = watch_on_loopback(&simulation, "hardware", &mut options);
     let (url, addr) = (monitor.url(), monitor.local_addr());
     let page = std::thread::spawn(move || {
         let seen =
@@ -366,16 +359,18 @@ fn trickle(addr: SocketAddr, head: &[u8], pause: Duration) -> (String, usize) {
     (answer, sent)
 }
 
-/// Opens an event stream and returns its status line (the stream stays open).
-fn open_stream(addr: SocketAddr) -> (TcpStream, String) {
-    let mut stream = TcpStream::connect(addr).unwrap();
+/// Opens an event stream and returns it past its status line, and the line (the stream
+/// stays open).
+fn open_stream(addr: SocketAddr) -> (BufReader<TcpStream>, String) {
+    let mut stream = TcpStream::connect(addr).expect("connect to the monitor");
     stream
         .set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
     write!(stream, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut reader = BufReader::new(stream);
     let mut status = String::new();
-    let _ = BufReader::new(stream.try_clone().unwrap()).read_line(&mut status);
-    (stream, status)
+    let _ = reader.read_line(&mut status);
+    (reader, status)
 }
 
 #[test]
@@ -388,16 +383,7 @@ fn hostile_and_idle_clients_never_stop_the_run() {
     let stop = 9.0;
     options.stop = Some(stop);
     options.real_time = true;
-    let monitor = Monitor::watch(
-        &simulation,
-        "plant",
-        &mut options,
-        &MonitorOptions {
-            addr: "127.0.0.1:0".into(),
-            token: None,
-        },
-    )
-    .expect("monitor");
+    let monitor = watch_on_loopback(&simulation, "plant", &mut options);
     let addr = monitor.local_addr();
     // A page that stays to the end sees it. It holds its place before the others come.
     let watching = events(addr);
@@ -436,7 +422,8 @@ fn hostile_and_idle_clients_never_stop_the_run() {
             seen.insert("trickled", format!("{sent} {trickled}"));
             // Pages take at most 16 places (the deaf one and the watcher are two); control
             // still gets through.
-            let streams: Vec<(TcpStream, String)> = (0..14).map(|_| open_stream(addr)).collect();
+            let streams: Vec<(BufReader<TcpStream>, String)> =
+                (0..14).map(|_| open_stream(addr)).collect();
             seen.insert(
                 "streams",
                 streams

@@ -3,7 +3,8 @@
 //! `kite-analysis` (metrics against the desired path, plots, identification, sweeps) and
 //! `kite-device-sim` (the simulated ground station). Here: [`package`] builds this
 //! workspace's FMUs and packs its systems, [`bench`](mod@bench) measures, [`slurm`] writes
-//! the submit script of a sweep on a cluster, [`monitor`] serves the live page of a flight, and the shipped systems.
+//! the submit script of a sweep on a cluster, [`monitor`] serves the live page of a
+//! flight, and the shipped systems.
 
 pub mod bench;
 pub mod monitor;

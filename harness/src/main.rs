@@ -115,27 +115,31 @@ enum Command {
     /// lines on stdin (noise=200, stall@5+1, clear, ...) apply at once.
     DeviceSim(DeviceSimArgs),
     /// Measure fmi2DoStep costs, harness throughput, and the closed loop under fmpy.
-    Bench {
-        /// Steps per measured batch.
-        #[arg(long, default_value_t = 200_000)]
-        steps: usize,
-        /// Batches (the median is reported).
-        #[arg(long, default_value_t = 5)]
-        repeats: usize,
-        /// Packages the FMUs first (skip with --no-package if they are up to date).
-        #[arg(long)]
-        no_package: bool,
-        /// The Python with fmpy for the fmpy comparison (default: .venv/bin/python).
-        #[arg(long)]
-        python: Option<PathBuf>,
-        /// Wall-clock seconds of the flight-loop benchmark over a pty (0: skip it).
-        #[arg(long, default_value_t = 30.0)]
-        flight_seconds: f64,
-        /// Pairs of flights without and with the live monitor (alternating, each of
-        /// --flight-seconds).
-        #[arg(long, default_value_t = 2)]
-        flight_pairs: usize,
-    },
+    Bench(BenchArgs),
+}
+
+/// What `harness bench` measures, and how long.
+#[derive(Args)]
+struct BenchArgs {
+    /// Steps per measured batch.
+    #[arg(long, default_value_t = 200_000)]
+    steps: usize,
+    /// Batches (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Packages the FMUs first (skip with --no-package if they are up to date).
+    #[arg(long)]
+    no_package: bool,
+    /// The Python with fmpy for the fmpy comparison (default: .venv/bin/python).
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// Wall-clock seconds of the flight-loop benchmark over a pty (0: skip it).
+    #[arg(long, default_value_t = 30.0)]
+    flight_seconds: f64,
+    /// Pairs of flights without and with the live monitor (alternating, each of
+    /// --flight-seconds).
+    #[arg(long, default_value_t = 2)]
+    flight_pairs: usize,
 }
 
 #[derive(Args)]
@@ -640,14 +644,15 @@ fn package(
     Ok(())
 }
 
-fn bench(
-    steps: usize,
-    repeats: usize,
-    no_package: bool,
-    python: Option<PathBuf>,
-    flight_seconds: f64,
-    flight_pairs: usize,
-) -> cosim_master::Result<()> {
+fn bench(args: BenchArgs) -> cosim_master::Result<()> {
+    let BenchArgs {
+        steps,
+        repeats,
+        no_package,
+        python,
+        flight_seconds,
+        flight_pairs,
+    } = args;
     if !no_package {
         package(false, false, false, &[])?;
     }
@@ -1068,22 +1073,8 @@ fn run(cli: Cli) -> cosim_master::Result<ExitCode> {
                 .map_err(|e| cosim_master::Error::Usage(format!("device-sim: {e}")))?;
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Bench {
-            steps,
-            repeats,
-            no_package,
-            python,
-            flight_seconds,
-            flight_pairs,
-        }) => {
-            bench(
-                steps,
-                repeats,
-                no_package,
-                python,
-                flight_seconds,
-                flight_pairs,
-            )?;
+        Some(Command::Bench(args)) => {
+            bench(args)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -699,7 +699,7 @@ fn linearise(
     let ah = model::rates_jacobian(&p, &angles, &rates, turn, c) * h;
     let phi = Matrix4::identity() + ah + 0.5 * ah * ah;
     // ∂ψ̇/∂turn is the airspeed w̄ (Eq. 1c, 2).
-    let b = Vector4::new(0.0, 0.0, p.w * p.e * angles.cos_theta * h, 0.0);
+    let b = Vector4::new(0.0, 0.0, model::airspeed_at(&p, &angles) * h, 0.0);
     (phi, b + 0.5 * ah * b)
 }
 

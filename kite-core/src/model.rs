@@ -62,6 +62,11 @@ pub fn airspeed(p: &KiteParams, theta: f64) -> f64 {
     p.w * p.e * trig::cos(theta)
 }
 
+/// [`airspeed`] from the state's [`Angles`].
+pub fn airspeed_at(p: &KiteParams, a: &Angles) -> f64 {
+    p.w * p.e * a.cos_theta
+}
+
 /// Eq. 1a-1c with the (already delayed) input `u_delayed = u(t - τ)`.
 pub fn rates(p: &KiteParams, s: &KiteState, u_delayed: f64) -> KiteRates {
     rates_with_turn(p, s, p.g * u_delayed)
@@ -102,9 +107,9 @@ impl Angles {
 
 /// [`rates_with_turn`] from the state's [`Angles`].
 pub fn rates_at(p: &KiteParams, a: &Angles, g_u: f64) -> KiteRates {
-    // Eq. 2; Eq. 1a with w_bar tan θ / E = w sin θ, and one division for 1a and 1b (a
-    // third of the divisions: they are the dearest operations of the plant's sub-steps).
-    let w_bar = p.w * p.e * a.cos_theta;
+    // Eq. 1a with w_bar tan θ / E = w sin θ, and one division for 1a and 1b (a third of
+    // the divisions: they are the dearest operations of the plant's sub-steps).
+    let w_bar = airspeed_at(p, a);
     let over_l_sin_theta = 1.0 / (p.l * a.sin_theta);
     let theta_dot = (w_bar * a.cos_psi - p.w * a.sin_theta) * a.sin_theta * over_l_sin_theta;
     let phi_dot = -w_bar * a.sin_psi * over_l_sin_theta;

@@ -300,7 +300,7 @@ impl Plant {
     fn rates(&self, p: &KiteParams, a: &Angles, delta: f64, u: f64) -> (KiteRates, f64) {
         let st = &self.steering;
         let acting = if st.lag > 0.0 { delta } else { u };
-        let w_bar = p.w * p.e * a.cos_theta; // Eq. 2
+        let w_bar = model::airspeed_at(p, a);
         let gain = st.gain(p.g, w_bar, self.params.w * p.e);
         let rates = model::rates_at(p, a, gain * st.shape(acting));
         let delta_dot = if st.lag > 0.0 {

@@ -346,31 +346,13 @@ impl Server<'_> {
             }
         };
         let path = request.path.split('?').next().unwrap_or("");
+        let mut ok = |content_type: &str, body: &[u8]| {
+            let _ = respond(&mut stream, 200, content_type, body);
+        };
         match (request.method.as_str(), path) {
-            ("GET", "/") | ("GET", "/index.html") => {
-                let _ = respond(
-                    &mut stream,
-                    200,
-                    "text/html; charset=utf-8",
-                    PAGE.as_bytes(),
-                );
-            }
-            ("GET", "/monitor.js") => {
-                let _ = respond(
-                    &mut stream,
-                    200,
-                    "text/javascript; charset=utf-8",
-                    SCRIPT.as_bytes(),
-                );
-            }
-            ("GET", "/state.json") => {
-                let _ = respond(
-                    &mut stream,
-                    200,
-                    "application/json",
-                    hub.latest().as_bytes(),
-                );
-            }
+            ("GET", "/" | "/index.html") => ok("text/html; charset=utf-8", PAGE.as_bytes()),
+            ("GET", "/monitor.js") => ok("text/javascript; charset=utf-8", SCRIPT.as_bytes()),
+            ("GET", "/state.json") => ok("application/json", hub.latest().as_bytes()),
             ("GET", "/events") => self.events(stream),
             ("POST", "/control/neutral") | ("POST", "/control/resume") => {
                 let action = if path.ends_with("neutral") {
@@ -492,14 +474,12 @@ impl Server<'_> {
         }
         let _counted = Counted(self.streams);
         let (hub, stop) = (self.hub, self.stop);
-        let head = format!(
-            "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n{COMMON_HEADERS}\
-         Connection: keep-alive\r\n\r\n"
-        );
         let (setup, history, states) = hub.subscribe();
         let opening = format!(
-        "{head}retry: 1000\n\nevent: setup\ndata: {setup}\n\nevent: history\ndata: {history}\n\n"
-    );
+            "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\n{COMMON_HEADERS}\
+             Connection: keep-alive\r\n\r\n\
+             retry: 1000\n\nevent: setup\ndata: {setup}\n\nevent: history\ndata: {history}\n\n"
+        );
         if stream.write_all(opening.as_bytes()).is_err() {
             return;
         }

@@ -423,7 +423,7 @@ impl Hub {
             "kite": position(of(kite, "theta"), of(kite, "phi")),
             "predicted": position(of(controller, "theta_hat"), of(controller, "phi_hat")),
             "target": target,
-            "track": new_points.iter().map(|p| json!([round3(p[0]), round3(p[1]), round3(p[2])])).collect::<Vec<_>>(),
+            "track": track_json(new_points.iter()),
             "u": round3(of(controller, "u")),
             "u_applied": round3(of(kite, "u_applied")),
             "link_ok": boolean(of(kite, "link_ok")),
@@ -457,12 +457,7 @@ impl Hub {
     pub fn subscribe(&self) -> (String, String, Receiver<Arc<str>>) {
         let (sender, receiver) = sync_channel(CLIENT_QUEUE);
         let mut shared = self.shared();
-        let history = json!(shared
-            .history
-            .iter()
-            .map(|p| json!([round3(p[0]), round3(p[1]), round3(p[2])]))
-            .collect::<Vec<_>>())
-        .to_string();
+        let history = track_json(shared.history.iter()).to_string();
         shared.clients.push(sender);
         (self.setup.clone(), history, receiver)
     }
@@ -498,6 +493,13 @@ impl Hub {
         eprintln!("monitor: {} requested by {by}", action.name());
         Ok(generation)
     }
+}
+
+/// Track points `[t, azimuth, elevation]` as the page reads them.
+fn track_json<'a>(points: impl Iterator<Item = &'a [f64; 3]>) -> Value {
+    points
+        .map(|p| json!([round3(p[0]), round3(p[1]), round3(p[2])]))
+        .collect()
 }
 
 fn value(tracking: &Tracking, name: &str) -> f64 {

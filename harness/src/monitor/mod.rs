@@ -111,9 +111,7 @@ impl Flight {
             resume,
         })
     }
-}
 
-impl Flight {
     /// The columns the page shows when the run records them (those its FMUs have).
     pub fn shown_columns(&self, simulation: &Simulation) -> Vec<String> {
         let kite = hub::KITE_SHOWN.iter().map(|v| format!("{}.{v}", self.kite));
