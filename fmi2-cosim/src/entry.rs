@@ -18,10 +18,11 @@ use crate::model::Model;
 use crate::values::Value;
 use crate::variables::{validate_table, Kind};
 use crate::xml::{self, LOG_CATEGORIES};
-use std::any::Any;
+use std::any::{Any, TypeId};
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::slice;
+use std::sync::Mutex;
 
 /// The text of a panic's payload.
 pub fn panic_text(payload: &(dyn Any + Send)) -> String {
@@ -149,6 +150,22 @@ pub fn get_version() -> *const c_char {
     c"2.0".as_ptr()
 }
 
+/// [`xml::guid`] of `M`, computed once per process: it hashes the whole model
+/// description, and a sweep instantiates its FMUs for every run.
+fn guid_of<M: Model>() -> String {
+    static GUIDS: Mutex<Vec<(TypeId, String)>> = Mutex::new(Vec::new());
+    let mut guids = GUIDS
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    let model = TypeId::of::<M>();
+    if let Some((_, guid)) = guids.iter().find(|(m, _)| *m == model) {
+        return guid.clone();
+    }
+    let guid = xml::guid(&M::INFO);
+    guids.push((model, guid.clone()));
+    guid
+}
+
 /// `fmi2Instantiate`. Returns NULL, after logging why where a logger was given, for a
 /// wrong GUID, a model-exchange request, a blank instance name, or missing arguments.
 pub unsafe fn instantiate<M: Model>(
@@ -167,7 +184,7 @@ pub unsafe fn instantiate<M: Model>(
         let name = unsafe { c_str_arg(instance_name, "instanceName") };
         let instance = Instance::<M>::new(
             CString::new(name.clone().unwrap_or_else(|_| "?".into())).unwrap_or_default(),
-            xml::guid(&M::INFO),
+            guid_of::<M>(),
             callbacks,
             logging_on != fmi2False,
             (!resource_location.is_null())

@@ -10,6 +10,7 @@
 
 use crate::sphere::{self, Vec3};
 use crate::trig;
+use std::sync::{Arc, OnceLock};
 
 /// Points of the arc-length resampling.
 pub const SAMPLES: usize = 4096;
@@ -210,7 +211,7 @@ impl PathSpec {
 
 /// A closed path resampled by arc length. Saved as its samples and length only; a
 /// restored path is rebuilt (and checked) by [`Path::from_samples`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(try_from = "SavedPath", into = "SavedPath"))]
 pub struct Path {
@@ -221,6 +222,21 @@ pub struct Path {
     /// The longest chord between consecutive samples (about `ds`, a little less where the
     /// path curves): the coarse search's bound.
     max_step: f64,
+    /// What [`Path::check`] finds whatever the curvature allowed: the shape's verdict and
+    /// the largest curvature, with where. Found at the first check of the path or of any
+    /// of its clones, which share it: a sweep's runs fly clones of one path, whose check
+    /// costs a tenth of a millisecond, a fiftieth of a 30 s run.
+    verdict: Arc<OnceLock<Result<(f64, f64), PathError>>>,
+}
+
+/// Paths are equal when their samples and length are (the verdict follows from them).
+impl PartialEq for Path {
+    fn eq(&self, other: &Self) -> bool {
+        self.points == other.points
+            && self.ds == other.ds
+            && self.length == other.length
+            && self.max_step == other.max_step
+    }
 }
 
 /// The longest chord between consecutive (cyclic) points.
@@ -385,6 +401,7 @@ impl Path {
             ds,
             length,
             max_step,
+            verdict: Arc::default(),
         })
     }
 
@@ -417,6 +434,7 @@ impl Path {
             ds: length / SAMPLES as f64,
             length,
             max_step,
+            verdict: Arc::default(),
         })
     }
 
@@ -484,18 +502,12 @@ impl Path {
     /// Accepts the path if it stays above the ground and below θ = π/2, and within
     /// `kappa_max` of geodesic curvature; otherwise says where it fails.
     pub fn check(&self, kappa_max: f64) -> Result<(), PathError> {
-        self.check_shape()?;
-        for (i, p) in self.points.iter().enumerate() {
-            let (theta, phi) = sphere::angles(p);
-            let s = i as f64 * self.ds;
-            if p.z <= 0.0 {
-                return Err(PathError::Ground { s, theta, phi });
-            }
-            if theta >= std::f64::consts::FRAC_PI_2 {
-                return Err(PathError::Zenith { s, theta, phi });
-            }
-        }
-        let (kappa, s) = self.max_curvature();
+        let verdict = self.verdict.get_or_init(|| {
+            self.check_shape()?;
+            self.check_heights()?;
+            Ok(self.max_curvature())
+        });
+        let (kappa, s) = verdict.clone()?;
         if kappa > kappa_max {
             let (theta, phi) = sphere::angles(&self.point(s));
             return Err(PathError::TooCurved {
@@ -505,6 +517,21 @@ impl Path {
                 theta,
                 phi,
             });
+        }
+        Ok(())
+    }
+
+    /// Refuses a path that touches the ground or reaches the zenith.
+    fn check_heights(&self) -> Result<(), PathError> {
+        for (i, p) in self.points.iter().enumerate() {
+            let (theta, phi) = sphere::angles(p);
+            let s = i as f64 * self.ds;
+            if p.z <= 0.0 {
+                return Err(PathError::Ground { s, theta, phi });
+            }
+            if theta >= std::f64::consts::FRAC_PI_2 {
+                return Err(PathError::Zenith { s, theta, phi });
+            }
         }
         Ok(())
     }
@@ -680,7 +707,9 @@ impl Path {
     /// skipped when none of its samples can beat the best so far: a sample `j` samples
     /// from the reference lies within `j ds` of it along the path, so at least the
     /// reference's distance less `COARSE_BLOCK / 2 · ds` from `p`. The answer is the one a
-    /// scan of every candidate gives (but for exact ties).
+    /// scan of every candidate gives (but for exact ties). The test is on squares, with
+    /// one square root each time the best improves rather than one per block and per
+    /// reference: the square roots were most of a whole-path search's time.
     fn coarse_best(&self, p: &Vec3, first: i64, last: i64) -> (i64, f64) {
         let at = |i: i64| (self.sample(i) - p).norm_squared();
         let (stride, block) = (COARSE_STRIDE as i64, COARSE_BLOCK as i64);
@@ -691,7 +720,7 @@ impl Path {
             best = (last, d);
         }
         // The references k·block whose blocks [k·block - half, k·block + half) meet the
-        // window, by distance; a window is at most the path long.
+        // window, by squared distance; a window is at most the path long.
         let (k_first, k_last) = (
             (first + half).div_euclid(block),
             (last + half).div_euclid(block),
@@ -702,23 +731,34 @@ impl Path {
             k_last - k_first < references.len() as i64,
             "a window longer than a lap"
         );
+        // The nearest reference (the first of equals), whose block is scanned first: its
+        // best prunes most of the others.
+        let mut nearest = 0;
         for k in k_first..=k_last.min(k_first + references.len() as i64 - 1) {
-            references[count] = (at(k * block).sqrt(), k);
+            references[count] = (at(k * block), k);
+            if references[count].0 < references[nearest].0 {
+                nearest = count;
+            }
             count += 1;
         }
         let references = &references[..count];
-        // A sample `j` steps from the reference is within `j` of the longest chords of it.
+        // A sample `j` steps from the reference is within `j` of the longest chords of it:
+        // a block can beat the best only if its reference is within the best's distance
+        // and this reach.
         let reach = half as f64 * self.max_step;
-        let scan = |(distance, k): (f64, i64), best: &mut (i64, f64)| {
-            if distance - reach > best.1.sqrt() {
-                return;
-            }
+        let within = |best: f64| {
+            let r = best.sqrt() + reach;
+            r * r
+        };
+        let mut bound = within(best.1);
+        let scan = |k: i64, best: &mut (i64, f64), bound: &mut f64| {
             let from = (k * block - half).max(first);
             let to = (k * block + half - 1).min(last);
             let mut i = from.div_euclid(stride) * stride;
             if i < from {
                 i += stride;
             }
+            let before = best.1;
             while i <= to {
                 let d = at(i);
                 if d < best.1 {
@@ -726,15 +766,18 @@ impl Path {
                 }
                 i += stride;
             }
+            if best.1 < before {
+                *bound = within(best.1);
+            }
         };
-        // The nearest reference's block first: its best prunes most of the others.
-        let nearest = (0..count).min_by(|&a, &b| references[a].0.total_cmp(&references[b].0));
-        if let Some(n) = nearest {
-            scan(references[n], &mut best);
+        if let Some(&(distance, k)) = references.get(nearest) {
+            if distance <= bound {
+                scan(k, &mut best, &mut bound);
+            }
         }
-        for (index, &reference) in references.iter().enumerate() {
-            if Some(index) != nearest {
-                scan(reference, &mut best);
+        for (index, &(distance, k)) in references.iter().enumerate() {
+            if index != nearest && distance <= bound {
+                scan(k, &mut best, &mut bound);
             }
         }
         best
@@ -981,6 +1024,33 @@ mod tests {
         })
         .unwrap();
         flat.check(1e9).unwrap();
+    }
+
+    /// The check's verdict is found once and shared by the path's clones, but the
+    /// curvature bound is applied at every check: each bound gets its own answer, and a
+    /// path refused for its shape is refused whatever the bound.
+    #[test]
+    fn a_checked_path_and_its_clones_answer_each_curvature_bound() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        // The largest curvature by its definition: the stencil at every sample.
+        let kappa = (0..SAMPLES as i64)
+            .map(|i| path.curvature_at(i).abs())
+            .fold(0.0, f64::max);
+        let copy = path.clone();
+        path.check(1.01 * kappa).unwrap();
+        let err = copy.check(0.99 * kappa).unwrap_err();
+        assert!(
+            matches!(err, PathError::TooCurved { kappa: k, .. } if k == kappa),
+            "{err}"
+        );
+        copy.clone().check(1.01 * kappa).unwrap();
+        let once = eight_points(60);
+        let twice: Vec<(f64, f64)> = once.iter().chain(&once).copied().collect();
+        let flown_twice = Path::through(&twice).unwrap();
+        for bound in [9.0, 1e9, f64::INFINITY] {
+            let err = flown_twice.clone().check(bound).unwrap_err();
+            assert!(matches!(err, PathError::Overlaps { .. }), "{bound}: {err}");
+        }
     }
 
     #[test]
