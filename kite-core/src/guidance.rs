@@ -117,10 +117,31 @@ fn roots<'a>(
             f(s) < 0.0
         }
     };
-    let mut was_inside = inside(from);
-    (1..=n).filter_map(move |k| {
+    // The scan's points as chord points q: inside is q · a > cos m |q|, decided on squares
+    // (cos m > 0: m < π/2) without a square root, and by `inside` itself within a band
+    // far wider than the chord points' rounding, so that every decision is `inside`'s.
+    let cos_m_squared = cos_m * cos_m;
+    let chords_apply = cos_m > 0.0 && step > 0.0 && (from + n as f64 * step).is_finite();
+    let side = move |k: usize, q: Vec3| {
+        if !chords_apply {
+            return inside(from + k as f64 * step);
+        }
+        let (along, norm_squared) = (q.dot(a), q.norm_squared());
+        let excess = along * along - cos_m_squared * norm_squared;
+        if excess.abs() > 1e-9 * norm_squared {
+            along > 0.0 && excess > 0.0
+        } else {
+            inside(from + k as f64 * step)
+        }
+    };
+    let mut chords = path.chord_points(from, step, n).enumerate();
+    let mut was_inside = match chords.next() {
+        Some((k, q)) => side(k, q),
+        None => inside(from),
+    };
+    chords.filter_map(move |(k, q)| {
         let s = from + k as f64 * step;
-        let now_inside = inside(s);
+        let now_inside = side(k, q);
         if now_inside == was_inside {
             return None;
         }
@@ -188,6 +209,78 @@ mod tests {
             assert!((seen - alpha).abs() < 1e-6, "{seen} vs {alpha}");
             assert!((s.abs() - alpha * r.sin()).abs() < 1e-4, "arc length {s}");
         }
+    }
+
+    /// The scan's sides decided on chord points are those of the unit points: the roots
+    /// equal, to the bit, those of a scan that normalises every point (the decision as
+    /// it is written in Eq. 11's terms: geodesic distance below m), for kites near and
+    /// on the eight, windows far out in arc length and circles that graze the path.
+    #[test]
+    fn the_roots_are_those_of_a_scan_of_unit_points() {
+        let path = Path::figure_eight(&crate::path::FigureEight::default()).unwrap();
+        let l = path.length();
+        let scan_of_unit_points = |a: &Vec3, m: f64, from: f64, to: f64| -> Vec<f64> {
+            let step = path.spacing() * STRIDE as f64;
+            let n = (((to - from) / step).ceil() as usize).max(1);
+            let step = (to - from) / n as f64;
+            let f = |s: f64| sphere::distance(&path.point(s), a) - m;
+            let inside = |s: f64| {
+                let margin = path.point(s).dot(a) - trig::cos(m);
+                if margin.abs() > 1e-12 {
+                    margin > 0.0
+                } else {
+                    f(s) < 0.0
+                }
+            };
+            let mut was_inside = inside(from);
+            let mut found = Vec::new();
+            for k in 1..=n {
+                let s = from + k as f64 * step;
+                if inside(s) == was_inside {
+                    continue;
+                }
+                was_inside = !was_inside;
+                let (previous, value) = (f(from + (k - 1) as f64 * step), f(s));
+                let mut s0 = s - step;
+                let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
+                let mut f0 = f(s0);
+                for _ in 0..2 {
+                    let f1 = f(s1);
+                    if f1 == f0 {
+                        break;
+                    }
+                    let next = s1 - f1 * (s1 - s0) / (f1 - f0);
+                    (s0, f0) = (s1, f1);
+                    s1 = next.clamp(s - step, s);
+                }
+                found.push(s1);
+            }
+            found
+        };
+        let mut random = crate::random::Stream::new(5, 0);
+        let mut roots = 0;
+        for case in 0..3000 {
+            let s = l * random.uniform();
+            let offset = Vec3::new(random.normal(), random.normal(), random.normal());
+            let a = (path.point(s) + offset * 0.05 * random.uniform()).normalize();
+            // Some circles exactly through a path point: the sides' tie.
+            let m = if case % 10 == 0 {
+                sphere::distance(&a, &path.point(s + 0.1))
+            } else {
+                0.02 + 0.2 * random.uniform()
+            };
+            let from = s - 0.05 + [0.0, 7.0 * l, -3.0 * l, 300.0 * l][case % 4];
+            let to = from + 0.5 * random.uniform();
+            let expected = scan_of_unit_points(&a, m, from, to);
+            roots += expected.len();
+            let found = intersections(&path, &a, m, from, to);
+            assert_eq!(
+                found.iter().map(|s| s.to_bits()).collect::<Vec<_>>(),
+                expected.iter().map(|s| s.to_bits()).collect::<Vec<_>>(),
+                "case {case}: {found:?} vs {expected:?}"
+            );
+        }
+        assert!(roots > 1000, "the cases cut the path {roots} times");
     }
 
     #[test]

@@ -466,6 +466,28 @@ impl Path {
         (self.sample(i) * (1.0 - f) + self.sample(i + 1) * f).normalize()
     }
 
+    /// The points at `from + k step`, `k = 0..=n`, on the chords between samples and not
+    /// normalised: for a finite `from` and `step > 0` each `point(from + k step)` times
+    /// its norm, to a relative 1e-12 (the arc lengths advanced by additions), otherwise
+    /// meaningless. For a scan that needs only which side of a plane each point lies on:
+    /// no division, `floor` or square root per point.
+    pub fn chord_points(&self, from: f64, step: f64, n: usize) -> impl Iterator<Item = Vec3> + '_ {
+        let x = self.wrap(from) / self.ds;
+        let whole = x.floor();
+        let (mut index, mut fraction) = (whole as usize % SAMPLES, x - whole);
+        let advance = step / self.ds;
+        (0..=n).map(move |k| {
+            if k > 0 {
+                fraction += advance;
+                // Truncation is the floor: the fraction is >= 0.
+                let samples = fraction as usize;
+                fraction -= samples as f64;
+                index = (index + samples) % SAMPLES;
+            }
+            self.points[index] * (1.0 - fraction) + self.points[(index + 1) % SAMPLES] * fraction
+        })
+    }
+
     /// The unit tangent at `s`, in the direction of flight.
     pub fn tangent(&self, s: f64) -> Vec3 {
         let h = 0.5 * self.ds;
@@ -1050,6 +1072,29 @@ mod tests {
         for bound in [9.0, 1e9, f64::INFINITY] {
             let err = flown_twice.clone().check(bound).unwrap_err();
             assert!(matches!(err, PathError::Overlaps { .. }), "{bound}: {err}");
+        }
+    }
+
+    /// Chord points are the unit points times their norm: random starts (far out in arc
+    /// length too) and steps, over the lap's end.
+    #[test]
+    fn chord_points_are_the_points_before_their_normalisation() {
+        let path = Path::figure_eight(&FigureEight::default()).unwrap();
+        let l = path.length();
+        let mut random = crate::random::Stream::new(3, 0);
+        for case in 0..200 {
+            let from = l * (random.uniform() + [0.0, 1.0, -4.0, 250.0][case % 4]);
+            let step = path.ds * 20.0 * random.uniform();
+            for (k, q) in path.chord_points(from, step, 60).enumerate() {
+                let s = from + k as f64 * step;
+                let error = (q.normalize() - path.point(s)).norm();
+                assert!(error < 1e-12, "case {case}, k {k}: {error}");
+                assert!(
+                    (0.99..=1.0).contains(&q.norm()),
+                    "case {case}: |q| {}",
+                    q.norm()
+                );
+            }
         }
     }
 
