@@ -542,8 +542,18 @@ fn write_fmu(
     platform: &str,
 ) -> Result<()> {
     let binary = std::fs::read(library).map_err(|e| Error::io(library, e))?;
-    let entries: [(String, &[u8], u32); 3] = [
-        ("modelDescription.xml".into(), description.as_bytes(), 0o644),
+    let deflated = cosim_master::archive::options();
+    // The library stored as it is: every master unpacks it for each process it loads the
+    // FMU in, and inflating it took a quarter of a short run's whole time; stored, the FMU
+    // is about twice the size (under 1 MB).
+    let stored = deflated.compression_method(zip::CompressionMethod::Stored);
+    let entries: [(String, &[u8], u32, _); 3] = [
+        (
+            "modelDescription.xml".into(),
+            description.as_bytes(),
+            0o644,
+            deflated,
+        ),
         (
             format!(
                 "binaries/{platform}/{}",
@@ -551,20 +561,19 @@ fn write_fmu(
             ),
             &binary,
             0o755,
+            stored,
         ),
         (
             "documentation/index.html".into(),
             documentation.as_bytes(),
             0o644,
+            deflated,
         ),
     ];
     cosim_master::archive::write_whole(path, |zip, partial| {
-        for (name, bytes, mode) in entries {
-            zip.start_file(
-                name,
-                cosim_master::archive::options().unix_permissions(mode),
-            )
-            .map_err(cosim_master::archive::zip_error(partial))?;
+        for (name, bytes, mode, options) in entries {
+            zip.start_file(name, options.unix_permissions(mode))
+                .map_err(cosim_master::archive::zip_error(partial))?;
             zip.write_all(bytes).map_err(|e| Error::io(partial, e))?;
         }
         Ok(())
