@@ -513,29 +513,27 @@ impl Instance {
         assert_eq!(vrs.len(), out.len());
         let (p, n) = (vrs.as_ptr(), vrs.len());
         match &self.backend {
-            Backend::Fmi2 { api, component, .. } => {
-                let mut raw_values = vec![fmi2False; n];
+            Backend::Fmi2 { api, component, .. } => with_buffer(n, |raw_values| {
                 let raw =
                     unsafe { (api.fmi2GetBoolean)(*component, p, n, raw_values.as_mut_ptr()) };
                 self.check("fmi2GetBoolean", raw)?;
                 for (o, r) in out.iter_mut().zip(raw_values) {
-                    *o = r != fmi2False;
+                    *o = *r != fmi2False;
                 }
                 Ok(())
-            }
-            Backend::Fmi3 { api, instance, .. } => {
-                // Bytes, not bool: an FMU that writes another byte than 0 or 1 gives true,
-                // not undefined behaviour (fmi3Boolean is C's bool, one byte).
-                let mut raw_values = vec![0u8; n];
+            }),
+            // Bytes, not bool: an FMU that writes another byte than 0 or 1 gives true,
+            // not undefined behaviour (fmi3Boolean is C's bool, one byte).
+            Backend::Fmi3 { api, instance, .. } => with_buffer(n, |raw_values: &mut [u8]| {
                 let raw = unsafe {
                     (api.fmi3GetBoolean)(*instance, p, n, raw_values.as_mut_ptr().cast(), n)
                 };
                 self.check("fmi3GetBoolean", raw)?;
                 for (o, r) in out.iter_mut().zip(raw_values) {
-                    *o = r != 0;
+                    *o = *r != 0;
                 }
                 Ok(())
-            }
+            }),
         }
     }
 
@@ -543,15 +541,14 @@ impl Instance {
         assert_eq!(vrs.len(), values.len());
         let (p, n) = (vrs.as_ptr(), vrs.len());
         let (function, raw) = match &self.backend {
-            Backend::Fmi2 { api, component, .. } => {
-                let raw_values: Vec<fmi2Boolean> = values
-                    .iter()
-                    .map(|b| if *b { fmi2True } else { fmi2False })
-                    .collect();
+            Backend::Fmi2 { api, component, .. } => with_buffer(n, |raw_values| {
+                for (r, b) in raw_values.iter_mut().zip(values) {
+                    *r = if *b { fmi2True } else { fmi2False };
+                }
                 ("fmi2SetBoolean", unsafe {
                     (api.fmi2SetBoolean)(*component, p, n, raw_values.as_ptr())
                 })
-            }
+            }),
             Backend::Fmi3 { api, instance, .. } => ("fmi3SetBoolean", unsafe {
                 (api.fmi3SetBoolean)(*instance, p, n, values.as_ptr(), n)
             }),
@@ -676,6 +673,17 @@ fn problems(sink: &LogSink) -> Vec<String> {
     let keep = lines.len().saturating_sub(3);
     lines.drain(..keep);
     lines
+}
+
+/// Runs `f` on `n` zeroed values: on the stack for as many as a step usually reads or
+/// sets, so that stepping allocates nothing.
+fn with_buffer<T: Copy + Default, R>(n: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
+    const ON_STACK: usize = 32;
+    if n <= ON_STACK {
+        f(&mut [T::default(); ON_STACK][..n])
+    } else {
+        f(&mut vec![T::default(); n])
+    }
 }
 
 impl Drop for Instance {

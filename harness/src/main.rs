@@ -518,17 +518,29 @@ fn simulate(
         }
         None => None,
     };
-    let report = simulation.run(&options)?;
-    let metrics = match kite {
-        Some(kite) => metrics::path_of(&simulation, &options.params).map(|path| {
-            let evaluate = EvaluateOptions {
-                plant: kite.to_string(),
-                ..EvaluateOptions::default()
-            };
-            metrics::evaluate(&report.kept, &path?, &evaluate)
-        }),
-        None => None,
+    // The desired path (milliseconds to build) is built while the run goes on, on another
+    // core; after it for a real-time run, which nothing may delay.
+    let path_of = || kite.and_then(|_| metrics::path_of(&simulation, &options.params));
+    let (report, path) = if options.real_time {
+        let report = simulation.run(&options)?;
+        (report, path_of())
+    } else {
+        std::thread::scope(|scope| {
+            let path = scope.spawn(path_of);
+            let report = simulation.run(&options);
+            let path = path
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            report.map(|report| (report, path))
+        })?
     };
+    let metrics = kite.zip(path).map(|(kite, path)| {
+        let evaluate = EvaluateOptions {
+            plant: kite.to_string(),
+            ..EvaluateOptions::default()
+        };
+        metrics::evaluate(&report.kept, &path?, &evaluate)
+    });
     Ok(Simulated { report, metrics })
 }
 
