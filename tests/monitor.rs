@@ -206,9 +206,25 @@ fn a_flight_watched_in_a_browser_goes_to_neutral_within_two_steps_and_resumes() 
         disarmed <= k_neutral + 2,
         "disarmed at row {disarmed}, neutral from row {k_neutral}"
     );
+    let rows = |from: usize, to: usize| -> Vec<(f64, f64, f64, f64)> {
+        (from..=to.min(time.len() - 1))
+            .map(|k| (time[k], armed[k], applied[k], device_time[k]))
+            .collect()
+    };
+    // Disarmed at once; the applied command returns to neutral through the device's slew
+    // limiter (PROTOCOL.md: a disarmed command sets the target to 0), from at most 1 in
+    // 1 / slew rate, and stays there until the resume.
+    let settle =
+        disarmed + (1.0 / (kite_protocol::device::DEFAULT_SLEW_RATE * STEP)).ceil() as usize + 1;
+    let at_neutral = (disarmed..=k_resume).find(|&k| applied[k] == 0.0);
+    let held = (disarmed..=k_resume).all(|k| armed[k] == 0.0)
+        && (disarmed + 1..=k_resume).all(|k| applied[k].abs() <= applied[k - 1].abs())
+        && at_neutral.is_some_and(|k| k <= settle);
     assert!(
-        (disarmed..=k_resume).all(|k| armed[k] == 0.0 && applied[k] == 0.0),
-        "neutral held until the resume"
+        held,
+        "neutral held until the resume: rows (time, armed, u_applied, device_time) from the \
+         neutral's {:?}",
+        rows(k_neutral.saturating_sub(1), k_resume + 1)
     );
     assert!(
         (k_resume..time.len()).any(|k| armed[k] == 1.0),

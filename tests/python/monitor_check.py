@@ -82,7 +82,10 @@ def flight(url, screenshot, start_after):
         wait(driver, "neutral in force on the page",
              lambda d: "NEUTRAL" in text(d, "control-state"))
         if seen["adapter"]:
-            wait(driver, "the device's answer: motor not armed", lambda d: text(d, "armed") == "no")
+            # Disarmed at once, the applied command at neutral through the device's slew
+            # limiter (within 0.1 s from full deflection).
+            wait(driver, "the device's answer: motor not armed, at neutral",
+                 lambda d: text(d, "armed") == "no" and text(d, "u_applied") == "0.000")
         seen["neutral_state"] = text(driver, "control-state")
         seen["neutral_holder"] = text(driver, "control-holder")
         seen["armed_in_neutral"] = text(driver, "armed")
