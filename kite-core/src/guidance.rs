@@ -11,7 +11,7 @@
 //! path that is 2.1 rad/s, faster than the kite's 1.2 rad/s (30 m/s on a 25 m tether),
 //! so the VTP can always keep ahead of the kite, and never moves backwards.
 
-use crate::path::Path;
+use crate::path::{Path, CHORD_POINTS_REACH};
 use crate::sphere::{self, Vec3};
 use crate::trig;
 
@@ -121,11 +121,16 @@ fn roots<'a>(
     // (cos m > 0: m < π/2) without a square root, and by `inside` itself within a band
     // far wider than the chord points' rounding, so that every decision is `inside`'s.
     let cos_m_squared = cos_m * cos_m;
-    let chords_apply = cos_m > 0.0 && step > 0.0 && (from + n as f64 * step).is_finite();
-    let side = move |k: usize, q: Vec3| {
-        if !chords_apply {
+    let chords_apply = cos_m > 0.0
+        && step > 0.0
+        && step <= path.length()
+        && from.abs() <= CHORD_POINTS_REACH
+        && (from + n as f64 * step).abs() <= CHORD_POINTS_REACH;
+    let mut chords = chords_apply.then(|| path.chord_points(from, step, n));
+    let mut side = move |k: usize| {
+        let Some(q) = chords.as_mut().and_then(Iterator::next) else {
             return inside(from + k as f64 * step);
-        }
+        };
         let (along, norm_squared) = (q.dot(a), q.norm_squared());
         let excess = along * along - cos_m_squared * norm_squared;
         if excess.abs() > 1e-9 * norm_squared {
@@ -134,14 +139,10 @@ fn roots<'a>(
             inside(from + k as f64 * step)
         }
     };
-    let mut chords = path.chord_points(from, step, n).enumerate();
-    let mut was_inside = match chords.next() {
-        Some((k, q)) => side(k, q),
-        None => inside(from),
-    };
-    chords.filter_map(move |(k, q)| {
+    let mut was_inside = side(0);
+    (1..=n).filter_map(move |k| {
         let s = from + k as f64 * step;
-        let now_inside = side(k, q);
+        let now_inside = side(k);
         if now_inside == was_inside {
             return None;
         }
@@ -214,7 +215,8 @@ mod tests {
     /// The scan's sides decided on chord points are those of the unit points: the roots
     /// equal, to the bit, those of a scan that normalises every point (the decision as
     /// it is written in Eq. 11's terms: geodesic distance below m), for kites near and
-    /// on the eight, windows far out in arc length and circles that graze the path.
+    /// on the eight, windows far out in arc length and circles through the scan's own
+    /// points, where only the band's fallback decides alike.
     #[test]
     fn the_roots_are_those_of_a_scan_of_unit_points() {
         let path = Path::figure_eight(&crate::path::FigureEight::default()).unwrap();
@@ -263,14 +265,19 @@ mod tests {
             let s = l * random.uniform();
             let offset = Vec3::new(random.normal(), random.normal(), random.normal());
             let a = (path.point(s) + offset * 0.05 * random.uniform()).normalize();
-            // Some circles exactly through a path point: the sides' tie.
-            let m = if case % 10 == 0 {
-                sphere::distance(&a, &path.point(s + 0.1))
+            let from = s - 0.05 + [0.0, 7.0 * l, -3.0 * l, 300.0 * l][case % 4];
+            let to = from + 0.5 * random.uniform();
+            // One circle in three exactly through one of the scan's points (within a
+            // rounding or a little more): the sides' ties, which the band decides.
+            let m = if case % 3 == 0 {
+                let n = (((to - from) / (path.spacing() * STRIDE as f64)).ceil() as usize).max(1);
+                let j = (random.uniform() * n as f64) as usize;
+                let through =
+                    sphere::distance(&a, &path.point(from + j as f64 * ((to - from) / n as f64)));
+                through + [0.0, 1e-12, -3e-10, 1e-9][case / 3 % 4]
             } else {
                 0.02 + 0.2 * random.uniform()
             };
-            let from = s - 0.05 + [0.0, 7.0 * l, -3.0 * l, 300.0 * l][case % 4];
-            let to = from + 0.5 * random.uniform();
             let expected = scan_of_unit_points(&a, m, from, to);
             roots += expected.len();
             let found = intersections(&path, &a, m, from, to);

@@ -38,6 +38,11 @@ const OVERLAP_LENGTH: f64 = 0.05;
 /// Stretches less than this apart along the path are neighbours, not an overlap \[rad\].
 const OVERLAP_SEPARATION: f64 = 0.2;
 
+/// The arc lengths \[rad\] up to which [`Path::chord_points`] are `point`'s: beyond, an
+/// arc length's rounding (which `point` takes and the chord points' additions do not)
+/// reaches the chord points' tolerance.
+pub const CHORD_POINTS_REACH: f64 = 1e9;
+
 /// Samples per block of the coarse pass of [`Path::closest_in`] (a block is skipped
 /// when it cannot hold a nearer sample).
 const COARSE_BLOCK: usize = 64;
@@ -467,14 +472,17 @@ impl Path {
     }
 
     /// The points at `from + k step`, `k = 0..=n`, on the chords between samples and not
-    /// normalised: for a finite `from` and `step > 0` each `point(from + k step)` times
-    /// its norm, to a relative 1e-12 (the arc lengths advanced by additions), otherwise
-    /// meaningless. For a scan that needs only which side of a plane each point lies on:
-    /// no division, `floor` or square root per point.
+    /// normalised: for `|from|` up to [`CHORD_POINTS_REACH`] and `0 < step <= l_d` each
+    /// `point(from + k step)` times its norm, to a relative 1e-12 (the arc lengths
+    /// advanced by additions, where `point` rounds each `from + k step` anew), otherwise
+    /// meaningless (but never a panic). For a scan that needs only which side of a plane
+    /// each point lies on: no division, `floor` or square root per point.
     pub fn chord_points(&self, from: f64, step: f64, n: usize) -> impl Iterator<Item = Vec3> + '_ {
         let x = self.wrap(from) / self.ds;
         let whole = x.floor();
-        let (mut index, mut fraction) = (whole as usize % SAMPLES, x - whole);
+        // `wrap` can give a few ulps below 0 (just below a lap's end): the last sample.
+        let first = (whole as i64).rem_euclid(SAMPLES as i64) as usize;
+        let (mut index, mut fraction) = (first, x - whole);
         let advance = step / self.ds;
         (0..=n).map(move |k| {
             if k > 0 {
@@ -482,7 +490,7 @@ impl Path {
                 // Truncation is the floor: the fraction is >= 0.
                 let samples = fraction as usize;
                 fraction -= samples as f64;
-                index = (index + samples) % SAMPLES;
+                index = (index + samples % SAMPLES) % SAMPLES;
             }
             self.points[index] * (1.0 - fraction) + self.points[(index + 1) % SAMPLES] * fraction
         })
@@ -1083,7 +1091,11 @@ mod tests {
         let l = path.length();
         let mut random = crate::random::Stream::new(3, 0);
         for case in 0..200 {
-            let from = l * (random.uniform() + [0.0, 1.0, -4.0, 250.0][case % 4]);
+            let from = match case % 5 {
+                // Just below a lap's end, where `wrap` gives a few ulps below 0.
+                4 => ((case / 5 % 7) as f64 * l).next_down(),
+                lap => l * (random.uniform() + [0.0, 1.0, -4.0, 250.0][lap]),
+            };
             let step = path.ds * 20.0 * random.uniform();
             for (k, q) in path.chord_points(from, step, 60).enumerate() {
                 let s = from + k as f64 * step;
