@@ -147,24 +147,29 @@ fn roots<'a>(
             return None;
         }
         was_inside = now_inside;
-        // At the scan's own points, as a scan of f itself would have them.
-        let (previous, value) = (f(from + (k - 1) as f64 * step), f(s));
-        // Linear interpolation, then secant steps: the distance is smooth in s.
-        let mut s0 = s - step;
-        let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
-        // f at s0 is known: at the scan's point, then the previous secant step's.
-        let mut f0 = f(s0);
-        for _ in 0..2 {
-            let f1 = f(s1);
-            if f1 == f0 {
-                break;
-            }
-            let next = s1 - f1 * (s1 - s0) / (f1 - f0);
-            (s0, f0) = (s1, f1);
-            s1 = next.clamp(s - step, s);
-        }
-        Some(s1)
+        Some(refine(&f, from + (k - 1) as f64 * step, s, step))
     })
+}
+
+/// The root of `f` within `step` before `s`, where the scan saw it change side between
+/// its points `before` and `s`: linear interpolation between them (as a scan of `f` itself
+/// would have them), then secant steps (the distance is smooth in the arc length).
+fn refine(f: &impl Fn(f64) -> f64, before: f64, s: f64, step: f64) -> f64 {
+    let (previous, value) = (f(before), f(s));
+    let mut s0 = s - step;
+    let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
+    // f at s0 is known: at the scan's point, then the previous secant step's.
+    let mut f0 = f(s0);
+    for _ in 0..2 {
+        let f1 = f(s1);
+        if f1 == f0 {
+            break;
+        }
+        let next = s1 - f1 * (s1 - s0) / (f1 - f0);
+        (s0, f0) = (s1, f1);
+        s1 = next.clamp(s - step, s);
+    }
+    s1
 }
 
 #[cfg(test)]
@@ -242,19 +247,7 @@ mod tests {
                     continue;
                 }
                 was_inside = !was_inside;
-                let (previous, value) = (f(from + (k - 1) as f64 * step), f(s));
-                let mut s0 = s - step;
-                let mut s1 = (s0 + step * previous / (previous - value)).clamp(s - step, s);
-                let mut f0 = f(s0);
-                for _ in 0..2 {
-                    let f1 = f(s1);
-                    if f1 == f0 {
-                        break;
-                    }
-                    let next = s1 - f1 * (s1 - s0) / (f1 - f0);
-                    (s0, f0) = (s1, f1);
-                    s1 = next.clamp(s - step, s);
-                }
+                let s1 = refine(&f, from + (k - 1) as f64 * step, s, step);
                 found.push(s1);
             }
             found
