@@ -258,7 +258,9 @@ mod tests {
             let s = l * random.uniform();
             let offset = Vec3::new(random.normal(), random.normal(), random.normal());
             let a = (path.point(s) + offset * 0.05 * random.uniform()).normalize();
-            let from = s - 0.05 + [0.0, 7.0 * l, -3.0 * l, 300.0 * l][case % 4];
+            // Laps far out too, the last just within the chord points' reach.
+            let far = (CHORD_POINTS_REACH / l).floor() * l - l;
+            let from = s - 0.05 + [0.0, 7.0 * l, -3.0 * l, 300.0 * l, far][case % 5];
             let to = from + 0.5 * random.uniform();
             // One circle in three exactly through one of the scan's points (within a
             // rounding or a little more): the sides' ties, which the band decides.

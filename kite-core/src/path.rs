@@ -38,10 +38,11 @@ const OVERLAP_LENGTH: f64 = 0.05;
 /// Stretches less than this apart along the path are neighbours, not an overlap \[rad\].
 const OVERLAP_SEPARATION: f64 = 0.2;
 
-/// The arc lengths \[rad\] up to which [`Path::chord_points`] are `point`'s: beyond, an
-/// arc length's rounding (which `point` takes and the chord points' additions do not)
-/// reaches the chord points' tolerance.
-pub const CHORD_POINTS_REACH: f64 = 1e9;
+/// The arc lengths \[rad\] up to which [`Path::chord_points`] may stand in for `point`'s
+/// in a side test with a band of 1e-9: `point` takes the rounding of each arc length
+/// `from + k step` (about 1.5 ulp of it, 2e-11 rad here) and the chord points' additions
+/// do not. 1e5 rad is about a day of flight along the path.
+pub const CHORD_POINTS_REACH: f64 = 1e5;
 
 /// Samples per block of the coarse pass of [`Path::closest_in`] (a block is skipped
 /// when it cannot hold a nearer sample).
@@ -472,11 +473,12 @@ impl Path {
     }
 
     /// The points at `from + k step`, `k = 0..=n`, on the chords between samples and not
-    /// normalised: for `|from|` up to [`CHORD_POINTS_REACH`] and `0 < step <= l_d` each
-    /// `point(from + k step)` times its norm, to a relative 1e-12 (the arc lengths
-    /// advanced by additions, where `point` rounds each `from + k step` anew), otherwise
-    /// meaningless (but never a panic). For a scan that needs only which side of a plane
-    /// each point lies on: no division, `floor` or square root per point.
+    /// normalised: for `0 < step <= l_d` each `point(from + k step)` times its norm, but
+    /// for the rounding of the arc length `from + k step` that `point` takes (the chord
+    /// points advance by additions): within 1e-12 near the first laps, about 1.5 ulp of
+    /// `|from|` in arc length beyond (see [`CHORD_POINTS_REACH`]); meaningless otherwise,
+    /// but never a panic. For a scan that needs only which side of a plane each point lies
+    /// on: no division, `floor` or square root per point.
     pub fn chord_points(&self, from: f64, step: f64, n: usize) -> impl Iterator<Item = Vec3> + '_ {
         let x = self.wrap(from) / self.ds;
         let whole = x.floor();
